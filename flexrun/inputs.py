@@ -1,0 +1,187 @@
+"""Open-loop input signals and reference trajectories (spec section 5).
+
+Every open-loop torque signal is a :class:`PiecewiseLinear` per joint: knots with left and
+right limits, linear in between, so that jumps (bang-bang switches, steps) are exact and the
+integrators can sample them one-sidedly. :class:`Quintic` is the reference trajectory of the
+paper's eq 112.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["PiecewiseLinear", "InputSignal", "bang_bang", "step", "constant", "table",
+           "Quintic"]
+
+
+@dataclass(frozen=True)
+class PiecewiseLinear:
+    """Scalar piecewise-linear signal with jumps.
+
+    Attributes
+    ----------
+    knots : ndarray, shape (k,)
+        Strictly increasing times [s].
+    left, right : ndarray, shape (k,)
+        Limits from below and above at each knot. The value is ``left[0]`` before the first
+        knot, ``right[-1]`` after the last, and linear from ``right[j]`` to ``left[j+1]``
+        in between.
+    """
+
+    knots: np.ndarray
+    left: np.ndarray
+    right: np.ndarray
+
+    def __post_init__(self):
+        k = np.asarray(self.knots, float)
+        if k.ndim != 1 or len(k) < 1 or np.any(np.diff(k) <= 0):
+            raise ValueError("knots must be a non-empty, strictly increasing 1-D array")
+        object.__setattr__(self, "knots", k)
+        object.__setattr__(self, "left", np.asarray(self.left, float).reshape(k.shape))
+        object.__setattr__(self, "right", np.asarray(self.right, float).reshape(k.shape))
+
+    def __call__(self, t, side: int = 1) -> np.ndarray:
+        """Evaluate at times t; ``side=+1`` right limits at knots, ``-1`` left limits."""
+        t = np.asarray(t, dtype=float)
+        k, lv, rv = self.knots, self.left, self.right
+        if side >= 0:
+            j = np.searchsorted(k, t, side="right") - 1
+        else:
+            j = np.searchsorted(k, t, side="left") - 1
+        out = np.empty(t.shape)
+        before = j < 0
+        after = j >= len(k) - 1
+        mid = ~(before | after)
+        out[before] = lv[0]
+        out[after] = rv[-1]
+        jm = j[mid]
+        u = (t[mid] - k[jm]) / (k[jm + 1] - k[jm])
+        out[mid] = rv[jm] + u * (lv[jm + 1] - rv[jm])
+        return out
+
+    @property
+    def breakpoints(self) -> np.ndarray:
+        """Times where the signal jumps (left != right)."""
+        return self.knots[self.left != self.right]
+
+
+@dataclass(frozen=True)
+class InputSignal:
+    """Torques of all n joints: one :class:`PiecewiseLinear` per joint."""
+
+    channels: tuple[PiecewiseLinear, ...]
+
+    @property
+    def n(self) -> int:
+        return len(self.channels)
+
+    def __call__(self, t, side: int = 1) -> np.ndarray:
+        """Torques at times t, shape ``t.shape + (n,)`` [N m]."""
+        t = np.asarray(t, dtype=float)
+        return np.stack([c(t, side) for c in self.channels], axis=-1)
+
+    def breakpoints(self) -> np.ndarray:
+        """Sorted union of all jump times."""
+        bps = [c.breakpoints for c in self.channels]
+        return np.unique(np.concatenate(bps)) if bps else np.empty(0)
+
+    def packed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Padded arrays ``(knots, left, right, counts)`` for the compiled kernels."""
+        width = max(len(c.knots) for c in self.channels)
+        n = self.n
+        knots = np.zeros((n, width))
+        left = np.zeros((n, width))
+        right = np.zeros((n, width))
+        counts = np.zeros(n, dtype=np.int64)
+        for j, c in enumerate(self.channels):
+            m = len(c.knots)
+            knots[j, :m], left[j, :m], right[j, :m], counts[j] = c.knots, c.left, c.right, m
+        return knots, left, right, counts
+
+
+def _per_joint(value, n: int) -> np.ndarray:
+    v = np.asarray(value, dtype=float)
+    return np.full(n, float(v)) if v.ndim == 0 else v.reshape(n)
+
+
+def bang_bang(n: int, amplitude, duration, t0=0.0, switch=0.5) -> InputSignal:
+    """``+A`` on [t0, t0 + f T), ``-A`` on [t0 + f T, t0 + T), 0 otherwise, per joint.
+
+    ``amplitude``, ``duration``, ``t0`` and ``switch`` are scalars or length-n sequences.
+    """
+    A, T, t0, f = (_per_joint(v, n) for v in (amplitude, duration, t0, switch))
+    chans = []
+    for j in range(n):
+        ts = t0[j] + f[j] * T[j]
+        knots = [t0[j], ts, t0[j] + T[j]]
+        chans.append(PiecewiseLinear(knots, [0.0, A[j], -A[j]], [A[j], -A[j], 0.0]))
+    return InputSignal(tuple(chans))
+
+
+def step(n: int, amplitude, t0=0.0) -> InputSignal:
+    """0 before t0, ``amplitude`` from t0 on, per joint."""
+    A, t0 = _per_joint(amplitude, n), _per_joint(t0, n)
+    return InputSignal(tuple(PiecewiseLinear([t0[j]], [0.0], [A[j]]) for j in range(n)))
+
+
+def constant(n: int, value) -> InputSignal:
+    """A constant torque per joint."""
+    v = _per_joint(value, n)
+    return InputSignal(tuple(PiecewiseLinear([0.0], [v[j]], [v[j]]) for j in range(n)))
+
+
+def table(t: Sequence[float], tau) -> InputSignal:
+    """Linear interpolation in a (t, tau) table, held constant outside it.
+
+    Parameters
+    ----------
+    t : sequence, shape (k,)
+        Strictly increasing times [s].
+    tau : array_like, shape (k, n) or (k,)
+        Torques [N m]; a 1-D table drives a single joint.
+    """
+    t = np.asarray(t, float)
+    tau = np.asarray(tau, float)
+    if tau.ndim == 1:
+        tau = tau[:, None]
+    return InputSignal(tuple(PiecewiseLinear(t, tau[:, j], tau[:, j]) for j in range(tau.shape[1])))
+
+
+@dataclass(frozen=True)
+class Quintic:
+    """Quintic point-to-point reference of eq 112.
+
+    ``theta_d(t) = theta_0 + (6 s^5 - 15 s^4 + 10 s^3)(theta_f - theta_0)``,
+    ``s = clip(t / t_d, 0, 1)``, with exact first and second derivatives.
+
+    Attributes
+    ----------
+    theta0, thetaf : ndarray, shape (n,)
+        Start and end angles [rad].
+    t_d : float
+        Duration [s].
+    """
+
+    theta0: np.ndarray
+    thetaf: np.ndarray
+    t_d: float
+
+    def __post_init__(self):
+        object.__setattr__(self, "theta0", np.atleast_1d(np.asarray(self.theta0, float)))
+        object.__setattr__(self, "thetaf", np.atleast_1d(np.asarray(self.thetaf, float)))
+        if self.t_d <= 0:
+            raise ValueError("t_d must be positive")
+
+    def __call__(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(theta_d, theta_dot_d, theta_ddot_d)`` at times t, each ``t.shape + (n,)``."""
+        t = np.asarray(t, dtype=float)
+        s = np.clip(t / self.t_d, 0.0, 1.0)[..., None]
+        inside = ((t > 0) & (t < self.t_d))[..., None]
+        d = self.thetaf - self.theta0
+        pos = self.theta0 + (6 * s**5 - 15 * s**4 + 10 * s**3) * d
+        vel = np.where(inside, (30 * s**4 - 60 * s**3 + 30 * s**2) * d / self.t_d, 0.0)
+        acc = np.where(inside, (120 * s**3 - 180 * s**2 + 60 * s) * d / self.t_d**2, 0.0)
+        return pos, vel, acc

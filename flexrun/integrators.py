@@ -1,0 +1,306 @@
+"""Time integration of a :class:`~flexrun.chain.Chain` (spec section 6).
+
+Two families behind one function, :func:`integrate`:
+
+- ``"rk4"``: fixed-step classical Runge-Kutta 4 (the paper's method, dt = 1 ms by default).
+  Open-loop runs execute entirely in compiled code; switching inputs are sampled one-sidedly
+  inside each step. The step is checked against the spectrum of the linearisation first.
+- any :func:`scipy.integrate.solve_ivp` method (``"RK45"``, ``"DOP853"``, ``"Radau"``,
+  ``"BDF"``, ``"LSODA"``, ...), integrated piecewise between input switch times.
+
+Closed-loop runs pass a ``feedback(t, x) -> tau`` callable. With ``hold=True`` it is sampled
+once per step and held (zero-order hold at the integration step); otherwise it is evaluated
+at every stage (continuous control).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from flexrun._jit import kernels
+from flexrun.chain import Chain
+from flexrun.errors import ModelError
+from flexrun.inputs import InputSignal
+
+__all__ = ["IntegrationResult", "integrate", "rk4_max_stable_step", "ADAPTIVE_METHODS",
+           "METHODS", "StepTooLarge"]
+
+ADAPTIVE_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
+METHODS = ("rk4",) + ADAPTIVE_METHODS
+
+#: |lambda dt| limit of classical RK4 on the negative real axis (for reference).
+RK4_REAL_LIMIT = 2.785
+
+Feedback = Callable[[float, np.ndarray], np.ndarray]
+
+
+class StepTooLarge(ModelError):
+    """The fixed step is outside RK4's stability region for this model."""
+
+    def __init__(self, dt: float, dt_max: float, lam: complex):
+        self.dt, self.dt_max, self.lam = dt, dt_max, lam
+        super().__init__(
+            f"dt = {dt:g} s is too large for RK4 on this model: the linearisation has an "
+            f"eigenvalue {lam.real:.4g}{lam.imag:+.4g}j 1/s, so RK4 is stable only for "
+            f"dt < {dt_max:.3g} s. Use a smaller solver.dt or an implicit solver "
+            f"(solver.method = \"Radau\" or \"BDF\").")
+
+
+@dataclass
+class IntegrationResult:
+    """States on the output grid, with diagnostics (in the manner of scipy's OdeResult).
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+        Output times [s] actually reached.
+    x : ndarray, shape (N, n_state)
+        Augmented states ``(Q, Q_dot, W_in, W_d)``.
+    tau : ndarray, shape (N, n)
+        Torque applied at each output time [N m].
+    success : bool
+    status : int
+        0 finished, -1 failed (non-finite state or solver failure).
+    message : str
+    nfev : int
+        Right-hand-side evaluations.
+    n_steps : int
+        Steps taken (accepted steps for adaptive methods).
+    wall_time_s : float
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    tau: np.ndarray
+    success: bool
+    status: int
+    message: str
+    nfev: int = 0
+    n_steps: int = 0
+    wall_time_s: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+
+def _rk4_amplification(z: complex) -> float:
+    return abs(1 + z + z * z / 2 + z**3 / 6 + z**4 / 24)
+
+
+def rk4_max_stable_step(eigenvalues: np.ndarray) -> tuple[float, complex]:
+    """Largest RK4 step for which every ``lambda dt`` lies in the stability region.
+
+    Parameters
+    ----------
+    eigenvalues : array_like of complex
+        Spectrum of the linearisation [1/s].
+
+    Returns
+    -------
+    dt_max : float
+        [s] (``inf`` when all eigenvalues are zero).
+    limiting : complex
+        The eigenvalue that sets the limit.
+    """
+    best, lim = math.inf, 0j
+    for lam in np.asarray(eigenvalues, dtype=complex):
+        r = abs(lam)
+        if r < 1e-12 or lam.real > 1e-9 * r:
+            continue  # zero or unstable modes are not a step-size question
+        unit = lam / r
+        # march along the ray to the first exit, then bisect
+        hs = np.linspace(0, 3.2, 3201)[1:]
+        amp = np.array([_rk4_amplification(h * unit) for h in hs])
+        out = np.nonzero(amp > 1 + 1e-12)[0]
+        if len(out) == 0:
+            continue
+        lo, hi = (hs[out[0] - 1] if out[0] > 0 else 0.0), hs[out[0]]
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if _rk4_amplification(mid * unit) <= 1 + 1e-12 else (lo, mid)
+        dt = lo / r
+        if dt < best:
+            best, lim = dt, complex(lam)
+    return best, lim
+
+
+def _failure_message(t: float, x: np.ndarray) -> str:
+    return f"state became non-finite at t = {t:.6g} s (max |x| before: {np.nanmax(np.abs(x)):.3g})"
+
+
+def integrate(chain: Chain, x0: np.ndarray, t_end: float, *, method: str = "rk4",
+              dt: float = 1e-3, t_out: np.ndarray | None = None,
+              signal: InputSignal | None = None, feedback: Feedback | None = None,
+              hold: bool = True, rtol: float = 1e-8, atol: float = 1e-10,
+              check_step: bool = True) -> IntegrationResult:
+    """Integrate the chain from ``x0`` over ``[0, t_end]``.
+
+    Parameters
+    ----------
+    chain : Chain
+    x0 : ndarray, shape (n_state,)
+        Initial augmented state (see :meth:`Chain.pack`).
+    t_end : float
+        Horizon [s].
+    method : str
+        ``"rk4"`` or a :func:`scipy.integrate.solve_ivp` method name.
+    dt : float
+        RK4 step [s]; ignored by adaptive methods except as the default output spacing.
+    t_out : ndarray, optional
+        Output times in [0, t_end]; default every ``dt``.
+    signal : InputSignal, optional
+        Open-loop torques (default zero).
+    feedback : callable, optional
+        ``feedback(t, x) -> tau`` (n,) for closed-loop runs; added to ``signal``.
+    hold : bool
+        Zero-order hold of ``feedback`` over each RK4 step (True) or evaluation at every stage.
+    rtol, atol : float
+        Tolerances of adaptive methods.
+    check_step : bool
+        Refuse an RK4 step outside the stability region of the linearisation at ``x0``
+        (raises :class:`StepTooLarge`).
+    """
+    if method not in METHODS:
+        raise ModelError(f"unknown solver method {method!r}; expected one of {METHODS}")
+    n = chain.n
+    signal = signal or InputSignal(tuple())
+    if signal.n == 0:
+        from flexrun.inputs import constant
+        signal = constant(n, 0.0)
+    if t_out is None:
+        n_out = int(round(t_end / dt))
+        t_out = np.arange(n_out + 1) * dt
+        t_out[-1] = min(t_out[-1], t_end)
+    t_out = np.asarray(t_out, dtype=float)
+    x0 = np.ascontiguousarray(x0, dtype=float)
+    start = time.perf_counter()
+    if method == "rk4":
+        if check_step:
+            lam = np.linalg.eigvals(chain.linearize(x0[:chain.n_dof]))
+            dt_max, worst = rk4_max_stable_step(lam)
+            if dt > dt_max:
+                raise StepTooLarge(dt, dt_max, worst)
+        res = (_rk4_open_loop if feedback is None else _rk4_closed_loop)(
+            chain, x0, t_end, dt, t_out, signal, feedback, hold)
+    else:
+        res = _adaptive(chain, x0, t_end, method, t_out, signal, feedback, rtol, atol)
+    res.wall_time_s = time.perf_counter() - start
+    return res
+
+
+def _rk4_open_loop(chain, x0, t_end, dt, t_out, signal, feedback, hold):
+    n_steps = int(round(t_end / dt))
+    if abs(n_steps * dt - t_end) > 1e-9 * max(t_end, dt):
+        raise ModelError(f"t_end = {t_end:g} s is not a whole number of steps dt = {dt:g} s")
+    X, filled, steps, nfev = kernels.rk4_integrate(x0, 0.0, dt, n_steps, t_out,
+                                                   chain.kernel_params, signal.packed())
+    t = t_out[:filled]
+    ok = filled == len(t_out)
+    msg = "finished" if ok else _failure_message((steps + 1) * dt, X[max(filled - 1, 0)])
+    return IntegrationResult(t, X[:filled], signal(t, side=1), ok, 0 if ok else -1, msg,
+                             nfev, steps)
+
+
+def _rk4_closed_loop(chain, x0, t_end, dt, t_out, signal, feedback, hold):
+    P = chain.kernel_params
+    n_steps = int(round(t_end / dt))
+    tol = 1e-6 * dt
+    nx = len(x0)
+    X = np.full((len(t_out), nx), np.nan)
+    TAU = np.full((len(t_out), chain.n), np.nan)
+    x = x0.copy()
+    jo = 0
+    nfev = 0
+
+    def tau_at(t, xs, side):
+        return signal(np.array([t]), side=side)[0] + np.asarray(feedback(t, xs), float)
+
+    tau_k = tau_at(0.0, x, 1)
+    while jo < len(t_out) and t_out[jo] <= tol:
+        X[jo], TAU[jo] = x, tau_k
+        jo += 1
+    for k in range(n_steps):
+        t = k * dt
+        t1 = (k + 1) * dt
+        if hold:
+            tau_k = tau_at(t, x, 1)
+            xn = kernels.rk4_step_held(x, dt, tau_k, P)
+        else:
+            tau_k = tau_at(t, x, 1)
+            k1 = kernels.rhs(x, tau_k, P)
+            tm = t + 0.5 * dt
+            k2 = kernels.rhs(x + 0.5 * dt * k1, tau_at(tm, x + 0.5 * dt * k1, 1), P)
+            k3 = kernels.rhs(x + 0.5 * dt * k2, tau_at(tm, x + 0.5 * dt * k2, 1), P)
+            k4 = kernels.rhs(x + dt * k3, tau_at(t1, x + dt * k3, -1), P)
+            xn = x + (dt / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
+        nfev += 4
+        if not np.all(np.isfinite(xn)):
+            return IntegrationResult(t_out[:jo], X[:jo], TAU[:jo], False, -1,
+                                     _failure_message(t1, x), nfev, k)
+        while jo < len(t_out) and t_out[jo] <= t1 + tol:
+            s = (t_out[jo] - t) / dt
+            X[jo] = xn if abs(t_out[jo] - t1) <= tol else (1 - s) * x + s * xn
+            TAU[jo] = tau_k
+            jo += 1
+        x = xn
+    if jo and abs(t_out[jo - 1] - n_steps * dt) <= tol:
+        TAU[jo - 1] = tau_at(t_out[jo - 1], X[jo - 1], 1)
+    return IntegrationResult(t_out[:jo], X[:jo], TAU[:jo], True, 0, "finished", nfev, n_steps)
+
+
+def _adaptive(chain, x0, t_end, method, t_out, signal, feedback, rtol, atol):
+    from scipy.integrate import solve_ivp
+
+    P = chain.kernel_params
+    bps = signal.breakpoints()
+    edges = np.unique(np.concatenate([[0.0], bps[(bps > 0) & (bps < t_end)], [t_end]]))
+    xs, ts = [], []
+    nfev = 0
+    nsteps = 0
+    x = x0.copy()
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        mid = 0.5 * (a + b)
+
+        def tau(t, xx, mid=mid):
+            side = 1 if t <= mid else -1  # the piece's own one-sided value at its ends
+            u = signal(np.array([t]), side=side)[0]
+            return u if feedback is None else u + np.asarray(feedback(t, xx), float)
+
+        def f(t, xx, tau=tau):
+            xx = np.ascontiguousarray(xx)
+            return kernels.rhs(xx, tau(t, xx), P)
+
+        last = b == edges[-1]
+        sel = (t_out >= a) & ((t_out <= b) if last else (t_out < b))
+        wanted = t_out[sel]
+        t_eval = np.unique(np.concatenate([wanted, [b]]))
+        sol = solve_ivp(f, (a, b), x, method=method, rtol=rtol, atol=atol, t_eval=t_eval)
+        nfev += sol.nfev
+        nsteps += len(sol.t)
+        keep = np.isin(sol.t, wanted)
+        if sol.status < 0 or not np.all(np.isfinite(sol.y)):
+            good = keep & np.all(np.isfinite(sol.y), axis=0)
+            ts.append(sol.t[good])
+            xs.append(sol.y.T[good])
+            t = np.concatenate(ts)
+            X = np.concatenate(xs)
+            return IntegrationResult(t, X, _applied(signal, feedback, t, X), False, -1,
+                                     f"{method} failed in [{a:g}, {b:g}] s: {sol.message}",
+                                     nfev, nsteps)
+        ts.append(sol.t[keep])
+        xs.append(sol.y.T[keep])
+        x = sol.y[:, -1]
+    t = np.concatenate(ts)
+    X = np.concatenate(xs)
+    return IntegrationResult(t, X, _applied(signal, feedback, t, X), True, 0, "finished", nfev,
+                             nsteps)
+
+
+def _applied(signal, feedback, t, X):
+    tau = signal(t, side=1)
+    if feedback is not None:
+        tau = tau + np.array([feedback(ti, xi) for ti, xi in zip(t, X, strict=True)])
+    return tau
