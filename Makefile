@@ -1,0 +1,23 @@
+# The two set-up commands of the README, plus helpers.
+PY ?= python3
+
+.PHONY: install demo test bench lint regen-baselines
+
+install:
+	$(PY) -m pip install --quiet -e ".[dev]"
+
+# Main job: install, simulate the paper's cases, write a report.
+demo: install
+	$(PY) -m flexrun simulate experiments/paper/model1_bangbang.toml
+	$(PY) -m flexrun simulate experiments/paper/model2_bangbang.toml
+	$(PY) -m flexrun simulate experiments/paper/model3_bangbang.toml
+	$(PY) -m flexrun simulate experiments/paper/model4_bangbang.toml
+
+test:
+	MPLBACKEND=Agg $(PY) -m pytest -q
+
+bench:
+	$(PY) benchmarks/run.py
+
+lint:
+	$(PY) -m ruff check flexrun tests benchmarks

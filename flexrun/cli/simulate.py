@@ -1,0 +1,118 @@
+"""``flexrun simulate``, ``validate``, ``info``, ``schema`` and ``plugins``."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import click
+import numpy as np
+
+from flexrun.cli.common import EXIT_FAILED, handle_errors, main
+
+set_option = click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+                          help="Override a config field (dotted path, TOML literal value). "
+                               "Repeatable.")
+
+
+def _fmt(v) -> str:
+    a = np.atleast_1d(np.asarray(v, dtype=float))
+    return ", ".join(f"{x:.4g}" for x in a)
+
+
+@main.command()
+@click.argument("config", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("-o", "--store", "store", type=click.Path(file_okay=False, path_type=Path),
+              default=Path("results"), show_default=True, help="Result store directory.")
+@set_option
+@click.option("-q", "--quiet", is_flag=True, help="Print only the result path.")
+@handle_errors
+def simulate(config: Path, store: Path, overrides: tuple[str, ...], quiet: bool) -> None:
+    """Simulate one TOML CONFIG into one HDF5 result in the store."""
+    from flexrun.config import load_config
+    from flexrun.runner import run_to_store
+
+    cfg = load_config(config, overrides)
+    result, path = run_to_store(cfg, store)
+    if quiet:
+        click.echo(str(path))
+    else:
+        m = result.metrics
+        click.echo(f"run id:            {result.run_id}")
+        click.echo(f"result:            {path}")
+        click.echo(f"status:            {result.status}")
+        click.echo(f"wall time:         {result.info.get('wall_time_s', 0):.3f} s "
+                   f"({result.info.get('nfev', 0)} rhs evaluations)")
+        if m:
+            click.echo(f"max |tip defl.|:   {_fmt(m['max_tip_deflection'])} m")
+            click.echo(f"energy residual:   {m['energy_residual']:.3g}")
+            for key, unit in (("rms_tracking_error", "rad"), ("max_tracking_error", "rad"),
+                              ("final_tracking_error", "rad"), ("residual_tip_vibration", "m"),
+                              ("max_joint_deflection", "rad"), ("peak_torque", "N m"),
+                              ("rms_torque", "N m")):
+                if key in m and cfg.reference is not None:
+                    click.echo(f"{key + ':':<19}{_fmt(m[key])} {unit}")
+    if not result.ok:
+        click.echo(f"error: run failed: {result.error.splitlines()[0]}", err=True)
+        sys.exit(EXIT_FAILED)
+
+
+@main.command()
+@click.argument("config", type=click.Path(dir_okay=False, path_type=Path))
+@set_option
+@handle_errors
+def validate(config: Path, overrides: tuple[str, ...]) -> None:
+    """Check a CONFIG without running it."""
+    from flexrun.config import load_config, run_id
+
+    cfg = load_config(config, overrides)
+    click.echo(f"{config}: ok ({cfg.label}, {len(cfg.links)} links, {cfg.n_modes} modes, "
+               f"run id {run_id(cfg)})")
+
+
+@main.command()
+@click.argument("result", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@handle_errors
+def info(result: Path) -> None:
+    """Summarise a RESULT.h5 file."""
+    from flexrun.io.hdf5 import read_result
+
+    r = read_result(result)
+    a = r.attrs
+    click.echo(f"{result}")
+    for k in ("run_id", "label", "model", "controller", "status", "solver", "created_utc",
+              "wall_time_s", "flexrun_version"):
+        if k in a:
+            click.echo(f"  {k:<16}{a[k]}")
+    if a.get("error"):
+        click.echo(f"  {'error':<16}{a['error'].splitlines()[0]}")
+    t = r.time
+    if len(t):
+        click.echo(f"  {'time':<16}{t[0]:g} .. {t[-1]:g} s, {len(t)} samples")
+    if "modes/omega" in r:
+        click.echo(f"  {'omega [rad/s]':<16}{_fmt(r['modes/omega'].ravel())}")
+    for k, v in sorted(r.metrics.items()):
+        click.echo(f"  {k:<24}{_fmt(v) if not isinstance(v, str) else v}")
+
+
+@main.command()
+@handle_errors
+def schema() -> None:
+    """Print the JSON schema of a config."""
+    from flexrun.config import json_schema
+
+    click.echo(json.dumps(json_schema(), indent=2))
+
+
+@main.command()
+@handle_errors
+def plugins() -> None:
+    """List the registered models, controllers and inputs."""
+    import flexrun  # noqa: F401  (registers the built-ins)
+    from flexrun.registry import controller_registry, input_registry, model_registry
+
+    for reg in (model_registry, controller_registry, input_registry):
+        click.echo(f"{reg.group}:")
+        for name, source in reg.items():
+            click.echo(f"  {name:<20}{source}")

@@ -1,0 +1,415 @@
+"""Run configuration: TOML files validated by pydantic v2 models.
+
+A config names the model (a preset of the paper or the general chain with per-link and
+per-joint tables), the input, the solver, the horizon and the output grid. Loading goes
+
+    TOML text -> dict -> preset expanded underneath -> ``--set`` overrides -> validated Config
+
+and every failure is a :class:`~flexrun.errors.ConfigError` naming the file, the line (for
+TOML syntax errors) and the dotted field path. Nothing in a config is evaluated as code:
+override values are parsed as TOML literals.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import re
+import tomllib
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from flexrun.errors import ConfigError
+from flexrun.integrators import METHODS
+from flexrun.models.presets import ALIASES, PRESETS, preset_data
+from flexrun.version import MODEL_VERSION
+
+__all__ = ["Config", "load_config", "parse_config", "apply_overrides", "parse_override",
+           "config_hash", "run_id", "to_toml", "json_schema"]
+
+Positive = Annotated[float, Field(gt=0)]
+NonNegative = Annotated[float, Field(ge=0)]
+FloatOrList = float | list[float]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", validate_default=True)
+
+
+class LinkConfig(_Strict):
+    """One link: ``length`` [m], ``rho`` [kg/m], ``EI`` [N m^2], modal ``damping`` [N m s]."""
+
+    length: Positive
+    rho: Positive
+    EI: Positive
+    damping: list[NonNegative] = Field(default_factory=lambda: [0.0], min_length=1)
+
+
+class JointConfig(_Strict):
+    """One joint: ``type``, rotor inertia ``Ir`` [kg m^2], gear ratio ``G``, stiffness ``ks``
+    [N m/rad] (flexible joints), ``hub_mass`` [kg] at the joint."""
+
+    type: Literal["rigid", "flexible"] = "rigid"
+    Ir: NonNegative = 0.0
+    G: Positive = 1.0
+    ks: Positive | None = None
+    hub_mass: NonNegative = 0.0
+
+    @model_validator(mode="after")
+    def _ks_for_flexible(self):
+        if self.type == "flexible" and self.ks is None:
+            raise ValueError("a flexible joint needs ks > 0")
+        return self
+
+
+class PayloadConfig(_Strict):
+    """Tip payload ``mass`` [kg] and ``inertia`` about its centre [kg m^2]."""
+
+    mass: NonNegative = 0.0
+    inertia: NonNegative = 0.0
+
+
+class InputConfig(_Strict):
+    """Open-loop torque input (per joint where a list is given).
+
+    - ``none``: zero torque;
+    - ``bang-bang``: ``amplitude`` [N m], ``duration`` T [s], ``t0`` [s], ``switch`` fraction;
+    - ``step``: ``amplitude`` from ``t0`` on;
+    - ``constant``: ``amplitude`` throughout;
+    - ``table``: ``t`` (k,) [s] and ``tau`` (k, n) [N m], linear, held outside.
+    """
+
+    type: Literal["none", "bang-bang", "step", "constant", "table"] = "none"
+    amplitude: FloatOrList = 0.0
+    duration: Annotated[FloatOrList, Field()] = 0.5
+    t0: FloatOrList = 0.0
+    switch: FloatOrList = 0.5
+    t: list[float] | None = None
+    tau: list[list[float]] | list[float] | None = None
+
+    @model_validator(mode="after")
+    def _check(self):
+        for name in ("duration",):
+            v = np.atleast_1d(getattr(self, name))
+            if self.type == "bang-bang" and np.any(v <= 0):
+                raise ValueError(f"{name} must be > 0")
+        sw = np.atleast_1d(self.switch)
+        if np.any((sw < 0) | (sw > 1)):
+            raise ValueError("switch must lie in [0, 1]")
+        if self.type == "table":
+            if not self.t or self.tau is None:
+                raise ValueError("a table input needs t and tau")
+            t = np.asarray(self.t, float)
+            if np.any(np.diff(t) <= 0):
+                raise ValueError("table times t must be strictly increasing")
+            if len(self.tau) != len(t):
+                raise ValueError(f"tau has {len(self.tau)} rows for {len(t)} times")
+        return self
+
+
+class SolverConfig(_Strict):
+    """Integration settings.
+
+    ``method`` is ``rk4`` (fixed step ``dt``) or a scipy ``solve_ivp`` method with
+    ``rtol``/``atol``; ``t_end`` is the horizon [s]; ``output_dt`` the output spacing [s]
+    (default: ``dt``); ``check_step`` refuses an RK4 step outside the stability region.
+    """
+
+    method: Literal[METHODS] = "rk4"  # type: ignore[valid-type]
+    dt: Positive = 1e-3
+    t_end: Positive = 5.0
+    output_dt: Positive | None = None
+    rtol: Positive = 1e-8
+    atol: Positive = 1e-10
+    check_step: bool = True
+
+    @model_validator(mode="after")
+    def _check(self):
+        if self.t_end < self.dt:
+            raise ValueError(f"t_end = {self.t_end:g} s is shorter than dt = {self.dt:g} s")
+        if self.method == "rk4":
+            k = self.t_end / self.dt
+            if abs(k - round(k)) > 1e-6:
+                raise ValueError(f"t_end = {self.t_end:g} s is not a whole number of steps "
+                                 f"dt = {self.dt:g} s")
+        if self.output_dt is not None and self.output_dt > self.t_end:
+            raise ValueError("output_dt is longer than t_end")
+        return self
+
+    def output_times(self) -> np.ndarray:
+        h = self.output_dt or self.dt
+        k = int(np.floor(self.t_end / h + 1e-9))
+        t = np.arange(k + 1) * h
+        if self.t_end - t[-1] > 1e-9 * h:
+            t = np.append(t, self.t_end)
+        return t
+
+
+class InitialConfig(_Strict):
+    """Initial state; omitted parts are zero and ``alpha`` defaults to ``theta``."""
+
+    theta: list[float] | None = None
+    alpha: list[float] | None = None
+    theta_dot: list[float] | None = None
+    alpha_dot: list[float] | None = None
+    q: list[list[float]] | None = None
+    q_dot: list[list[float]] | None = None
+
+
+class ReferenceConfig(_Strict):
+    """Quintic reference of eq 112: ``theta0`` -> ``thetaf`` [rad] in ``t_d`` [s]."""
+
+    type: Literal["quintic"] = "quintic"
+    theta0: list[float]
+    thetaf: list[float]
+    t_d: Positive
+
+
+class ControllerConfig(BaseModel):
+    """Controller ``name`` (a registered controller) and its own options.
+
+    Options other than the common ones are passed to the controller, which validates them.
+    """
+
+    model_config = ConfigDict(extra="allow")
+
+    name: str = "open-loop"
+    sampling: Literal["zoh", "continuous"] = "zoh"
+    saturation: Positive | list[Positive] | None = None
+
+
+class Config(_Strict):
+    """A complete run configuration. See ``docs/config.md`` for every field."""
+
+    name: str | None = None
+    model: str = "chain"
+    preset: str | None = None
+    basis: Literal["paper", "clamped-mass", "clamped-free"] = "paper"
+    n_modes: Annotated[int, Field(ge=1, le=12)] = 2
+    links: list[LinkConfig] = Field(min_length=1)
+    joints: list[JointConfig] = Field(min_length=1)
+    payload: PayloadConfig = Field(default_factory=PayloadConfig)
+    input: InputConfig = Field(default_factory=InputConfig)
+    reference: ReferenceConfig | None = None
+    controller: ControllerConfig = Field(default_factory=ControllerConfig)
+    solver: SolverConfig = Field(default_factory=SolverConfig)
+    initial: InitialConfig = Field(default_factory=InitialConfig)
+    sweep: dict[str, Any] | None = None
+
+    @model_validator(mode="after")
+    def _shapes(self):
+        n = len(self.links)
+        if len(self.joints) != n:
+            raise ValueError(f"{n} links but {len(self.joints)} joints")
+        for key in ("amplitude", "duration", "t0", "switch"):
+            v = getattr(self.input, key)
+            if isinstance(v, list) and len(v) != n:
+                raise ValueError(f"input.{key} has {len(v)} values for {n} joints")
+        if self.input.type == "table":
+            cols = np.asarray(self.input.tau, float)
+            width = 1 if cols.ndim == 1 else cols.shape[1]
+            if width != n:
+                raise ValueError(f"input.tau has {width} columns for {n} joints")
+        ini = self.initial
+        for key in ("theta", "alpha", "theta_dot", "alpha_dot"):
+            v = getattr(ini, key)
+            if v is not None and len(v) != n:
+                raise ValueError(f"initial.{key} has {len(v)} values for {n} links")
+        for key in ("q", "q_dot"):
+            v = getattr(ini, key)
+            if v is not None and np.asarray(v, float).shape != (n, self.n_modes):
+                raise ValueError(f"initial.{key} must have shape ({n}, {self.n_modes})")
+        if self.reference is not None:
+            for key in ("theta0", "thetaf"):
+                if len(getattr(self.reference, key)) != n:
+                    raise ValueError(f"reference.{key} must have {n} values")
+        return self
+
+    @property
+    def label(self) -> str:
+        return self.name or (f"Model {self.preset}" if self.preset else self.model)
+
+    def resolved(self) -> dict:
+        """The fully expanded config as plain data (what is hashed and stored)."""
+        return self.model_dump(mode="json", exclude_none=True)
+
+
+# ---------------------------------------------------------------------------- loading
+def _deep_merge(base: Any, over: Any) -> Any:
+    """``over`` on top of ``base``: tables merge by key, arrays element by element."""
+    if isinstance(base, dict) and isinstance(over, dict):
+        out = dict(base)
+        for k, v in over.items():
+            out[k] = _deep_merge(base[k], v) if k in base else copy.deepcopy(v)
+        return out
+    if isinstance(base, list) and isinstance(over, list) and base and isinstance(base[0], dict):
+        merged = [_deep_merge(base[i], over[i]) if i < len(base) else copy.deepcopy(over[i])
+                  for i in range(len(over))]
+        return merged
+    return copy.deepcopy(over)
+
+
+def parse_override(text: str) -> tuple[list[str | int], Any]:
+    """Split ``a.b.0.c=value`` into its path and a TOML-literal value (bare words are strings).
+
+    Raises
+    ------
+    ConfigError
+    """
+    if "=" not in text:
+        raise ConfigError("expected KEY=VALUE", source=f"--set {text}")
+    key, raw = text.split("=", 1)
+    key, raw = key.strip(), raw.strip()
+    if not key or not re.fullmatch(r"[A-Za-z_][\w-]*(\.([\w-]+))*", key):
+        raise ConfigError(f"bad key {key!r}", source=f"--set {text}")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        if re.fullmatch(r"[\w.+-]+", raw):
+            value = raw
+        else:
+            raise ConfigError(f"value {raw!r} is not a TOML literal", source=f"--set {text}",
+                              field=key) from None
+    path: list[str | int] = [int(p) if p.isdigit() else p for p in key.split(".")]
+    return path, value
+
+
+def apply_overrides(data: dict, overrides: list[str] | tuple[str, ...]) -> dict:
+    """Apply ``--set`` overrides (``dotted.path=value``) to config data, returning a copy."""
+    data = copy.deepcopy(data)
+    for text in overrides:
+        path, value = parse_override(text)
+        node: Any = data
+        src = f"--set {text}"
+        for depth, part in enumerate(path):
+            last = depth == len(path) - 1
+            here = ".".join(map(str, path[:depth + 1]))
+            if isinstance(part, int):
+                if not isinstance(node, list):
+                    raise ConfigError("is not an array", source=src, field=".".join(
+                        map(str, path[:depth])))
+                if part >= len(node):
+                    raise ConfigError(f"index {part} out of range (array has {len(node)})",
+                                      source=src, field=here)
+                if last:
+                    node[part] = value
+                else:
+                    node = node[part]
+            else:
+                if not isinstance(node, dict):
+                    raise ConfigError("is not a table", source=src,
+                                      field=".".join(map(str, path[:depth])))
+                if last:
+                    node[part] = value
+                else:
+                    node = node.setdefault(part, {})
+    return data
+
+
+def _expand_preset(data: dict, source: str) -> dict:
+    preset = data.get("preset")
+    if preset is None:
+        return data
+    try:
+        base = preset_data(preset)
+    except KeyError:
+        raise ConfigError(f"unknown preset {preset!r}; expected one of {sorted(PRESETS)}",
+                          source=source, field="preset") from None
+    out = _deep_merge(base, data)
+    out["preset"] = ALIASES.get(str(preset).lower(), str(preset).upper())
+    return out
+
+
+def _format_loc(loc: tuple) -> str:
+    parts = []
+    for p in loc:
+        if isinstance(p, str) and (p.startswith("function-") or p in ("tagged-union",)):
+            continue
+        parts.append(str(p))
+    return ".".join(parts)
+
+
+def _validation_error(err: ValidationError, source: str) -> ConfigError:
+    msgs = []
+    first_field = None
+    for e in err.errors()[:5]:
+        field = _format_loc(e["loc"])
+        first_field = first_field or field
+        msg = e["msg"].removeprefix("Value error, ")
+        if e["type"] == "extra_forbidden":
+            msg = "unknown key"
+        if "input" in e and e["type"] not in ("extra_forbidden", "missing") and not isinstance(
+                e["input"], dict | list):
+            msg += f" (got {e['input']!r})"
+        msgs.append(f"{field}: {msg}" if field else msg)
+    more = len(err.errors()) - 5
+    text = "; ".join(msgs) + (f"; and {more} more" if more > 0 else "")
+    return ConfigError(text, source=source)
+
+
+def parse_config(data: dict, source: str = "config", overrides=()) -> Config:
+    """Validate config data (a dict as read from TOML), with optional ``--set`` overrides."""
+    data = _expand_preset(data, source)
+    data = apply_overrides(data, overrides)
+    if "preset" in data and any(o.split("=", 1)[0].strip() == "preset" for o in overrides):
+        data = _expand_preset(data, source)
+    try:
+        return Config.model_validate(data)
+    except ValidationError as err:
+        raise _validation_error(err, source) from None
+
+
+def load_config(path: str | Path, overrides=()) -> Config:
+    """Read and validate a TOML config file.
+
+    Raises
+    ------
+    ConfigError
+        Naming the file, the line for TOML syntax errors, and the dotted field path.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"cannot read file: {exc.strerror or exc}", source=str(path)) from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        m = re.search(r"at line (\d+)", str(exc))
+        msg = re.sub(r"\s*\(at line \d+, column \d+\)", "", str(exc))
+        raise ConfigError(f"invalid TOML: {msg}", source=str(path),
+                          line=int(m.group(1)) if m else None) from None
+    return parse_config(data, source=str(path), overrides=overrides)
+
+
+# ---------------------------------------------------------------------------- identity
+def _canonical(data: dict) -> str:
+    data = {k: v for k, v in data.items() if k not in ("name", "sweep")}
+    return json.dumps(data, sort_keys=True, separators=(",", ":"))
+
+
+def config_hash(config: Config) -> str:
+    """SHA-256 of the resolved config (labels and sweep definitions excluded)."""
+    return hashlib.sha256(_canonical(config.resolved()).encode()).hexdigest()
+
+
+def run_id(config: Config) -> str:
+    """Content hash of the resolved config plus flexrun's model version (16 hex digits)."""
+    h = hashlib.sha256(f"{MODEL_VERSION}:{config_hash(config)}".encode()).hexdigest()
+    return h[:16]
+
+
+def to_toml(config: Config) -> str:
+    """The resolved config as TOML text."""
+    import tomli_w
+
+    return tomli_w.dumps(config.resolved())
+
+
+def json_schema() -> dict:
+    """JSON schema of :class:`Config`."""
+    return Config.model_json_schema()

@@ -1,0 +1,61 @@
+"""The contract every controller plugin implements.
+
+A controller is built once per run by :meth:`Controller.from_options` from the model, its
+own options (the ``[controller]`` table of the config, as a dict, without the common keys
+``name``, ``sampling``, ``saturation``) and the reference trajectory (or ``None``). During
+the run the integrator calls :meth:`Controller.feedback` with the time and the augmented
+state ``x = (Q, Q_dot, W_in, W_d)``; the torque it returns is added to the open-loop input.
+Sampling (zero-order hold at the integration step, or continuous) and saturation are applied
+by the runner, not by the controller.
+
+Errors in the options are raised as :class:`flexrun.errors.ConfigError` with ``field`` set to
+the dotted path under ``controller`` (for example ``controller.Q``), which the CLI turns into
+exit code 2.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from flexrun.registry import controller_registry
+
+__all__ = ["Controller", "OpenLoop"]
+
+
+class Controller:
+    """Base class of controllers (see the module docstring for the contract)."""
+
+    #: Registry name.
+    name: str = ""
+    #: True if the controller only makes sense with flexible joints.
+    requires_flexible_joints: bool = False
+
+    def __init__(self, model, reference=None, **options: Any):
+        self.model = model
+        self.reference = reference
+
+    @classmethod
+    def from_options(cls, model, options: dict[str, Any], reference=None) -> Controller:
+        """Build the controller; raise ConfigError for bad options."""
+        return cls(model, reference, **options)
+
+    def feedback(self, t: float, x: np.ndarray) -> np.ndarray | None:
+        """Torque [N m], shape (n,), at time t [s] and state x; ``None`` for open loop."""
+        return None
+
+    @property
+    def is_open_loop(self) -> bool:
+        return type(self).feedback is Controller.feedback
+
+    def metrics(self, outputs: dict[str, np.ndarray]) -> dict[str, Any]:
+        """Extra scalar summaries for ``/metrics`` (default none)."""
+        return {}
+
+
+@controller_registry.register("open-loop")
+class OpenLoop(Controller):
+    """No feedback: the configured input signal alone."""
+
+    name = "open-loop"

@@ -1,0 +1,219 @@
+"""Run one configuration: build the model, input and controller, integrate, sample outputs.
+
+This is the Python API under ``flexrun simulate``::
+
+    from flexrun import load_config, simulate
+    result = simulate(load_config("experiments/paper/model4_bangbang.toml"))
+    result.data["outputs/tip_deflection"]        # (N, n) array
+
+:func:`simulate` never writes files; :func:`run_to_store` adds the HDF5 result.
+"""
+
+from __future__ import annotations
+
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flexrun import inputs as _inputs
+from flexrun.config import Config, config_hash, load_config, run_id
+from flexrun.errors import ConfigError, FlexrunError
+from flexrun.integrators import StepTooLarge, integrate
+from flexrun.metrics import run_metrics
+from flexrun.registry import UnknownPlugin, controller_registry, model_registry
+
+__all__ = ["RunResult", "build_model", "build_signal", "build_reference", "build_controller",
+           "simulate", "run_to_store"]
+
+
+@dataclass
+class RunResult:
+    """Everything one run produced, keyed like the result file.
+
+    Attributes
+    ----------
+    config : Config
+    run_id, config_hash : str
+    status : str
+        ``"ok"`` or ``"failed"``.
+    error : str or None
+    time : ndarray, shape (N,)
+    data : dict of str to ndarray
+        Time series keyed by result-file path (``"states/theta"`` ...).
+    modes : dict of str to ndarray
+        ``beta``, ``omega``, ``phi_tip``, ``phi_tip_slope``, each (n, n_m).
+    metrics : dict
+    info : dict
+        Solver diagnostics (``nfev``, ``n_steps``, ``message``), wall time.
+    """
+
+    config: Config
+    run_id: str
+    config_hash: str
+    status: str
+    error: str | None
+    time: np.ndarray
+    data: dict[str, np.ndarray]
+    modes: dict[str, np.ndarray]
+    metrics: dict[str, Any]
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+
+def build_model(config: Config):
+    """The model plugin named by ``config.model``, built from the config data."""
+    try:
+        cls = model_registry.get(config.model)
+    except UnknownPlugin as exc:
+        raise ConfigError(str(exc), field="model") from None
+    try:
+        return cls.from_data(config.resolved())
+    except FlexrunError as exc:
+        raise ConfigError(str(exc), field="model") from None
+
+
+def build_signal(config: Config, n: int) -> _inputs.InputSignal:
+    """The open-loop torque signal of ``config.input``."""
+    i = config.input
+    if i.type == "bang-bang":
+        return _inputs.bang_bang(n, i.amplitude, i.duration, i.t0, i.switch)
+    if i.type == "step":
+        return _inputs.step(n, i.amplitude, i.t0)
+    if i.type == "constant":
+        return _inputs.constant(n, i.amplitude)
+    if i.type == "table":
+        return _inputs.table(i.t, i.tau)
+    return _inputs.constant(n, 0.0)
+
+
+def build_reference(config: Config) -> _inputs.Quintic | None:
+    r = config.reference
+    return None if r is None else _inputs.Quintic(r.theta0, r.thetaf, r.t_d)
+
+
+def build_controller(config: Config, model, reference):
+    """The controller plugin named by ``config.controller.name``."""
+    c = config.controller
+    try:
+        cls = controller_registry.get(c.name)
+    except UnknownPlugin as exc:
+        raise ConfigError(str(exc), field="controller.name") from None
+    if getattr(cls, "requires_flexible_joints", False) and not np.all(model.flexible):
+        raise ConfigError(f"controller {c.name!r} needs flexible joints on every link",
+                          field="controller.name")
+    options = dict(c.model_extra or {})
+    return cls.from_options(model, options, reference)
+
+
+def _feedback(controller, signal, saturation, n):
+    if controller.is_open_loop:
+        return None
+    if saturation is None:
+        return controller.feedback
+    limit = np.broadcast_to(np.asarray(saturation, float), (n,))
+
+    def saturated(t, x):
+        u0 = signal(np.array([t]))[0]
+        total = np.clip(u0 + np.asarray(controller.feedback(t, x), float), -limit, limit)
+        return total - u0
+
+    return saturated
+
+
+def _series(model, integ, reference) -> dict[str, np.ndarray]:
+    out = model.sample(integ.x)
+    data = {
+        "inputs/torque": integ.tau,
+        "states/theta": out["theta"], "states/theta_dot": out["theta_dot"],
+        "states/alpha": out["alpha"], "states/alpha_dot": out["alpha_dot"],
+        "states/q": out["q"], "states/q_dot": out["q_dot"],
+        "outputs/tip_deflection": out["tip_deflection"],
+        "outputs/joint_deflection": out["joint_deflection"],
+        "outputs/end_effector": out["end_effector"],
+        "outputs/energy/kinetic": out["kinetic"],
+        "outputs/energy/potential": out["potential"],
+        "outputs/energy/input_work": out["input_work"],
+        "outputs/energy/dissipated": out["dissipated"],
+    }
+    if reference is not None:
+        pos, vel, _ = reference(integ.t)
+        data["reference/theta_d"] = pos
+        data["reference/theta_dot_d"] = vel
+    return data
+
+
+def simulate(config: Config | str | Path, overrides=()) -> RunResult:
+    """Run one configuration.
+
+    Parameters
+    ----------
+    config : Config or path
+        A validated config, or a TOML file to load (with ``overrides``).
+
+    Returns
+    -------
+    RunResult
+        ``status == "failed"`` when the integration blew up or raised; what was computed
+        up to then is kept.
+
+    Raises
+    ------
+    ConfigError
+        For a config that cannot run at all (bad controller options, an unstable RK4 step).
+    """
+    if not isinstance(config, Config):
+        config = load_config(config, overrides)
+    start = time.perf_counter()
+    model = build_model(config)
+    signal = build_signal(config, model.n)
+    reference = build_reference(config)
+    controller = build_controller(config, model, reference)
+    ini = config.initial
+    x0 = model.pack(ini.theta, ini.alpha, ini.q, ini.theta_dot, ini.alpha_dot, ini.q_dot)
+    s = config.solver
+    feedback = _feedback(controller, signal, config.controller.saturation, model.n)
+    try:
+        integ = integrate(model, x0, s.t_end, method=s.method, dt=s.dt, t_out=s.output_times(),
+                          signal=signal, feedback=feedback,
+                          hold=config.controller.sampling == "zoh", rtol=s.rtol, atol=s.atol,
+                          check_step=s.check_step)
+        error = None if integ.success else integ.message
+    except StepTooLarge as exc:
+        raise ConfigError(str(exc), field="solver.dt") from None
+    except (FlexrunError, ArithmeticError, np.linalg.LinAlgError, ValueError) as exc:
+        integ = None
+        error = f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"
+    modes = {"beta": model.beta, "omega": model.omega, "phi_tip": model.phi_tip,
+             "phi_tip_slope": model.phi_tip_slope}
+    if integ is None or len(integ.t) == 0:
+        t = np.empty(0)
+        data: dict[str, np.ndarray] = {}
+        info: dict[str, Any] = {}
+    else:
+        t = integ.t
+        data = _series(model, integ, reference)
+        info = {"nfev": integ.nfev, "n_steps": integ.n_steps, "message": integ.message}
+    t_settle = reference.t_d + 0.5 if reference is not None else None
+    metrics = run_metrics(t, data, t_settle) if len(t) else {}
+    if len(t):
+        metrics.update(controller.metrics(data))
+    info["wall_time_s"] = time.perf_counter() - start
+    return RunResult(config, run_id(config), config_hash(config),
+                     "ok" if error is None else "failed", error, t, data, modes, metrics, info)
+
+
+def run_to_store(config: Config, store: str | Path = "results") -> tuple[RunResult, Path]:
+    """Simulate and write ``STORE/<run_id>.h5`` atomically. Returns the result and the path."""
+    from flexrun.io.hdf5 import write_result
+
+    result = simulate(config)
+    path = Path(store) / f"{result.run_id}.h5"
+    write_result(result, path)
+    return result, path

@@ -1,0 +1,7 @@
+"""Versions that identify results."""
+
+__version__ = "0.1.0"
+#: Bumped whenever a change to the physics or numerics changes results; part of every run id.
+MODEL_VERSION = "1"
+#: HDF5 result layout (spec section 10).
+SCHEMA = 1
