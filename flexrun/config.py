@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, model_validator
 
 from flexrun.errors import ConfigError
 from flexrun.integrators import METHODS
@@ -199,6 +199,12 @@ class Config(_Strict):
     solver: SolverConfig = Field(default_factory=SolverConfig)
     initial: InitialConfig = Field(default_factory=InitialConfig)
     sweep: dict[str, Any] | None = None
+    _source: str = PrivateAttr(default="config")
+
+    @property
+    def source(self) -> str:
+        """Where the config came from (file name), for messages."""
+        return self._source
 
     @model_validator(mode="after")
     def _shapes(self):
@@ -358,9 +364,11 @@ def parse_config(data: dict, source: str = "config", overrides=()) -> Config:
     if "preset" in data and any(o.split("=", 1)[0].strip() == "preset" for o in overrides):
         data = _expand_preset(data, source)
     try:
-        return Config.model_validate(data)
+        config = Config.model_validate(data)
     except ValidationError as err:
         raise _validation_error(err, source) from None
+    config._source = source
+    return config
 
 
 def load_config(path: str | Path, overrides=()) -> Config:

@@ -72,11 +72,11 @@ def build_model(config: Config):
     try:
         cls = model_registry.get(config.model)
     except UnknownPlugin as exc:
-        raise ConfigError(str(exc), field="model") from None
+        raise ConfigError(str(exc), source=config.source, field="model") from None
     try:
         return cls.from_data(config.resolved())
     except FlexrunError as exc:
-        raise ConfigError(str(exc), field="model") from None
+        raise ConfigError(str(exc), source=config.source, field="model") from None
 
 
 def build_signal(config: Config, n: int) -> _inputs.InputSignal:
@@ -104,10 +104,10 @@ def build_controller(config: Config, model, reference):
     try:
         cls = controller_registry.get(c.name)
     except UnknownPlugin as exc:
-        raise ConfigError(str(exc), field="controller.name") from None
+        raise ConfigError(str(exc), source=config.source, field="controller.name") from None
     if getattr(cls, "requires_flexible_joints", False) and not np.all(model.flexible):
         raise ConfigError(f"controller {c.name!r} needs flexible joints on every link",
-                          field="controller.name")
+                          source=config.source, field="controller.name")
     options = dict(c.model_extra or {})
     return cls.from_options(model, options, reference)
 
@@ -186,7 +186,7 @@ def simulate(config: Config | str | Path, overrides=()) -> RunResult:
                           check_step=s.check_step)
         error = None if integ.success else integ.message
     except StepTooLarge as exc:
-        raise ConfigError(str(exc), field="solver.dt") from None
+        raise ConfigError(str(exc), source=config.source, field="solver.dt") from None
     except (FlexrunError, ArithmeticError, np.linalg.LinAlgError, ValueError) as exc:
         integ = None
         error = f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"
