@@ -218,18 +218,21 @@ def _rk4_closed_loop(chain, x0, t_end, dt, t_out, signal, feedback, hold):
     def tau_at(t, xs, side):
         return signal(np.array([t]), side=side)[0] + np.asarray(feedback(t, xs), float)
 
+    pending: list[int] = []  # outputs on the step grid take the torque of the next step
     tau_k = tau_at(0.0, x, 1)
     while jo < len(t_out) and t_out[jo] <= tol:
-        X[jo], TAU[jo] = x, tau_k
+        X[jo] = x
+        pending.append(jo)
         jo += 1
     for k in range(n_steps):
         t = k * dt
         t1 = (k + 1) * dt
+        tau_k = tau_at(t, x, 1)
+        TAU[pending] = tau_k
+        pending.clear()
         if hold:
-            tau_k = tau_at(t, x, 1)
             xn = kernels.rk4_step_held(x, dt, tau_k, P)
         else:
-            tau_k = tau_at(t, x, 1)
             k1 = kernels.rhs(x, tau_k, P)
             tm = t + 0.5 * dt
             k2 = kernels.rhs(x + 0.5 * dt * k1, tau_at(tm, x + 0.5 * dt * k1, 1), P)
@@ -242,12 +245,16 @@ def _rk4_closed_loop(chain, x0, t_end, dt, t_out, signal, feedback, hold):
                                      _failure_message(t1, x), nfev, k)
         while jo < len(t_out) and t_out[jo] <= t1 + tol:
             s = (t_out[jo] - t) / dt
-            X[jo] = xn if abs(t_out[jo] - t1) <= tol else (1 - s) * x + s * xn
-            TAU[jo] = tau_k
+            if abs(t_out[jo] - t1) <= tol:
+                X[jo] = xn
+                pending.append(jo)
+            else:
+                X[jo] = (1 - s) * x + s * xn
+                TAU[jo] = tau_k
             jo += 1
         x = xn
-    if jo and abs(t_out[jo - 1] - n_steps * dt) <= tol:
-        TAU[jo - 1] = tau_at(t_out[jo - 1], X[jo - 1], 1)
+    if pending:
+        TAU[pending] = tau_at(n_steps * dt, x, 1)
     return IntegrationResult(t_out[:jo], X[:jo], TAU[:jo], True, 0, "finished", nfev, n_steps)
 
 
