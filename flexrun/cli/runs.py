@@ -1,0 +1,220 @@
+"""``flexrun runs ls | show | export``: query the result store."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+from flexrun.cli.common import handle_errors, main
+
+store_option = click.option("--store", type=click.Path(file_okay=False, path_type=Path),
+                            default=Path("results"), show_default=True,
+                            help="Result store directory.")
+sweep_option = click.option("--sweep", "sweep_id", metavar="ID",
+                            help="Only the points of this sweep (with pending ones).")
+where_option = click.option("--where", metavar="EXPR",
+                            help='Filter, e.g. \'status == "ok" and payload.mass > 0.1\' '
+                                 "(comparisons with and/or/not; nothing is evaluated).")
+
+_CONFIG_ROOTS = ("name", "model", "preset", "basis", "n_modes", "links", "joints", "payload",
+                 "input", "reference", "controller", "solver", "initial")
+_META = ("point", "run_id", "status", "error", "label", "created_utc", "wall_time_s", "file")
+_KEY_METRICS = ("max_tip_deflection", "energy_residual", "rms_tracking_error")
+
+
+def _is_config(col: str) -> bool:
+    return col.split(".", 1)[0] in _CONFIG_ROOTS
+
+
+def _warn_problems(store) -> None:
+    for p in store.problems:
+        click.echo(f"warning: skipped {p}", err=True)
+
+
+def _default_columns(df, sweep_keys: list[str]) -> list[str]:
+    cols = [c for c in ("point", *sweep_keys, "run_id", "status") if c in df.columns]
+    if not sweep_keys:
+        cols += [c for c in ("label", "created_utc") if c in df.columns]
+        varying = [c for c in df.columns if _is_config(c) and c not in cols
+                   and df[c].astype(str).nunique() > 1]
+        cols += varying[:6]
+    cols += [c for c in ("wall_time_s",) if c in df.columns]
+    for m in _KEY_METRICS:
+        cols += [c for c in df.columns if (c == m or c.startswith(m + ".")) and c not in cols]
+    if "error" in df.columns and df["error"].notna().any():
+        cols.append("error")
+    return cols
+
+
+def _format(df) -> str:
+    import pandas as pd
+
+    out = df.copy()
+    for c in out.columns:
+        if pd.api.types.is_float_dtype(out[c]):
+            out[c] = out[c].map(lambda v: "" if pd.isna(v) else f"{v:.4g}")
+        elif c == "error":
+            out[c] = out[c].map(lambda v: "" if v is None or v != v else str(v)[:60])
+        else:
+            out[c] = out[c].map(lambda v: "" if v is None or (isinstance(v, float) and v != v)
+                                else v)
+    return out.to_string(index=False)
+
+
+@main.group()
+def runs() -> None:
+    """List, show and export the runs of a result store."""
+
+
+@runs.command("ls")
+@store_option
+@sweep_option
+@where_option
+@click.option("--columns", metavar="A,B,...", help="Columns to show (see `runs export`).")
+@handle_errors
+def ls(store: Path, sweep_id, where, columns) -> None:
+    """One line per run (or per point of a sweep)."""
+    from flexrun.store import Store
+
+    st = Store(store)
+    df = st.runs(sweep=sweep_id, where=where)
+    _warn_problems(st)
+    if df.empty:
+        click.echo(f"no runs in {store}" + (" match" if where else ""))
+        return
+    if columns:
+        cols = [c.strip() for c in columns.split(",") if c.strip()]
+        missing = [c for c in cols if c not in df.columns]
+        if missing:
+            from flexrun.errors import ConfigError
+
+            raise ConfigError(f"unknown column {missing[0]!r}", source="--columns")
+    else:
+        keys = []
+        if sweep_id:
+            m = st.load_manifest(sweep_id)
+            keys = list(m.identity.get("definition", {}).get("params", {})) if m else []
+        cols = _default_columns(df, keys)
+    click.echo(_format(df[cols]))
+
+
+def _show_sweep(st, m) -> None:
+    from flexrun.sweep import format_value
+
+    click.echo(f"sweep {m.sweep_id}  ({st.manifest_path(m.sweep_id)})")
+    click.echo(f"  source        {m.source}")
+    click.echo(f"  state         {m.state}")
+    click.echo(f"  created       {m.created_utc}   updated {m.updated_utc}")
+    d = m.identity.get("definition", {})
+    click.echo(f"  method        {d.get('method')}" + (
+        f" ({d.get('samples')} samples, seed {d.get('seed')})" if "samples" in d else ""))
+    for k, v in d.get("params", {}).items():
+        vals = (", ".join(format_value(x) for x in v[:8]) + (" ..." if len(v) > 8 else "")
+                if isinstance(v, list) else str(v))
+        n = f"[{len(v)}]" if isinstance(v, list) else ""
+        click.echo(f"  param         {k}{n}: {vals}")
+    counts = ", ".join(f"{n} {s}" for s, n in sorted(m.counts().items()))
+    click.echo(f"  points        {len(m.points)}: {counts}")
+    click.echo(f"  command       {m.command}")
+    df = st.runs(sweep=m.sweep_id)
+    _warn_problems(st)
+    click.echo("")
+    click.echo(_format(df[_default_columns(df, list(d.get("params", {})))]))
+
+
+def _show_run(path: Path) -> None:
+    from flexrun.store import read_attrs
+
+    attrs, metrics = read_attrs(path)
+    click.echo(f"run {attrs.get('run_id')}  ({path})")
+    for k in ("label", "status", "model", "controller", "solver", "created_utc", "wall_time_s",
+              "config_hash", "flexrun_version", "python", "numpy", "scipy", "git_commit"):
+        if k in attrs:
+            click.echo(f"  {k:<16}{attrs[k]}")
+    if attrs.get("error"):
+        click.echo("  error:")
+        for line in str(attrs["error"]).rstrip().splitlines():
+            click.echo(f"    {line}")
+    if metrics:
+        click.echo("  metrics:")
+        for k, v in sorted(metrics.items()):
+            if hasattr(v, "tolist"):
+                v = v.tolist()
+            txt = (", ".join(f"{x:.6g}" for x in v) if isinstance(v, list)
+                   else f"{v:.6g}" if isinstance(v, float) else str(v))
+            click.echo(f"    {k:<26}{txt}")
+    click.echo("  config:")
+    for line in str(attrs.get("config_toml", "")).rstrip().splitlines():
+        click.echo(f"    {line}")
+
+
+@runs.command("show")
+@click.argument("ident", metavar="ID")
+@store_option
+@handle_errors
+def show(ident: str, store: Path) -> None:
+    """Details of a run (run id or a unique prefix) or of a sweep (sweep id)."""
+    from flexrun.store import Store
+
+    st = Store(store)
+    m = st.load_manifest(ident) if ident in st.sweep_ids() else None
+    if m is not None:
+        _show_sweep(st, m)
+    else:
+        _show_run(st.find(ident))
+
+
+@runs.command("export")
+@click.option("--format", "fmt", type=click.Choice(["csv", "parquet"]), default="csv",
+              show_default=True)
+@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path),
+              help="Output file (default: standard output).")
+@store_option
+@sweep_option
+@where_option
+@handle_errors
+def export(fmt: str, output: Path | None, store: Path, sweep_id, where) -> None:
+    """All runs as a table: one row per run, parameters and metrics as columns."""
+    import io
+    import os
+    import tempfile
+
+    from flexrun.errors import StoreError
+    from flexrun.store import Store
+
+    st = Store(store)
+    df = st.runs(sweep=sweep_id, where=where)
+    _warn_problems(st)
+    if fmt == "csv":
+        data = df.to_csv(index=False).encode()
+    else:
+        for c in df.columns:  # parquet needs one type per column
+            if df[c].dtype == object:
+                df[c] = df[c].map(lambda v: None if v is None else str(v))
+        buf = io.BytesIO()
+        try:
+            df.to_parquet(buf, index=False)
+        except ImportError as exc:
+            raise StoreError(f"parquet export needs pyarrow ({exc})") from None
+        data = buf.getvalue()
+    if output is None:
+        if fmt == "parquet" and sys.stdout.isatty():
+            raise click.UsageError("refusing to write parquet to a terminal; use -o FILE")
+        sys.stdout.buffer.write(data)
+        sys.stdout.flush()
+        return
+    output.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{output.name}.", dir=output.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o666 & ~mask)
+        os.replace(tmp, output)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    click.echo(f"{len(df)} runs -> {output}", err=True)

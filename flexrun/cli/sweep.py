@@ -1,0 +1,262 @@
+"""``flexrun sweep``: run a config over a set of parameter values into the result store."""
+
+from __future__ import annotations
+
+import shlex
+import sys
+import time
+from pathlib import Path
+
+import click
+
+from flexrun.cli.common import EXIT_CONFIG, EXIT_FAILED, handle_errors, main
+
+EXIT_INTERRUPTED = 130
+
+
+def _compact(indices) -> str:
+    """``[3, 7, 8, 9]`` -> ``"3,7-9"``."""
+    out, run = [], []
+    for i in sorted(indices):
+        if run and i == run[-1] + 1:
+            run.append(i)
+            continue
+        if run:
+            out.append(f"{run[0]}-{run[-1]}" if len(run) > 2 else ",".join(map(str, run)))
+        run = [i]
+    if run:
+        out.append(f"{run[0]}-{run[-1]}" if len(run) > 2 else ",".join(map(str, run)))
+    return ",".join(out)
+
+
+def _command(config, params, overrides, store, jobs, executor, scheduler, sweep_id, timeout,
+             points=None) -> str:
+    args = ["flexrun", "sweep", str(config)]
+    for p in params:
+        args += ["--param", p]
+    for o in overrides:
+        args += ["--set", o]
+    if str(store) != "results":
+        args += ["--store", str(store)]
+    if jobs:
+        args += ["-j", str(jobs)]
+    if executor == "dask":
+        args += ["--executor", "dask"] + (["--scheduler", scheduler] if scheduler else [])
+    if sweep_id:
+        args += ["--sweep-id", sweep_id]
+    if timeout:
+        args += ["--job-timeout", f"{timeout:g}"]
+    if points:
+        args += ["--points", points]
+    return shlex.join(args)
+
+
+def _table(rows: list[list[str]], header: list[str]) -> str:
+    widths = [max(len(str(x)) for x in col) for col in zip(header, *rows, strict=True)]
+    lines = ["  ".join(str(h).ljust(w) for h, w in zip(header, widths, strict=True)).rstrip()]
+    for r in rows:
+        lines.append("  ".join(str(x).ljust(w) for x, w in zip(r, widths, strict=True)).rstrip())
+    return "\n".join(lines)
+
+
+class _Progress:
+    """A tqdm bar on a terminal, one log line per job otherwise, nothing with --quiet."""
+
+    def __init__(self, total: int, quiet: bool, desc: str):
+        self.total, self.quiet, self.done, self.failed = total, quiet, 0, 0
+        self.t0 = time.monotonic()
+        self.bar = None
+        if not quiet and sys.stderr.isatty() and total:
+            import tqdm
+
+            tqdm.tqdm.monitor_interval = 0  # no monitor thread (workers are forked)
+            self.bar = tqdm.tqdm(total=total, unit="run", desc=desc, file=sys.stderr,
+                                 dynamic_ncols=True, smoothing=0.1)
+
+    def message(self, text: str) -> None:
+        if self.bar is not None:
+            self.bar.write(text, file=sys.stderr)
+        else:
+            click.echo(text, err=True)
+
+    def finished(self, point, outcome) -> None:
+        from flexrun.sweep_runner import describe_point
+
+        self.done += 1
+        if not outcome.ok:
+            self.failed += 1
+            first = (outcome.error or "failed").strip().splitlines()[0]
+            self.message(f"FAILED {describe_point(point)} run {outcome.run_id}: {first}")
+        if self.bar is not None:
+            self.bar.update(1)
+            self.bar.set_postfix(failed=self.failed, refresh=False)
+        elif not self.quiet and outcome.ok:
+            elapsed = time.monotonic() - self.t0
+            eta = elapsed / self.done * (self.total - self.done)
+            note = "" if outcome.computed else " (done by another process)"
+            click.echo(f"[{self.done}/{self.total}] ok {describe_point(point)} "
+                       f"{outcome.run_id} {outcome.sim_time_s:.2f} s{note}; eta {eta:.0f} s")
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _print_plan(report, store) -> None:
+    from flexrun.sweep import format_value
+
+    sweep = report.sweep
+    n_cached = report.count("cached")
+    n_run = report.count("run")
+    click.echo(f"sweep {sweep.id} ({sweep.spec.describe()}), store {store}: "
+               f"{len(sweep.points)} points, {n_cached} in store, {n_run} to run")
+    if report.changed:
+        click.echo("the definition differs from the manifest in the store (needs --update):")
+        from flexrun.sweep import format_diff
+
+        for line in format_diff(report.changed, limit=10):
+            click.echo(f"  {line}")
+    keys = list(sweep.spec.params)
+    rows = []
+    for e in report.plan:
+        state = {"cached": "in store", "run": "will run", "duplicate": "duplicate",
+                 "skip": "not selected"}[e.action]
+        why = "" if e.action == "cached" else e.reason
+        rows.append([e.point.index, *(format_value(e.point.params[k]) for k in keys),
+                     e.point.run_id, state, why])
+    click.echo(_table(rows, ["point", *keys, "run id", "state", "why"]))
+
+
+def _print_summary(report, progress, rerun: str, quiet: bool) -> int:
+    from flexrun.sweep import format_value
+
+    ex = report.execution
+    n = len(report.sweep.points)
+    computed = sum(o.computed for o in {o.run_id: o for o in report.outcomes.values()}.values())
+    counts = report.manifest.counts()
+    wall = f" in {ex.wall_time_s:.1f} s" if ex else ""
+    if not quiet:
+        click.echo(f"sweep {report.sweep.id}: {n} points: {counts.get('ok', 0)} ok, "
+                   f"{counts.get('failed', 0)} failed, {counts.get('pending', 0)} not run; "
+                   f"{computed} computed now, {report.count('cached')} were in store{wall}")
+    failed = report.failed
+    if failed:
+        keys = list(report.sweep.spec.params)
+        rows = [[p.index, *(format_value(p.params[k]) for k in keys), o.run_id,
+                 (o.error or "").strip().splitlines()[0][:80]] for p, o in failed]
+        click.echo(f"{len(failed)} failed point{'s' if len(failed) != 1 else ''}:", err=True)
+        click.echo(_table(rows, ["point", *keys, "run id", "error"]), err=True)
+        click.echo("rerun just those with:", err=True)
+        click.echo(f"  {rerun}{_compact(p.index for p, _ in failed)}", err=True)
+    if ex and ex.interrupted:
+        click.echo(f"interrupted: {sum(1 for _ in report.outcomes)} of {n} points finished "
+                   "in this run; run the same command to resume", err=True)
+        return EXIT_INTERRUPTED
+    if ex and ex.stopped:
+        click.echo(f"stopped at the first failure (--fail-fast); {len(ex.not_run)} jobs not "
+                   "run", err=True)
+    return EXIT_FAILED if failed or (ex and ex.stopped) else 0
+
+
+@main.command()
+@click.argument("config", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--param", "params", multiple=True, metavar="KEY=VALUES",
+              help="Sweep a key: 1,2,3 | range(a,b,step) | linspace(a,b,n) | logspace(a,b,n) "
+                   "| geomspace(a,b,n) | interval(a,b). Repeatable; replaces the [sweep] "
+                   "entry of the same key.")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+              help="Override a field of the base config (also sweep.method, sweep.samples, "
+                   "sweep.seed). Repeatable.")
+@click.option("-j", "--jobs", type=click.IntRange(min=1), default=None,
+              help="Worker processes (default: all cores).")
+@click.option("--executor", type=click.Choice(["local", "dask"]), default=None,
+              help="local process pool (default) or a Dask cluster.")
+@click.option("--scheduler", metavar="ADDRESS",
+              help="Dask scheduler, e.g. tcp://host:8786 (implies --executor dask; without "
+                   "it, dask starts a LocalCluster of -j workers).")
+@click.option("--store", type=click.Path(file_okay=False, path_type=Path),
+              default=Path("results"), show_default=True, help="Result store directory.")
+@click.option("--sweep-id", metavar="ID", help="Manifest name (default: [sweep] name or the "
+                                               "config file's stem).")
+@click.option("--points", "points_text", metavar="LIST",
+              help="Run only these points, e.g. 3,7,10-12.")
+@click.option("--force", is_flag=True, help="Rerun points that have a good result.")
+@click.option("--update", is_flag=True,
+              help="Accept a definition that changed since the sweep's manifest.")
+@click.option("--dry-run", is_flag=True,
+              help="List the points, which are in the store, and why the others run.")
+@click.option("--fail-fast", is_flag=True, help="Stop at the first failed point.")
+@click.option("--job-timeout", type=click.FloatRange(min=0, min_open=True), metavar="S",
+              help="Stop a job after S seconds and record it as failed.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress; only failures.")
+@handle_errors
+def sweep(config: Path, params, overrides, jobs, executor, scheduler, store: Path, sweep_id,
+          points_text, force, update, dry_run, fail_fast, job_timeout, quiet) -> None:
+    """Run CONFIG over the points of its [sweep] table and --param values.
+
+    Points with a good result in the store are not run again; an interrupted sweep resumes
+    where it stopped. Exit code 0 when every point is ok, 1 when any failed, 2 for a bad
+    config or point (nothing is run then), 130 when interrupted.
+    """
+    from flexrun.store import Store
+    from flexrun.sweep import load_sweep
+    from flexrun.sweep_runner import parse_points, run_sweep
+
+    executor = executor or ("dask" if scheduler else "local")
+    if scheduler and executor != "dask":
+        raise click.UsageError("--scheduler needs --executor dask")
+    sw = load_sweep(config, list(params), list(overrides), sweep_id)
+    selected = parse_points(points_text, len(sw.points)) if points_text else None
+    command = _command(config, params, overrides, store, jobs, executor, scheduler, sweep_id,
+                       job_timeout, points_text)
+    rerun = _command(config, params, overrides, store, jobs, executor, scheduler, sweep_id,
+                     job_timeout) + " --points "
+
+    backend = None
+    if not dry_run:
+        from flexrun.executors import DaskPool, LocalPool
+
+        if executor == "dask":
+            try:
+                import distributed  # noqa: F401
+            except ImportError:
+                raise click.UsageError("--executor dask needs dask[distributed] "
+                                       "(pip install 'flexrun[dask]')") from None
+            backend = DaskPool(address=scheduler, n_workers=jobs)
+        else:
+            backend = LocalPool(jobs)
+
+    state: dict = {}
+
+    def on_event(kind, payload):
+        if kind == "plan":
+            if dry_run:
+                _print_plan(payload, store)
+                return
+            n_run = payload.count("run")
+            if not quiet:
+                click.echo(f"sweep {payload.sweep.id} ({payload.sweep.spec.describe()}): "
+                           f"{len(payload.sweep.points)} points, {payload.count('cached')} in "
+                           f"store, {n_run} to run"
+                           + (f" on {backend.describe()}" if n_run and backend else ""))
+            state["progress"] = _Progress(n_run, quiet, payload.sweep.id)
+        elif kind == "retry":
+            point, msg = payload
+            state["progress"].message(f"retrying point {point.index} ({msg})")
+        elif kind == "done":
+            state["progress"].finished(*payload)
+
+    try:
+        report = run_sweep(sw, Store(store), backend, force=force, update=update,
+                           points=selected, fail_fast=fail_fast, timeout=job_timeout,
+                           dry_run=dry_run, on_event=on_event, command=command)
+    finally:
+        if "progress" in state:
+            state["progress"].close()
+    if dry_run:
+        sys.exit(0)
+    code = _print_summary(report, state.get("progress"), rerun, quiet)
+    sys.exit(code)
+
+
+__all__ = ["sweep", "EXIT_CONFIG"]

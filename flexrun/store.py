@@ -1,0 +1,516 @@
+"""The result store: a directory of result files, sweep manifests and a query index.
+
+Layout (``results/`` by default)::
+
+    results/
+      <run_id>.h5            one HDF5 file per run (spec section 10), written atomically
+      sweeps/<sweep_id>.json manifest of a sweep (definition, points, run ids, status, metrics)
+      .index.json            cache of the rows of :meth:`Store.runs` (rebuilt when stale)
+      .locks/                file locks (one per run id being computed, one per manifest)
+
+Files are only ever replaced by atomic renames, and every read-modify-write is under a file
+lock (:mod:`filelock`), so several sweeps can write to one store at once. A file in the store
+that is not a readable flexrun result is reported (:attr:`Store.problems`) and skipped.
+
+Python API::
+
+    from flexrun.store import Store
+    df = Store("results").runs(sweep="model3_payload", where="payload.mass > 0.1")
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import json
+import math
+import os
+import re
+import tempfile
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from flexrun.errors import StoreError
+
+__all__ = ["Store", "RunState", "Manifest", "Problem", "load_runs", "failed_result", "read_attrs",
+           "plain"]
+
+_RUN_FILE = re.compile(r"[0-9a-f]{16}\.h5")
+_INDEX_VERSION = 1
+_MANIFEST_VERSION = 1
+_META = ("run_id", "status", "error", "label", "created_utc", "wall_time_s", "file")
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+
+
+def plain(v: Any) -> Any:
+    """A JSON-safe copy of ``v``: arrays to lists, numpy scalars to Python, NaN/Inf to None."""
+    if hasattr(v, "tolist"):
+        v = v.tolist()
+    if isinstance(v, dict):
+        return {str(k): plain(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [plain(x) for x in v]
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, bytes):
+        return v.decode(errors="replace")
+    return v
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+@dataclass
+class RunState:
+    """What the store holds for one run id.
+
+    Attributes
+    ----------
+    state : str
+        ``"ok"``, ``"failed"``, ``"missing"`` or ``"unreadable"``.
+    error : str or None
+        The stored error (failed runs) or why the file cannot be read.
+    metrics : dict
+        The stored metrics (JSON-safe).
+    """
+
+    state: str
+    error: str | None = None
+    metrics: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.state == "ok"
+
+
+@dataclass
+class Problem:
+    """A file in the store that is skipped: ``path`` and ``reason``."""
+
+    path: Path
+    reason: str
+
+    def __str__(self) -> str:
+        return f"{self.path}: {self.reason}"
+
+
+@dataclass
+class Manifest:
+    """The record of one sweep in the store (``sweeps/<sweep_id>.json``).
+
+    Attributes
+    ----------
+    sweep_id : str
+    source : str
+        The config file the sweep came from.
+    identity : dict
+        ``definition`` (method, params, ...), ``base`` (the flattened base config) and
+        ``model_version``: what must be unchanged to resume the sweep.
+    command : str
+        The command line that (re)runs the sweep.
+    points : list of dict
+        Per point: ``index``, ``params``, ``run_id``, ``delta`` (the point's config against
+        the base, flattened), ``status`` (``pending``, ``ok``, ``failed``), ``error`` (first
+        line), ``metrics``, ``wall_time_s``, ``computed`` (false when found done).
+    """
+
+    sweep_id: str
+    source: str
+    identity: dict
+    command: str = ""
+    points: list[dict] = field(default_factory=list)
+    created_utc: str = field(default_factory=_now)
+    updated_utc: str = field(default_factory=_now)
+    state: str = "pending"
+    manifest_version: int = _MANIFEST_VERSION
+
+    def counts(self) -> dict[str, int]:
+        out: dict[str, int] = {}
+        for p in self.points:
+            out[p.get("status", "pending")] = out.get(p.get("status", "pending"), 0) + 1
+        return out
+
+    def point_flat(self, point: dict) -> dict[str, Any]:
+        """The flattened resolved config of a point (base with the point's delta)."""
+        flat = dict(self.identity.get("base", {}))
+        for k, v in point.get("delta", {}).items():
+            if v is None:
+                flat.pop(k, None)
+            else:
+                flat[k] = v
+        return flat
+
+    def to_json(self) -> str:
+        return json.dumps(plain(asdict(self)), indent=1, allow_nan=False)
+
+    @classmethod
+    def from_json(cls, text: str, where: str) -> Manifest:
+        try:
+            data = json.loads(text)
+            if data.get("manifest_version") != _MANIFEST_VERSION:
+                raise ValueError(f"manifest version {data.get('manifest_version')!r}")
+            return cls(**data)
+        except (ValueError, TypeError, AttributeError) as exc:
+            raise StoreError(f"{where}: not a readable sweep manifest ({exc})") from None
+
+
+class Store:
+    """A result store directory.
+
+    Parameters
+    ----------
+    root : path
+        The directory (created on first write).
+    """
+
+    def __init__(self, root: str | Path = "results"):
+        self.root = Path(root)
+        #: Files skipped by the last :meth:`records` / :meth:`runs` call.
+        self.problems: list[Problem] = []
+
+    # ------------------------------------------------------------------ paths and locks
+    @property
+    def sweeps_dir(self) -> Path:
+        return self.root / "sweeps"
+
+    def path(self, run_id: str) -> Path:
+        """Where the result of ``run_id`` lives."""
+        return self.root / f"{run_id}.h5"
+
+    def _lock(self, name: str, timeout: float = -1):
+        from filelock import FileLock
+
+        d = self.root / ".locks"
+        try:
+            d.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise StoreError(f"cannot write in {self.root}: {exc}") from None
+        return FileLock(str(d / f"{name}.lock"), timeout=timeout)
+
+    def run_lock(self, run_id: str, timeout: float = -1):
+        """File lock held while ``run_id`` is being computed and written."""
+        return self._lock(f"run-{run_id}", timeout)
+
+    @contextlib.contextmanager
+    def sweep_lock(self, sweep_id: str):
+        """Held for the whole of a sweep run; a second process running it is refused."""
+        from filelock import Timeout
+
+        lock = self._lock(f"sweep-{sweep_id}", timeout=0)
+        try:
+            lock.acquire()
+        except Timeout:
+            raise StoreError(f"sweep {sweep_id!r} is being run by another process on store "
+                             f"{self.root}") from None
+        try:
+            yield
+        finally:
+            lock.release()
+
+    # ------------------------------------------------------------------ runs
+    def status(self, run_id: str) -> RunState:
+        """State of ``run_id`` in the store (reads only the file's attributes)."""
+        path = self.path(run_id)
+        if not path.exists():
+            return RunState("missing")
+        try:
+            attrs, metrics = read_attrs(path)
+        except StoreError as exc:
+            return RunState("unreadable", str(exc).split(": ", 1)[-1])
+        if attrs.get("run_id") != run_id:
+            return RunState("unreadable", f"holds run {attrs.get('run_id')!r}, not {run_id}")
+        if attrs.get("status") == "ok":
+            return RunState("ok", None, plain(metrics))
+        return RunState("failed", str(attrs.get("error") or "failed"), plain(metrics))
+
+    def write(self, result) -> Path:
+        """Write a :class:`flexrun.runner.RunResult` as ``<run_id>.h5`` (atomic)."""
+        from flexrun.io.hdf5 import write_result
+
+        return write_result(result, self.path(result.run_id))
+
+    def write_failed(self, config, error: str, wall_time_s: float = 0.0) -> Path:
+        """Record ``config`` as failed with ``error`` and no data (e.g. after a timeout)."""
+        return self.write(failed_result(config, error, wall_time_s))
+
+    def clean_tmp(self, run_ids=None) -> list[Path]:
+        """Remove temporary files left by killed writers (those whose run lock is free).
+
+        Parameters
+        ----------
+        run_ids : iterable of str, optional
+            Only these runs' temporary files (default: all).
+        """
+        from filelock import Timeout
+
+        if not self.root.is_dir():
+            return []
+        wanted = None if run_ids is None else set(run_ids)
+        removed = []
+        for p in self.root.glob(".*.h5.tmp"):
+            rid = p.name[1:].split(".", 1)[0]
+            if wanted is not None and rid not in wanted:
+                continue
+            lock = self.run_lock(rid, timeout=0)
+            try:
+                with lock:
+                    p.unlink(missing_ok=True)
+                    removed.append(p)
+            except (Timeout, OSError):
+                continue
+        return removed
+
+    def result_files(self) -> list[Path]:
+        """The ``*.h5`` files at the top of the store (hidden temporaries excluded)."""
+        if not self.root.is_dir():
+            return []
+        return sorted(p for p in self.root.glob("*.h5") if not p.name.startswith("."))
+
+    def records(self) -> list[dict[str, Any]]:
+        """One row (dict) per readable result file; unreadable ones go to :attr:`problems`.
+
+        Rows are cached in ``.index.json`` by file size and modification time.
+        """
+        self.problems = []
+        index_path = self.root / ".index.json"
+        index: dict[str, Any] = {}
+        try:
+            loaded = json.loads(index_path.read_text(encoding="utf-8"))
+            if loaded.get("version") == _INDEX_VERSION:
+                index = loaded.get("files", {})
+        except (OSError, ValueError, AttributeError):
+            index = {}
+        rows, fresh, changed = [], {}, False
+        for path in self.result_files():
+            try:
+                st = path.stat()
+            except OSError:
+                continue
+            stamp = [st.st_size, st.st_mtime_ns]
+            entry = index.get(path.name)
+            if entry and entry.get("stamp") == stamp:
+                row = entry["row"]
+            else:
+                changed = True
+                try:
+                    row = _row_from_file(path)
+                except StoreError as exc:
+                    self.problems.append(Problem(path, str(exc).split(": ", 1)[-1]))
+                    continue
+            fresh[path.name] = {"stamp": stamp, "row": row}
+            rows.append(row)
+        if changed or len(fresh) != len(index):
+            with contextlib.suppress(OSError, StoreError):
+                with self._lock("index", timeout=10):
+                    _atomic_write_text(index_path, json.dumps(
+                        {"version": _INDEX_VERSION, "files": fresh}, allow_nan=False))
+        return rows
+
+    def find(self, ident: str) -> Path:
+        """The result file of a run id or a unique prefix of one (>= 4 characters)."""
+        exact = self.path(ident)
+        if exact.exists():
+            return exact
+        if len(ident) >= 4 and re.fullmatch(r"[0-9a-f]+", ident):
+            hits = [p for p in self.result_files() if p.stem.startswith(ident)]
+            if len(hits) == 1:
+                return hits[0]
+            if len(hits) > 1:
+                raise StoreError(f"{ident!r} matches {len(hits)} runs in {self.root}: "
+                                 + ", ".join(p.stem for p in hits[:5]))
+        raise StoreError(f"no run or sweep {ident!r} in {self.root}")
+
+    # ------------------------------------------------------------------ manifests
+    def manifest_path(self, sweep_id: str) -> Path:
+        return self.sweeps_dir / f"{sweep_id}.json"
+
+    def sweep_ids(self) -> list[str]:
+        if not self.sweeps_dir.is_dir():
+            return []
+        return sorted(p.stem for p in self.sweeps_dir.glob("*.json")
+                      if not p.name.startswith("."))
+
+    def load_manifest(self, sweep_id: str) -> Manifest | None:
+        """The manifest of ``sweep_id``, or ``None`` if there is none.
+
+        Raises
+        ------
+        StoreError
+            The manifest exists but cannot be read.
+        """
+        path = self.manifest_path(sweep_id)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            return None
+        except OSError as exc:
+            raise StoreError(f"{path}: {exc}") from None
+        return Manifest.from_json(text, str(path))
+
+    def save_manifest(self, manifest: Manifest) -> Path:
+        """Write a manifest atomically (under its lock)."""
+        manifest.updated_utc = _now()
+        path = self.manifest_path(manifest.sweep_id)
+        text = manifest.to_json()
+        try:
+            with self._lock(f"manifest-{manifest.sweep_id}", timeout=60):
+                _atomic_write_text(path, text)
+        except OSError as exc:
+            raise StoreError(f"cannot write {path}: {exc}") from None
+        return path
+
+    # ------------------------------------------------------------------ queries
+    def runs(self, sweep: str | None = None, where: str | None = None):
+        """The runs as a pandas DataFrame, one row per run (or per point with ``sweep``).
+
+        Columns: ``run_id``, ``status``, ``error`` (first line), ``label``, ``created_utc``,
+        ``wall_time_s``, ``file``; every config field flattened to a dotted name
+        (``payload.mass``, ``joints.0.ks``, ``solver.t_end``, ...); every metric (per-link
+        arrays as ``name.0``, ``name.1``). With ``sweep``: also ``point`` and the swept keys
+        first, and a row for points not run yet (``status`` ``pending``).
+
+        Parameters
+        ----------
+        sweep : str, optional
+            A sweep id of the store.
+        where : str, optional
+            A filter expression (see :mod:`flexrun.query`).
+
+        Raises
+        ------
+        StoreError
+            Unknown sweep id or unreadable manifest.
+        ConfigError
+            A malformed ``where``.
+        """
+        import pandas as pd
+
+        records = self.records()
+        if sweep is None:
+            df = pd.DataFrame(records)
+            if df.empty:
+                df = pd.DataFrame(columns=list(_META))
+            df = df.sort_values("created_utc", kind="stable").reset_index(drop=True)
+        else:
+            df = self._sweep_frame(sweep, {r["run_id"]: r for r in records})
+        df = df[[c for c in _ordered(df.columns)]]
+        if where:
+            from flexrun.query import where as _where
+
+            df = df[_where(df, where).to_numpy()].reset_index(drop=True)
+        return df
+
+    def _sweep_frame(self, sweep_id: str, by_id: dict[str, dict]):
+        import pandas as pd
+
+        m = self.load_manifest(sweep_id)
+        if m is None:
+            known = ", ".join(self.sweep_ids()) or "none"
+            raise StoreError(f"no sweep {sweep_id!r} in {self.root} (sweeps: {known})")
+        rows = []
+        keys = list(m.identity.get("definition", {}).get("params", {}))
+        for p in m.points:
+            row = by_id.get(p["run_id"])
+            if row is None:
+                row = {"run_id": p["run_id"], "status": "pending", **m.point_flat(p)}
+                if p.get("status") == "failed":  # recorded but the file is gone
+                    row.update(status="missing", error=p.get("error"))
+            row = {"point": p["index"], **{k: p["params"].get(k) for k in keys}, **row}
+            rows.append(row)
+        df = pd.DataFrame(rows)
+        first = ["point", *keys]
+        return df[first + [c for c in df.columns if c not in first]]
+
+
+def failed_result(config, error: str, wall_time_s: float = 0.0):
+    """A :class:`flexrun.runner.RunResult` with status ``failed``, ``error`` and no data."""
+    import numpy as np
+
+    from flexrun.config import config_hash, run_id
+    from flexrun.runner import RunResult
+
+    return RunResult(config, run_id(config), config_hash(config), "failed", error, np.empty(0),
+                     {}, {}, {}, {"wall_time_s": float(wall_time_s)})
+
+
+def _ordered(columns) -> list[str]:
+    cols = list(columns)
+    front = [c for c in ("point",) if c in cols]
+    meta = [c for c in _META if c in cols and c not in front]
+    return front + meta + [c for c in cols if c not in front and c not in meta]
+
+
+def read_attrs(path: Path) -> tuple[dict, dict]:
+    """Root attributes and ``/metrics`` attributes, without reading any dataset."""
+    import h5py
+
+    from flexrun.io.hdf5 import _plain
+
+    try:
+        with h5py.File(path, "r") as f:
+            attrs = {k: _plain(v) for k, v in f.attrs.items()}
+            metrics = ({k: _plain(v) for k, v in f["metrics"].attrs.items()}
+                       if "metrics" in f else {})
+    except (OSError, KeyError, ValueError) as exc:
+        raise StoreError(f"{path}: unreadable HDF5 ({type(exc).__name__}: "
+                         f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
+    if "schema" not in attrs or "run_id" not in attrs:
+        raise StoreError(f"{path}: not a flexrun result (no schema or run_id attribute)")
+    if attrs["schema"] != 1:
+        raise StoreError(f"{path}: result schema {attrs['schema']!r} is not supported")
+    return attrs, metrics
+
+
+def _row_from_file(path: Path) -> dict[str, Any]:
+    import tomllib
+
+    from flexrun.sweep import flatten
+
+    attrs, metrics = read_attrs(path)
+    error = str(attrs.get("error") or "")
+    row: dict[str, Any] = {
+        "run_id": attrs["run_id"], "status": attrs.get("status", "?"),
+        "error": error.strip().splitlines()[0] if error.strip() else None,
+        "label": attrs.get("label"), "created_utc": attrs.get("created_utc"),
+        "wall_time_s": attrs.get("wall_time_s"), "file": path.name,
+    }
+    try:
+        cfg = tomllib.loads(str(attrs.get("config_toml", "")))
+    except tomllib.TOMLDecodeError:
+        cfg = {}
+    cfg.pop("sweep", None)
+    cfg.pop("name", None)
+    for k, v in flatten(cfg).items():
+        row.setdefault(k, v)
+    for k, v in metrics.items():
+        flat = flatten({k: plain(v)})
+        for fk, fv in flat.items():
+            row[fk if fk not in row else f"metrics.{fk}"] = fv
+    return plain(row)
+
+
+def load_runs(store: str | Path = "results", sweep: str | None = None,
+              where: str | None = None):
+    """Shortcut for ``Store(store).runs(sweep, where)``: a DataFrame of the runs."""
+    return Store(store).runs(sweep=sweep, where=where)
