@@ -246,16 +246,20 @@ class Config(_Strict):
 
 # ---------------------------------------------------------------------------- loading
 def _deep_merge(base: Any, over: Any) -> Any:
-    """``over`` on top of ``base``: tables merge by key, arrays element by element."""
+    """``over`` on top of ``base``: tables merge by key, arrays of tables element by element.
+
+    The result shares no mutable object with either input.
+    """
     if isinstance(base, dict) and isinstance(over, dict):
         out = dict(base)
         for k, v in over.items():
             out[k] = _deep_merge(base[k], v) if k in base else copy.deepcopy(v)
-        return out
+        return {k: copy.deepcopy(v) if k not in over else v for k, v in out.items()}
     if isinstance(base, list) and isinstance(over, list) and base and isinstance(base[0], dict):
-        merged = [_deep_merge(base[i], over[i]) if i < len(base) else copy.deepcopy(over[i])
-                  for i in range(len(over))]
-        return merged
+        # element i of ``over`` updates element i of ``base``; the rest of base is kept
+        n = max(len(base), len(over))
+        return [_deep_merge(base[i], over[i]) if i < len(base) and i < len(over)
+                else copy.deepcopy(over[i] if i < len(over) else base[i]) for i in range(n)]
     return copy.deepcopy(over)
 
 

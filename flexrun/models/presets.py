@@ -6,7 +6,7 @@ config); a config that names a preset may override any of it.
 
 from __future__ import annotations
 
-import copy
+import json
 
 __all__ = ["PRESETS", "preset_data", "ALIASES"]
 
@@ -39,8 +39,12 @@ ALIASES = {"1": "I", "2": "II", "3": "III", "4": "IV",
 
 
 def preset_data(name: str) -> dict:
-    """A deep copy of preset ``name`` (``"I"``..``"IV"`` or an alias)."""
+    """A fresh copy of preset ``name`` (``"I"``..``"IV"`` or an alias).
+
+    Every table in the copy is a distinct object (links share no dict), so that changing
+    one link's data never changes another's.
+    """
     key = ALIASES.get(str(name).lower(), str(name).upper())
     if key not in PRESETS:
         raise KeyError(name)
-    return copy.deepcopy(PRESETS[key])
+    return json.loads(json.dumps(PRESETS[key]))
