@@ -1,0 +1,106 @@
+"""The result file layout of spec section 10, and atomic writes."""
+
+import h5py
+import numpy as np
+import pytest
+
+from flexrun.config import parse_config
+from flexrun.io.hdf5 import read_result, write_result
+from flexrun.runner import run_to_store, simulate
+
+SERIES = {"inputs/torque": ("n",), "states/theta": ("n",), "states/theta_dot": ("n",),
+          "states/alpha": ("n",), "states/alpha_dot": ("n",), "states/q": ("n", "m"),
+          "states/q_dot": ("n", "m"), "outputs/tip_deflection": ("n",),
+          "outputs/joint_deflection": ("n",), "outputs/end_effector": (2,),
+          "outputs/energy/kinetic": (), "outputs/energy/potential": (),
+          "outputs/energy/input_work": (), "outputs/energy/dissipated": ()}
+ROOT_ATTRS = ["schema", "flexrun_version", "run_id", "config_hash", "config_toml", "model",
+              "controller", "status", "error", "created_utc", "wall_time_s", "python", "numpy",
+              "scipy"]
+
+
+def config(**kw):
+    data = {"preset": "III", "n_modes": 3, "input": {"type": "bang-bang", "amplitude": 0.2},
+            "solver": {"t_end": 0.3, "dt": 1e-4, "output_dt": 1e-3}}
+    data.update(kw)
+    return parse_config(data)
+
+
+@pytest.fixture(scope="module")
+def result_file(tmp_path_factory):
+    _, path = run_to_store(config(), tmp_path_factory.mktemp("store"))
+    return path
+
+
+def test_layout(result_file):
+    with h5py.File(result_file) as f:
+        for a in ROOT_ATTRS:
+            assert a in f.attrs, a
+        assert f.attrs["schema"] == 1 and f.attrs["status"] == "ok"
+        t = f["time"]
+        assert t.is_scale and t.attrs["units"] == "s"
+        N = t.shape[0]
+        assert N == 301 and np.all(np.diff(t[()]) > 0)
+        n, m = f["modes/omega"].shape
+        assert (n, m) == (2, 3)
+        for key, tail in SERIES.items():
+            d = f[key]
+            want = (N,) + tuple({"n": n, "m": m}.get(x, x) for x in tail)
+            assert d.shape == want, key
+            assert d.attrs["units"]
+            assert d.dims[0][0].name == "/time"
+            assert np.all(np.isfinite(d[()]))
+        for key in ("beta", "omega", "phi_tip", "phi_tip_slope"):
+            assert f[f"modes/{key}"].shape == (2, 3)
+        assert "energy_residual" in f["metrics"].attrs
+        assert f["metrics"].attrs["max_tip_deflection"].shape == (2,)
+
+
+def test_rigid_joints_alpha_equals_theta(result_file):
+    r = read_result(result_file)
+    np.testing.assert_array_equal(r["states/alpha"], r["states/theta"])
+    np.testing.assert_array_equal(r["outputs/joint_deflection"], 0)
+
+
+def test_derived_outputs_consistent(result_file):
+    r = read_result(result_file)
+    w = np.einsum("Nij,ij->Ni", r["states/q"], r["modes/phi_tip"])
+    np.testing.assert_allclose(r["outputs/tip_deflection"], w)
+    # end effector at rest configuration is the stretched arm
+    np.testing.assert_allclose(r["outputs/end_effector"][0], [1.0, 0.0], atol=1e-14)
+    assert r.config_data()["preset"] == "III"
+
+
+def test_reference_datasets_for_tracking_runs(tmp_path):
+    cfg = config(reference={"theta0": [0, 0], "thetaf": [0.1, 0.2], "t_d": 0.2})
+    _, path = run_to_store(cfg, tmp_path)
+    r = read_result(path)
+    assert r["reference/theta_d"].shape == (301, 2)
+    np.testing.assert_allclose(r["reference/theta_d"][-1], [0.1, 0.2])
+    assert "rms_tracking_error" in r.metrics
+
+
+def test_atomic_write_leaves_nothing_on_failure(tmp_path, monkeypatch):
+    res = simulate(config())
+    target = tmp_path / "x.h5"
+
+    def boom(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("flexrun.io.hdf5._attr_value", boom)
+    with pytest.raises(KeyboardInterrupt):
+        write_result(res, target)
+    assert not target.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_foreign_file_is_a_store_error(tmp_path):
+    from flexrun.errors import StoreError
+
+    bad = tmp_path / "junk.h5"
+    bad.write_bytes(b"not hdf5")
+    with pytest.raises(StoreError):
+        read_result(bad)
+    with h5py.File(tmp_path / "other.h5", "w") as f:
+        f["x"] = 1
+    with pytest.raises(StoreError):
+        read_result(tmp_path / "other.h5")
