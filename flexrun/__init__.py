@@ -12,19 +12,18 @@ Physics core (pure, no I/O): :mod:`flexrun.modes`, :mod:`flexrun.chain`,
 :mod:`flexrun.runner`, :mod:`flexrun.io`. Plugins: :mod:`flexrun.registry`.
 """
 
-from flexrun.version import MODEL_VERSION, __version__
-from flexrun.errors import ConfigError, FlexrunError, ModelError, SimulationError, StoreError
-from flexrun.modes import LinkModes, TipBody, link_modes
 from flexrun.chain import Chain, ChainParams, Joint, Link, Payload
+from flexrun.config import Config, load_config, parse_config
+from flexrun.controllers import Controller, OpenLoop
+from flexrun.errors import ConfigError, FlexrunError, ModelError, SimulationError, StoreError
 from flexrun.inputs import InputSignal, PiecewiseLinear, Quintic, bang_bang, constant, step, table
 from flexrun.integrators import IntegrationResult, integrate, rk4_max_stable_step
-from flexrun.registry import controller_registry, input_registry, model_registry
-from flexrun import models as _models_pkg  # noqa: F401
-from flexrun.models.chain_model import ChainModel
-from flexrun.controllers import Controller, OpenLoop
-from flexrun.config import Config, load_config, parse_config
-from flexrun.runner import RunResult, run_to_store, simulate
 from flexrun.io.hdf5 import ResultFile, read_result, write_result
+from flexrun.models.chain_model import ChainModel
+from flexrun.modes import LinkModes, TipBody, link_modes
+from flexrun.registry import controller_registry, input_registry, model_registry
+from flexrun.runner import RunResult, run_to_store, simulate
+from flexrun.version import MODEL_VERSION, __version__
 
 __all__ = [
     "__version__", "MODEL_VERSION",

@@ -297,7 +297,8 @@ class Chain:
         ``reference=True`` uses the uncompiled Python kernels.
         """
         k = _kernels if reference else kernels
-        return k.rhs(np.ascontiguousarray(x, dtype=float), np.asarray(tau, float), self.kernel_params)
+        x = np.ascontiguousarray(x, dtype=float)
+        return k.rhs(x, np.asarray(tau, float), self.kernel_params)
 
     def potential_energy(self, Q: np.ndarray) -> np.ndarray:
         """``U = 1/2 Q^T K Q`` for one (n_dof,) or many (N, n_dof) configurations [J]."""

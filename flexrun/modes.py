@@ -138,8 +138,8 @@ class LinkModes:
         beam = self.rho * (phi * w[:, None]).T @ phi
         p, s = self.tip_values()
         tip = self.tip
-        return beam + (tip.mass * np.outer(p, p) + tip.first_moment * (np.outer(p, s) + np.outer(s, p))
-                       + tip.inertia * np.outer(s, s))
+        coupling = tip.first_moment * (np.outer(p, s) + np.outer(s, p))
+        return beam + tip.mass * np.outer(p, p) + coupling + tip.inertia * np.outer(s, s)
 
     def boundary_residuals(self) -> np.ndarray:
         """Residuals of the two tip conditions, shape (2, n_m), relative to their terms."""

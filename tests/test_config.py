@@ -4,8 +4,15 @@ import textwrap
 
 import pytest
 
-from flexrun.config import (apply_overrides, config_hash, load_config, parse_config,
-                            parse_override, run_id, to_toml)
+from flexrun.config import (
+    apply_overrides,
+    config_hash,
+    load_config,
+    parse_config,
+    parse_override,
+    run_id,
+    to_toml,
+)
 from flexrun.errors import ConfigError
 
 BASE = textwrap.dedent("""\
