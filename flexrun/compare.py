@@ -51,7 +51,7 @@ from flexrun.errors import StoreError
 __all__ = ["Tolerance", "ToleranceTable", "Row", "RunComparison", "Comparison",
            "DEFAULT_RTOL", "DEFAULT_ATOL", "BUILTIN_TOLERANCES", "EXIT_CODES",
            "compare_results", "compare_paths", "parse_window", "parse_tolerance",
-           "result_files", "write_baseline"]
+           "result_files", "write_baseline", "flatten_config"]
 
 #: Default relative tolerance (fraction of each signal's range).
 DEFAULT_RTOL = 1e-6
@@ -459,7 +459,7 @@ def _metric_scale(name: str, base_v: np.ndarray, new_v: np.ndarray, base) -> np.
 
 def _config_diff(base, new) -> list[str]:
     try:
-        a, b = _flatten(base.config_data()), _flatten(new.config_data())
+        a, b = flatten_config(base.config_data()), flatten_config(new.config_data())
     except Exception:  # noqa: BLE001 - config text is informative only
         return []
     keys = sorted(set(a) | set(b))
@@ -470,15 +470,15 @@ def _config_diff(base, new) -> list[str]:
     return diffs
 
 
-def _flatten(data: Any, prefix: str = "") -> dict[str, Any]:
+def flatten_config(data: Any, prefix: str = "") -> dict[str, Any]:
     """Nested dicts and lists -> ``{"links.0.EI": 1.0, ...}`` with scalar leaves."""
     out: dict[str, Any] = {}
     if isinstance(data, dict):
         for k, v in data.items():
-            out.update(_flatten(v, f"{prefix}{k}."))
+            out.update(flatten_config(v, f"{prefix}{k}."))
     elif isinstance(data, list):
         for i, v in enumerate(data):
-            out.update(_flatten(v, f"{prefix}{i}."))
+            out.update(flatten_config(v, f"{prefix}{i}."))
     else:
         out[prefix[:-1]] = data
     return out

@@ -1,0 +1,48 @@
+"""``flexrun report``: the paper's figures for results, as a PDF or PNG files."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import click
+
+from flexrun.cli.common import handle_errors, main
+
+
+@main.command()
+@click.argument("inputs", nargs=-1, required=True, metavar="RESULT.h5|DIR|SWEEP_ID...")
+@click.option("-o", "--output", type=click.Path(path_type=Path), default=Path("report.pdf"),
+              show_default=True, help="A .pdf file, or a directory for --format png.")
+@click.option("--format", "fmt", type=click.Choice(["pdf", "png"]), default=None,
+              help="Output format [default: from the -o suffix: .pdf -> pdf, else png].")
+@click.option("--dpi", type=click.IntRange(min=20, max=1200), default=150, show_default=True,
+              help="Resolution of PNG files.")
+@click.option("--separate", is_flag=True,
+              help="Draw each run on its own pages instead of overlaying runs.")
+@click.option("--sweep/--no-sweep", "sweep", default=None,
+              help="Draw (or leave out) the metric-against-parameter pages [default: when "
+                   "the runs differ in some parameter].")
+@handle_errors
+def report(inputs: tuple[str, ...], output: Path, fmt: str | None, dpi: int, separate: bool,
+           sweep: bool | None) -> None:
+    """Draw the figures of result files, directories of results or sweeps.
+
+    Several results are overlaid on the same axes (runs with the same number of links),
+    labelled from their configs. Every page has a footer with run ids, config hashes and
+    the flexrun version.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from flexrun.report import write_report
+
+    start = time.perf_counter()
+    if fmt == "png" and output == Path("report.pdf"):
+        output = Path("figures")
+    files = write_report(inputs, output, fmt=fmt, dpi=dpi, separate=separate, sweep=sweep)
+    elapsed = time.perf_counter() - start
+    if len(files) == 1:
+        click.echo(f"wrote {files[0]} ({elapsed:.1f} s)")
+    else:
+        click.echo(f"wrote {len(files)} figures to {files[0].parent}/ ({elapsed:.1f} s)")

@@ -1,0 +1,154 @@
+"""Assemble the pages of a report and write them as one PDF or as PNG files.
+
+Page order for each group of runs drawn together: the response pages (one per link), the
+two control pages (runs with a reference), the energy page; then, over all runs, the sweep
+pages (one per varied parameter). Runs are drawn together (overlaid) when they have the
+same number of links, or each on its own pages with ``separate=True``.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+
+from flexrun.errors import StoreError
+from flexrun.report.control import control_figures
+from flexrun.report.energy import energy_figures
+from flexrun.report.response import response_figures
+from flexrun.report.runs import Run, load_runs
+from flexrun.report.style import ReportFigure
+from flexrun.report.sweep import sweep_figures
+from flexrun.version import __version__
+
+__all__ = ["build_figures", "write_pdf", "write_pngs", "write_report", "DEFAULT_DPI"]
+
+#: Resolution of PNG output [dots per inch].
+DEFAULT_DPI = 150
+
+
+def _groups(runs: Sequence[Run], separate: bool) -> list[list[Run]]:
+    if separate:
+        return [[r] for r in runs]
+    by_n: dict[int, list[Run]] = {}
+    for r in runs:
+        by_n.setdefault(r.n, []).append(r)
+    return list(by_n.values())
+
+
+def build_figures(inputs: Iterable, separate: bool = False, sweep: bool | None = None,
+                  ) -> list[ReportFigure]:
+    """Build every page of a report.
+
+    Parameters
+    ----------
+    inputs : iterable of path, ResultFile or Run
+        Result files, directories of results, sweep ids.
+    separate : bool
+        Draw each run on its own pages instead of overlaying runs with equal link counts.
+    sweep : bool, optional
+        Draw the metric-against-parameter pages; default: when the runs differ in some
+        parameter.
+
+    Returns
+    -------
+    list of ReportFigure
+        In page order; each ``.figure`` is a matplotlib Figure.
+    """
+    runs = load_runs(inputs)
+    pages: list[ReportFigure] = []
+    for group in _groups(runs, separate):
+        pages += response_figures(group)
+        pages += control_figures(group)
+        pages += energy_figures(group)
+    if sweep is None or sweep:
+        pages += sweep_figures(runs)
+    return pages
+
+
+def _atomic_target(path: Path, suffix: str) -> str:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=suffix, dir=path.parent)
+    os.close(fd)
+    return tmp
+
+
+def write_pdf(pages: Sequence[ReportFigure], path: str | Path) -> Path:
+    """All pages into one PDF (written under a temporary name, then renamed)."""
+    from matplotlib.backends.backend_pdf import PdfPages
+
+    path = Path(path)
+    tmp = _atomic_target(path, ".pdf.tmp")
+    try:
+        with PdfPages(tmp, metadata={"Title": "flexrun report",
+                                     "Creator": f"flexrun {__version__}"}) as pdf:
+            for page in pages:
+                pdf.savefig(page.figure)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def write_pngs(pages: Sequence[ReportFigure], directory: str | Path,
+               dpi: int = DEFAULT_DPI) -> list[Path]:
+    """One PNG per page, ``NN_<name>.png`` in ``directory``."""
+    directory = Path(directory)
+    out = []
+    width = max(2, len(str(len(pages))))
+    for i, page in enumerate(pages, start=1):
+        path = directory / f"{i:0{width}d}_{page.name}.png"
+        tmp = _atomic_target(path, ".png.tmp")
+        try:
+            page.figure.savefig(tmp, format="png", dpi=dpi)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        out.append(path)
+    return out
+
+
+def write_report(inputs: Iterable, output: str | Path, fmt: str | None = None,
+                 dpi: int = DEFAULT_DPI, separate: bool = False,
+                 sweep: bool | None = None) -> list[Path]:
+    """Build the report of ``inputs`` and write it.
+
+    Parameters
+    ----------
+    output : path
+        A ``.pdf`` file, or a directory for PNG files.
+    fmt : {"pdf", "png"}, optional
+        Default: ``pdf`` when ``output`` ends in ``.pdf``, ``png`` (a directory) otherwise.
+    dpi : int
+        Resolution of PNG files.
+    separate, sweep : see :func:`build_figures`.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+
+    Raises
+    ------
+    StoreError
+        Unreadable inputs, an output that cannot be written.
+    """
+    output = Path(output)
+    if fmt is None:
+        fmt = "pdf" if output.suffix.lower() == ".pdf" else "png"
+    if fmt not in ("pdf", "png"):
+        raise StoreError(f"unknown report format {fmt!r} (pdf or png)")
+    if fmt == "pdf" and output.is_dir():
+        raise StoreError(f"{output} is a directory; give a .pdf file name or --format png")
+    if fmt == "png" and output.exists() and not output.is_dir():
+        raise StoreError(f"{output} is a file; PNG output needs a directory")
+    pages = build_figures(inputs, separate=separate, sweep=sweep)
+    try:
+        if fmt == "pdf":
+            return [write_pdf(pages, output)]
+        return write_pngs(pages, output, dpi=dpi)
+    except OSError as exc:
+        raise StoreError(f"cannot write the report to {output}: {exc}") from None

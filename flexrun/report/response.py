@@ -1,0 +1,109 @@
+"""Open-loop responses, one page per link (paper Figs 4-9).
+
+Each page shows, for link i and rotor i of every run drawn:
+
+(a) the input torque tau_i; (b) rotor angle alpha_i and link angle theta_i (alpha only for
+flexible joints, where it differs); (c) the first modal coordinate q_i1; (d) the second
+(and higher) modal coordinates; (e) the tip deflection w_i; (f) the joint deflection
+alpha_i - theta_i (only when some run has joint i flexible).
+
+The paper shows the same quantities for Model II (Fig 4), Model I (Fig 5), Model IV link 1
+and 2 (Figs 6, 7) and Model III link 1 and 2 (Figs 8, 9); a page of one of those cases names
+the figure it corresponds to.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from flexrun.io.hdf5 import UNITS
+from flexrun.report.runs import Run, column
+from flexrun.report.style import (
+    ReportFigure,
+    Signal,
+    axis_label,
+    draw_signals,
+    finish,
+    new_figure,
+    page_title,
+)
+
+__all__ = ["response_figures", "PAPER_FIGURES"]
+
+#: (preset, link) -> the paper's figure of the open-loop bang-bang response.
+PAPER_FIGURES = {("II", 1): "4", ("I", 1): "5", ("IV", 1): "6", ("IV", 2): "7",
+                 ("III", 1): "8", ("III", 2): "9"}
+
+_T = axis_label("time", "s")
+
+
+def _rotor(i: int):
+    def get(run: Run):
+        if i >= run.n or not run.flexible[i]:
+            return None
+        return column("states/alpha", i)(run)
+    return get
+
+
+def _joint_deflection(i: int):
+    def get(run: Run):
+        if i >= run.n or not run.flexible[i]:
+            return None
+        return column("outputs/joint_deflection", i)(run)
+    return get
+
+
+def _higher_modes(i: int, max_modes: int) -> list[Signal]:
+    return [Signal(f"q{i + 1}{j + 1}", column("states/q", i, j)) for j in range(1, max_modes)]
+
+
+def _paper_reference(runs: Sequence[Run], link: int) -> str | None:
+    presets = {r.preset for r in runs}
+    if len(presets) == 1 and all(r.open_loop for r in runs):
+        fig = PAPER_FIGURES.get((presets.pop(), link))
+        if fig:
+            return f"cf. paper Fig. {fig}"
+    return None
+
+
+def response_figures(runs: Sequence[Run]) -> list[ReportFigure]:
+    """One page per link for ``runs`` (runs with fewer links are left out of later pages)."""
+    n_max = max(r.n for r in runs)
+    out = []
+    for i in range(n_max):
+        here = [r for r in runs if r.n > i]
+        out.append(_link_figure(here, i, n_max))
+    return out
+
+
+def _link_figure(runs: Sequence[Run], i: int, n_max: int) -> ReportFigure:
+    k = i + 1
+    any_flex = any(r.flexible[i] for r in runs)
+    max_modes = max(r.n_modes for r in runs)
+    what = f"link {k} and rotor {k}" if n_max > 1 else "link and rotor"
+    fig, axes = new_figure(page_title("Responses", runs, what), 3, 2, runs,
+                           subtitle=_paper_reference(runs, k))
+    panels = [
+        ("input torque", "torque τ", "inputs/torque",
+         [Signal(f"τ{k}", column("inputs/torque", i))]),
+        ("rotor and link angle", "angle", "states/theta",
+         [Signal(f"link θ{k}", column("states/theta", i)),
+          Signal(f"rotor α{k}", _rotor(i), style="--")]),
+        ("first modal coordinate", f"q{k}1", "states/q",
+         [Signal(f"q{k}1", column("states/q", i, 0))]),
+        ("second modal coordinate" if max_modes <= 2 else "higher modal coordinates",
+         f"q{k}2" if max_modes <= 2 else f"q{k}j", "states/q", _higher_modes(i, max_modes)),
+        ("tip deflection", f"w{k}(l{k})", "outputs/tip_deflection",
+         [Signal(f"w{k}", column("outputs/tip_deflection", i))]),
+        ("joint deflection", f"α{k} − θ{k}", "outputs/joint_deflection",
+         [Signal(f"α{k} − θ{k}", _joint_deflection(i))]),
+    ]
+    letter = 0
+    for ax, (ptitle, quantity, key, signals) in zip(axes, panels, strict=True):
+        if not signals or (key == "outputs/joint_deflection" and not any_flex):
+            ax.remove()
+            continue
+        draw_signals(ax, runs, signals)
+        finish(ax, letter, ptitle, _T, axis_label(quantity, UNITS.get(key, "")), runs, signals)
+        letter += 1
+    return ReportFigure(f"response_link{k}", fig, list(runs), "response")

@@ -1,0 +1,360 @@
+"""The runs a report draws: result files resolved from paths, with labels and parameters.
+
+A :class:`Run` wraps a :class:`~flexrun.io.hdf5.ResultFile` with what the figure builders
+need (time, number of links and modes, which joints are flexible, the config as data) and
+a label that is unique within the report.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flexrun.errors import StoreError
+from flexrun.io.hdf5 import ResultFile, read_result
+
+__all__ = ["Run", "column", "Factor", "load_runs", "resolve_inputs", "varied_factors",
+           "assign_labels", "common_label"]
+
+
+@dataclass
+class Run:
+    """One result as the report sees it.
+
+    Attributes
+    ----------
+    result : ResultFile
+    label : str
+        Unique within the report (the config's label, disambiguated when needed).
+    config : dict
+        The resolved config stored in the file (empty when unreadable).
+    """
+
+    result: ResultFile
+    label: str = ""
+    config: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self):
+        if not self.config:
+            try:
+                self.config = self.result.config_data()
+            except Exception:  # noqa: BLE001 - a result without a readable config still plots
+                self.config = {}
+        if not self.label:
+            self.label = self.result.label
+
+    # ---------------------------------------------------------------- identity
+    @property
+    def base_label(self) -> str:
+        """The label stored in the file (the config's ``name`` or the model)."""
+        return self.result.label
+
+    @property
+    def run_id(self) -> str:
+        return self.result.run_id
+
+    @property
+    def config_hash(self) -> str:
+        return str(self.result.attrs.get("config_hash", ""))
+
+    @property
+    def version(self) -> str:
+        return str(self.result.attrs.get("flexrun_version", "?"))
+
+    @property
+    def preset(self) -> str | None:
+        p = self.config.get("preset")
+        return str(p) if p else None
+
+    @property
+    def open_loop(self) -> bool:
+        return str(self.result.attrs.get("controller", "open-loop")) == "open-loop"
+
+    # ---------------------------------------------------------------- shape
+    @property
+    def t(self) -> np.ndarray:
+        """Time [s], shape (N,)."""
+        return self.result.time
+
+    @property
+    def n(self) -> int:
+        """Number of links."""
+        theta = self.get("states/theta")
+        if theta is not None:
+            return int(theta.shape[1])
+        return self.result.n_links
+
+    @property
+    def n_modes(self) -> int:
+        q = self.get("states/q")
+        return int(q.shape[2]) if q is not None and q.ndim == 3 else 0
+
+    @property
+    def flexible(self) -> np.ndarray:
+        """Which joints are flexible, shape (n,) bool (from the config, else from the data)."""
+        joints = self.config.get("joints")
+        if isinstance(joints, list) and len(joints) == self.n:
+            return np.array([j.get("type") == "flexible" for j in joints])
+        d = self.get("outputs/joint_deflection")
+        if d is None:
+            return np.zeros(self.n, bool)
+        return np.any(d != 0, axis=0)
+
+    @property
+    def has_reference(self) -> bool:
+        return self.get("reference/theta_d") is not None
+
+    def get(self, key: str) -> np.ndarray | None:
+        """A dataset by result-file path, or None when the file does not hold it."""
+        return self.result.data.get(key.lstrip("/"))
+
+    def energy(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(E - E0, W_in - W_d)`` [J], each (N,), or None without energy data."""
+        e = "outputs/energy/"
+        parts = [self.get(e + k) for k in ("kinetic", "potential", "input_work", "dissipated")]
+        if any(p is None for p in parts):
+            return None
+        T, U, W_in, W_d = parts
+        E = T + U
+        return E - E[0], W_in - W_d
+
+
+def column(key: str, *index: int):
+    """A getter ``run -> dataset[:, *index]`` (None when the run lacks it)."""
+    def get(run: Run):
+        a = run.get(key)
+        if a is None:
+            return None
+        try:
+            return a[(slice(None), *index)]
+        except IndexError:
+            return None
+    return get
+
+
+def resolve_inputs(inputs: Iterable[str | Path]) -> list[Path]:
+    """Result files named by ``inputs``: files, directories (every ``*.h5`` below) or sweep ids.
+
+    Raises
+    ------
+    StoreError
+        An input that is neither a file, a directory with results, nor a known sweep.
+    """
+    from flexrun.compare import result_files
+
+    out: list[Path] = []
+    for item in inputs:
+        p = Path(item)
+        if p.is_dir():
+            found = result_files(p)
+            if not found:
+                raise StoreError(f"{p}: no result files (*.h5) in this directory")
+            out += found
+        elif p.is_file():
+            out.append(p)
+        else:
+            found = _sweep_files(str(item))
+            if found is None:
+                raise StoreError(f"{item}: no such result file, directory or sweep")
+            out += found
+    seen: set[Path] = set()
+    unique = []
+    for p in out:
+        r = p.resolve()
+        if r not in seen:
+            seen.add(r)
+            unique.append(p)
+    return unique
+
+
+def _sweep_files(name: str) -> list[Path] | None:
+    """Files of a sweep id, when the result store knows sweeps (else None)."""
+    try:
+        from flexrun import store
+    except ImportError:
+        return None
+    finder = getattr(store, "sweep_result_files", None)
+    if finder is None:
+        return None
+    try:
+        files = finder(name)
+    except (KeyError, LookupError, StoreError, OSError):
+        return None
+    return [Path(f) for f in files] if files else None
+
+
+def load_runs(inputs: Iterable[str | Path | ResultFile | Run]) -> list[Run]:
+    """Read every result named by ``inputs`` into :class:`Run` objects with unique labels.
+
+    Results without any time sample (a run that failed before its first step) are skipped;
+    so are files that are not flexrun results when they come from a directory.
+
+    Raises
+    ------
+    StoreError
+        No usable result at all, or a named file that is not a result.
+    """
+    runs: list[Run] = []
+    for item in inputs:
+        if isinstance(item, Run):
+            runs.append(item)
+        elif isinstance(item, ResultFile):
+            runs.append(Run(item))
+        else:
+            found = [Run(read_result(p)) for p in resolve_inputs([item])]
+            if Path(item).is_dir():
+                found = _sorted_by_parameters(found)
+            runs += found
+    runs = [r for r in runs if len(r.t) > 0]
+    if not runs:
+        raise StoreError("no result with data to report")
+    assign_labels(runs)
+    return runs
+
+
+def _sorted_by_parameters(runs: list[Run]) -> list[Run]:
+    """Runs of a directory in the order of their varied parameters' values."""
+    factors = varied_factors(runs)
+
+    def key(i: int) -> tuple:
+        return tuple((0, f.values[i], "") if f.numeric else (1, 0.0, str(f.values[i]))
+                     for f in factors)
+
+    return [runs[i] for i in sorted(range(len(runs)), key=key)]
+
+
+# ---------------------------------------------------------------------------- parameters
+@dataclass
+class Factor:
+    """A parameter that varies across runs (with the parameters that vary with it).
+
+    Attributes
+    ----------
+    key : str
+        Dotted config path shown (``"payload.mass"``).
+    keys : list of str
+        Every config path that varies in step with ``key`` (``key`` first).
+    values : list
+        The value of ``key`` in each run (None where a run does not set it).
+    """
+
+    key: str
+    keys: list[str]
+    values: list[Any]
+
+    @property
+    def numeric(self) -> bool:
+        return all(isinstance(v, int | float) and not isinstance(v, bool) for v in self.values)
+
+    def levels(self) -> list[Any]:
+        """Distinct values, sorted when they can be."""
+        distinct = list(dict.fromkeys(_hashable(v) for v in self.values))
+        try:
+            return sorted(distinct)
+        except TypeError:
+            return distinct
+
+
+def _hashable(v: Any) -> Any:
+    return "none" if v is None else v
+
+
+_IGNORED = ("name", "label")
+
+
+def varied_factors(runs: Sequence[Run]) -> list[Factor]:
+    """The parameters whose values differ between runs, co-varying ones merged.
+
+    Two parameters co-vary when they split the runs into the same groups (preset ``I`` /
+    ``II`` together with joint type ``rigid`` / ``flexible``, gear ratio and stiffness);
+    a parameter whose value follows from a finer one's (the joint type from the preset
+    among Models I-IV) joins that one. Each group is one factor, shown under its most
+    descriptive key: a key named in the run's ``sweep`` table, else ``preset``, else the
+    first in config order.
+    """
+    from flexrun.compare import flatten_config
+
+    if len(runs) < 2:
+        return []
+    flat = [flatten_config({k: v for k, v in r.config.items() if k != "sweep"}) for r in runs]
+    keys = list(dict.fromkeys(k for f in flat for k in f))
+    varying = []
+    for k in keys:
+        if k in _IGNORED:
+            continue
+        vals = [_hashable(f.get(k)) for f in flat]
+        if len(set(map(repr, vals))) > 1:
+            varying.append(k)
+    sweep_text = " ".join(repr(r.config.get("sweep", "")) for r in runs)
+    groups: dict[tuple, list[str]] = {}
+    for k in varying:
+        vals = [repr(f.get(k)) for f in flat]
+        first: dict[str, int] = {}
+        partition = tuple(first.setdefault(v, len(first)) for v in vals)
+        groups.setdefault(partition, []).append(k)
+    # A factor whose value is a function of a finer factor's value (joint type given the
+    # preset) is not a parameter of its own: it joins the finer factor.
+    parts = list(groups)
+    n_levels = {p: len(set(p)) for p in parts}
+    members: dict[tuple, list[str]] = {p: list(groups[p]) for p in parts}
+    for p in sorted(parts, key=lambda p: n_levels[p]):
+        finer = [a for a in parts if a in members and a is not p and n_levels[a] > n_levels[p]
+                 and len(set(zip(a, p, strict=True))) == n_levels[a]]
+        if finer and p in members:
+            target = max(finer, key=lambda a: n_levels[a])
+            members[target] += members.pop(p)
+    factors = []
+    for ks in members.values():
+        ranked = [(0 if k in sweep_text else 1 if k == "preset" else 2, i, k)
+                  for i, k in enumerate(ks)]
+        ordered = [k for *_, k in sorted(ranked)]
+        factors.append(Factor(ordered[0], ordered, [f.get(ordered[0]) for f in flat]))
+    return factors
+
+
+def assign_labels(runs: Sequence[Run]) -> None:
+    """Make labels unique: append the varied parameters' values, then the run id.
+
+    When every run has the same stored label (a sweep), the label is the parameter values
+    alone and :func:`common_label` gives the shared part for titles.
+    """
+    base = [r.base_label for r in runs]
+    if len(set(base)) == len(base):
+        for r, b in zip(runs, base, strict=True):
+            r.label = b
+        return
+    factors = varied_factors(runs)
+    same = len(set(base)) == 1
+    for i, r in enumerate(runs):
+        if base.count(base[i]) > 1 and factors:
+            desc = ", ".join(f"{_short(f.key)}={_fmt_value(f.values[i])}" for f in factors[:3])
+            r.label = desc if same else f"{base[i]} ({desc})"
+        else:
+            r.label = base[i]
+    labels = [r.label for r in runs]
+    for r in runs:
+        if labels.count(r.label) > 1:
+            r.label = f"{r.label} [{r.run_id[:8]}]"
+
+
+def common_label(runs: Sequence[Run]) -> str | None:
+    """The label a figure title names: the run's, or the one all runs share (else None)."""
+    if len(runs) == 1:
+        return runs[0].label
+    base = {r.base_label for r in runs}
+    return f"{base.pop()} ({len(runs)} runs)" if len(base) == 1 else None
+
+
+def _short(key: str) -> str:
+    parts = key.split(".")
+    return ".".join(parts[-3:]) if len(parts) > 3 else key
+
+
+def _fmt_value(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
