@@ -8,12 +8,13 @@ install:
 
 # Main job: install, simulate the paper's cases, write a report.
 demo: install
-	$(PY) -m flexrun simulate experiments/paper/model1_bangbang.toml
-	$(PY) -m flexrun simulate experiments/paper/model2_bangbang.toml
-	$(PY) -m flexrun simulate experiments/paper/model3_bangbang.toml
-	$(PY) -m flexrun simulate experiments/paper/model4_bangbang.toml
+	$(PY) -m flexrun simulate experiments/paper/model1_bangbang.toml -o results/paper
+	$(PY) -m flexrun simulate experiments/paper/model2_bangbang.toml -o results/paper
+	$(PY) -m flexrun simulate experiments/paper/model3_bangbang.toml -o results/paper
+	$(PY) -m flexrun simulate experiments/paper/model4_bangbang.toml -o results/paper
+	$(PY) -m flexrun report results/paper -o results/paper_report.pdf
 
-test:
+test: install
 	MPLBACKEND=Agg $(PY) -m pytest -q
 
 bench:
