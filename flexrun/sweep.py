@@ -312,9 +312,15 @@ class SweepSpec:
 
     def describe(self) -> str:
         """One line, e.g. ``grid: payload.mass[11] x joints.0.ks[3]``."""
-        parts = [f"{k}[{len(a)}]" if a.discrete else f"{k}~{a.text}"
-                 for k, a in self.params.items()]
-        sep = " x " if self.method == "grid" else ", "
+        def one(k):
+            a = self.params[k]
+            return f"{k}[{len(a)}]" if a.discrete else f"{k}~{a.text}"
+
+        groups = self._groups("sweep") if self.method in ("grid", "zip") else [
+            [k] for k in self.params]
+        parts = [one(g[0]) if len(g) == 1 else
+                 f"({', '.join(g)})[{len(self.params[g[0]])}]" for g in groups]
+        sep = " x " if self.method in ("grid", "zip") else ", "
         extra = f" ({self.samples} samples, seed {self.seed})" if self.method in (
             "random", "lhs") else ""
         return f"{self.method}: {sep.join(parts)}{extra}"

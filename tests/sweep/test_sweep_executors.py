@@ -1,0 +1,101 @@
+"""The local process pool: results, exceptions, a worker that dies, a job that hangs.
+
+The job functions below stand in for :func:`flexrun.executors.run_job` so that worker deaths
+and hangs can be provoked on purpose; one test runs the real job function.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from pathlib import Path
+
+import pytest
+
+from flexrun.config import parse_config, run_id
+from flexrun.executors import Job, LocalPool, Outcome, execute, run_job
+from flexrun.io.hdf5 import read_result
+from flexrun.store import Store
+
+BASE = {"preset": "III", "input": {"type": "bang-bang", "amplitude": 0.2, "duration": 0.1},
+        "solver": {"t_end": 0.05, "output_dt": 0.01}}
+
+
+def make_jobs(store: Path, masses) -> list[Job]:
+    jobs = []
+    for i, m in enumerate(masses):
+        cfg = parse_config({**BASE, "payload": {"mass": m}})
+        jobs.append(Job(i, run_id(cfg), cfg, str(store)))
+    return jobs
+
+
+def fake_job(job: Job) -> Outcome:
+    """Index 1 kills its worker on the first attempt only; 2 always; 3 hangs; 4 raises."""
+    if job.index == 1 and job.attempt == 0:
+        os.kill(os.getpid(), signal.SIGKILL)
+    if job.index == 2:
+        os.kill(os.getpid(), signal.SIGKILL)
+    if job.index == 3:
+        time.sleep(60)
+    if job.index == 4:
+        raise RuntimeError("broken job function")
+    return Outcome(job.index, job.run_id, "ok", worker=str(os.getpid()), attempts=job.attempt + 1)
+
+
+def test_deaths_hangs_and_errors_are_contained(tmp_path):
+    jobs = make_jobs(tmp_path, [0.0, 0.1, 0.2, 0.3, 0.4, 0.5])
+    events = []
+    ex = execute(jobs, LocalPool(2, fn=fake_job, warm=False), timeout=2.0,
+                 on_event=lambda kind, job, payload: events.append((kind, job.index, payload)))
+    by = {o.index: o for o in ex.outcomes}
+    assert sorted(by) == [0, 1, 2, 3, 4, 5] and not ex.not_run and not ex.interrupted
+    assert by[0].ok and by[5].ok
+    assert by[1].ok and by[1].attempts == 2                   # died once, retried, fine
+    assert not by[2].ok and "killed by SIGKILL" in by[2].error and "2 times" in by[2].error
+    assert not by[3].ok and "timed out after 2 s" in by[3].error
+    assert not by[4].ok and "broken job function" in by[4].error
+    retries = sorted(i for kind, i, _ in events if kind == "retry")
+    assert retries == [1, 2]
+    # the driver recorded the failures it saw in the store, as failed results
+    st = Store(tmp_path)
+    for i in (2, 3, 4):
+        state = st.status(jobs[i].run_id)
+        assert state.state == "failed"
+    assert "timed out" in st.status(jobs[3].run_id).error
+
+
+def test_fail_fast_stops_the_rest(tmp_path):
+    jobs = make_jobs(tmp_path, [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7])
+    jobs = [jobs[0], jobs[4]] + jobs[5:]  # index 4 raises first
+    ex = execute(jobs, LocalPool(1, fn=fake_job, warm=False), fail_fast=True)
+    assert ex.stopped and [o.index for o in ex.outcomes] == [0, 4]
+    assert [j.index for j in ex.not_run] == [5, 6, 7]
+
+
+def test_real_jobs_write_results_and_a_second_run_finds_them(tmp_path):
+    jobs = make_jobs(tmp_path, [0.0, 0.25])
+    ex = execute(jobs, LocalPool(2))
+    assert all(o.ok and o.computed for o in ex.outcomes)
+    for j in jobs:
+        r = read_result(tmp_path / f"{j.run_id}.h5")
+        assert r.status == "ok" and r.run_id == j.run_id
+        assert r.config_data()["payload"]["mass"] == j.config.payload.mass
+    # run in-process: the run lock and the store check make it a no-op
+    again = run_job(jobs[0])
+    assert again.ok and not again.computed
+    forced = run_job(Job(**{**jobs[0].__dict__, "force": True}))
+    assert forced.ok and forced.computed
+    assert not list(tmp_path.glob(".*.tmp"))
+
+
+@pytest.mark.parametrize("override", [
+    {"solver": {"t_end": 0.5, "dt": 0.05, "check_step": False}},   # RK4 far too coarse: NaN
+    {"solver": {"t_end": 0.1, "dt": 0.02}},                          # StepTooLarge, raised
+])
+def test_a_failing_simulation_is_a_failed_result_with_its_reason(tmp_path, override):
+    cfg = parse_config({**BASE, **override})
+    out = run_job(Job(0, run_id(cfg), cfg, str(tmp_path)))
+    assert not out.ok and out.error
+    r = read_result(tmp_path / f"{out.run_id}.h5")
+    assert r.status == "failed" and r.attrs["error"].splitlines()[0] == out.error.splitlines()[0]
