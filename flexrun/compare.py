@@ -815,7 +815,7 @@ def write_baseline(source, path: str | Path, every: int | None = None,
     os.close(fd)
     opts = {"compression": "gzip", "compression_opts": 9, "shuffle": True}
     try:
-        with h5py.File(tmp, "w") as f:
+        with h5py.File(tmp, "w", libver=("v108", "latest")) as f:
             for k, v in res.attrs.items():
                 f.attrs[k] = v
             f.attrs["baseline_downsample"] = int(every)
