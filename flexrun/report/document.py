@@ -76,13 +76,16 @@ def _atomic_target(path: Path, suffix: str) -> str:
 
 def write_pdf(pages: Sequence[ReportFigure], path: str | Path) -> Path:
     """All pages into one PDF (written under a temporary name, then renamed)."""
+    import matplotlib
     from matplotlib.backends.backend_pdf import PdfPages
 
     path = Path(path)
     tmp = _atomic_target(path, ".pdf.tmp")
     try:
-        with PdfPages(tmp, metadata={"Title": "flexrun report",
-                                     "Creator": f"flexrun {__version__}"}) as pdf:
+        # TrueType fonts: the text of the PDF stays searchable and extractable
+        with matplotlib.rc_context({"pdf.fonttype": 42}), PdfPages(
+                tmp, metadata={"Title": "flexrun report",
+                               "Creator": f"flexrun {__version__}"}) as pdf:
             for page in pages:
                 pdf.savefig(page.figure)
         os.replace(tmp, path)

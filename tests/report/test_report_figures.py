@@ -1,0 +1,218 @@
+"""The figure builders: panels, axis labels with units, lines and their data, legends."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+from flexrun.io.hdf5 import read_result
+from flexrun.report import build_figures, load_runs, varied_factors
+from flexrun.version import __version__
+
+UNIT = re.compile(r"\[[^\]]+\]$")
+
+
+def pages_of(*inputs, **kw):
+    return build_figures(list(inputs), **kw)
+
+
+def by_kind(pages, kind):
+    return [p for p in pages if p.kind == kind]
+
+
+def ylabels(fig):
+    return [ax.get_ylabel() for ax in fig.axes]
+
+
+def test_single_link_flexible_joint_page(model2):
+    res = read_result(model2)
+    pages = pages_of(model2)
+    assert [p.kind for p in pages] == ["response", "energy"]
+    fig = pages[0].figure
+    assert ylabels(fig) == ["torque τ [N m]", "angle [rad]", "q11 [m]", "q12 [m]",
+                            "w1(l1) [m]", "α1 − θ1 [rad]"]
+    assert all(ax.get_xlabel() == "time [s]" for ax in fig.axes)
+    torque, angle, q1, q2, tip, joint = fig.axes
+    assert [len(ax.lines) for ax in fig.axes] == [1, 2, 1, 1, 1, 1]
+    # the lines carry the file's data
+    np.testing.assert_array_equal(angle.lines[0].get_xdata(), res.time)
+    np.testing.assert_array_equal(angle.lines[0].get_ydata(), res["states/theta"][:, 0])
+    np.testing.assert_array_equal(angle.lines[1].get_ydata(), res["states/alpha"][:, 0])
+    np.testing.assert_array_equal(q2.lines[0].get_ydata(), res["states/q"][:, 0, 1])
+    np.testing.assert_array_equal(joint.lines[0].get_ydata(),
+                                  res["outputs/joint_deflection"][:, 0])
+    # one run: a legend where a panel has two signals, no figure legend
+    assert [t.get_text() for t in angle.get_legend().get_texts()] == ["link θ1", "rotor α1"]
+    assert torque.get_legend() is None and not fig.legends
+    assert "cf. paper Fig. 4" in [t.get_text() for t in fig.texts]
+
+
+def test_rigid_joint_page_has_no_rotor_line_and_no_joint_deflection(model1):
+    fig = pages_of(model1)[0].figure
+    assert len(fig.axes) == 5
+    assert [len(ax.lines) for ax in fig.axes] == [1, 1, 1, 1, 1]
+    assert "α1 − θ1 [rad]" not in ylabels(fig)
+    assert [ax.get_title(loc="left")[:3] for ax in fig.axes] == ["(a)", "(b)", "(c)", "(d)",
+                                                                  "(e)"]
+
+
+def test_overlay_draws_both_runs_on_the_same_axes(model1, model2):
+    pages = pages_of(model1, model2)
+    assert [p.kind for p in pages] == ["response", "energy", "sweep"]
+    fig = pages[0].figure
+    # torque: 2 runs; angle: theta of both, alpha of the flexible one; joint deflection: one
+    assert [len(ax.lines) for ax in fig.axes] == [2, 3, 2, 2, 2, 1]
+    (legend,) = fig.legends
+    assert [t.get_text() for t in legend.get_texts()] == ["Model I bang-bang",
+                                                          "Model II bang-bang"]
+    colours = [line.get_color() for line in fig.axes[0].lines]
+    assert colours[0] != colours[1]
+    # the angle panel explains its line styles
+    assert [t.get_text() for t in fig.axes[1].get_legend().get_texts()] == ["link θ1",
+                                                                            "rotor α1"]
+
+
+def test_two_links_one_page_per_link(model4):
+    pages = pages_of(model4)
+    assert [p.name for p in pages] == ["response_link1", "response_link2", "energy_path"]
+    res = read_result(model4)
+    fig2 = pages[1].figure
+    assert fig2._suptitle.get_text().endswith("link 2 and rotor 2")
+    assert "cf. paper Fig. 7" in [t.get_text() for t in fig2.texts]
+    assert ylabels(fig2)[:3] == ["torque τ [N m]", "angle [rad]", "q21 [m]"]
+    np.testing.assert_array_equal(fig2.axes[4].lines[0].get_ydata(),
+                                  res["outputs/tip_deflection"][:, 1])
+
+
+def test_control_pages_for_runs_with_a_reference(tracking, model4):
+    res = read_result(tracking)
+    pages = pages_of(tracking)
+    assert [p.kind for p in pages] == ["response", "response", "control", "control", "energy"]
+    track, modes = (p.figure for p in by_kind(pages, "control"))
+    assert ylabels(track) == ["angle [rad]", "α − θ [rad]", "w(l) [m]", "torque τ [N m]"]
+    a = track.axes[0]
+    assert len(a.lines) == 4
+    np.testing.assert_array_equal(a.lines[1].get_ydata(), res["reference/theta_d"][:, 0])
+    np.testing.assert_array_equal(a.lines[3].get_ydata(), res["reference/theta_d"][:, 1])
+    assert a.lines[1].get_linestyle() == "--" and a.lines[0].get_linestyle() == "-"
+    assert a.lines[0].get_color() == a.lines[1].get_color() != a.lines[2].get_color()
+    assert [len(ax.lines) for ax in track.axes] == [4, 2, 2, 2]
+    assert ylabels(modes) == ["q11 [m]", "q12 [m]", "q21 [m]", "q22 [m]"]
+    # a run without a reference gets no control page, also next to one that has it
+    both = pages_of(tracking, model4)
+    (ctrl, _) = by_kind(both, "control")
+    assert len(ctrl.runs) == 1
+    assert not by_kind(pages_of(model4), "control")
+
+
+def test_energy_page(model2):
+    res = read_result(model2)
+    fig = by_kind(pages_of(model2), "energy")[0].figure
+    assert ylabels(fig) == ["energy [J]", "residual [J]", "energy [J]", "y [m]"]
+    bal = fig.axes[0]
+    E = res["outputs/energy/kinetic"] + res["outputs/energy/potential"]
+    W = res["outputs/energy/input_work"] - res["outputs/energy/dissipated"]
+    np.testing.assert_allclose(bal.lines[0].get_ydata(), E - E[0])
+    np.testing.assert_allclose(bal.lines[1].get_ydata(), W)
+    assert len(fig.axes[2].lines) == 4
+    path = fig.axes[3]
+    assert path.get_xlabel() == "x [m]"
+    np.testing.assert_array_equal(path.lines[0].get_xdata(), res["outputs/end_effector"][:, 0])
+
+
+def test_every_axis_has_units_and_every_page_a_footer(model1, model4, tracking, mass_sweep):
+    pages = pages_of(model1, model4, tracking, mass_sweep)
+    assert {p.kind for p in pages} == {"response", "control", "energy", "sweep"}
+    for page in pages:
+        for ax in page.figure.axes:
+            assert UNIT.search(ax.get_xlabel()), (page.name, ax.get_xlabel())
+            assert UNIT.search(ax.get_ylabel()), (page.name, ax.get_ylabel())
+        footer = page.figure.texts[-1].get_text()
+        assert f"flexrun {__version__}" in footer
+        for run in page.runs:
+            assert run.run_id in footer and run.config_hash[:16] in footer
+
+
+def test_sweep_page_metric_against_parameter(mass_sweep):
+    runs = load_runs([mass_sweep])
+    (factor,) = varied_factors(runs)
+    assert factor.key == "payload.mass" and factor.numeric
+    # directory runs are sorted by the varied parameter, labels name it
+    assert [r.config["payload"]["mass"] for r in runs] == [0.1, 0.2, 0.3]
+    assert [r.label for r in runs] == ["payload.mass=0.1", "payload.mass=0.2",
+                                       "payload.mass=0.3"]
+    pages = pages_of(mass_sweep)
+    sweeps = by_kind(pages, "sweep")
+    metrics = sorted(k for k in runs[0].result.metrics if k != "t_end")
+    titles = [ax.get_title(loc="left").split(" ", 1)[1] for p in sweeps for ax in
+              p.figure.axes]
+    assert sorted(titles) == metrics
+    ax = next(ax for p in sweeps for ax in p.figure.axes
+              if ax.get_title(loc="left").endswith("max_tip_deflection"))
+    assert ax.get_xlabel() == "payload.mass [kg]"
+    assert ax.get_ylabel() == "max_tip_deflection [m]"
+    (line,) = ax.lines
+    np.testing.assert_array_equal(line.get_xdata(), [0.1, 0.2, 0.3])
+    np.testing.assert_array_equal(line.get_ydata(), [r.result.metrics["max_tip_deflection"][0]
+                                                     for r in runs])
+
+
+def test_sweep_with_two_factors_draws_one_line_per_other_value(tmp_path, simulate_case):
+    import shutil
+
+    d = tmp_path / "grid"
+    d.mkdir()
+    for m in (0.1, 0.2):
+        for amp in (1.0, 2.0, 3.0):
+            p = simulate_case("model1_bangbang", "solver.t_end=0.3", f"payload.mass={m}",
+                              f"input.amplitude={amp}")
+            shutil.copy(p, d / p.name)
+    sweeps = by_kind(pages_of(d), "sweep")
+    by_factor = {p.name.split("_", 1)[1]: p.figure for p in sweeps}
+    assert set(by_factor) >= {"input_amplitude", "payload_mass"}
+    ax = next(ax for ax in by_factor["input_amplitude"].axes
+              if ax.get_title(loc="left").endswith("peak_torque"))
+    assert len(ax.lines) == 2                         # one per payload mass
+    for line in ax.lines:
+        np.testing.assert_array_equal(line.get_xdata(), [1.0, 2.0, 3.0])
+        np.testing.assert_allclose(line.get_ydata(), [1.0, 2.0, 3.0])   # peak |tau| = A
+    legend_texts = [t.get_text() for t in by_factor["input_amplitude"].legends[0].get_texts()]
+    assert legend_texts == ["payload.mass=0.1", "payload.mass=0.2"]
+
+
+def test_co_varying_parameters_are_one_factor(model1, model2):
+    (factor,) = varied_factors(load_runs([model1, model2]))
+    assert factor.key == "preset" and factor.values == ["I", "II"]
+    assert {"joints.0.type", "joints.0.G", "joints.0.ks"} <= set(factor.keys)
+    sweep = by_kind(pages_of(model1, model2), "sweep")[0].figure
+    ax = sweep.axes[0]
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["I", "II"]
+
+
+def test_separate_and_no_sweep(model1, model2):
+    assert [p.kind for p in pages_of(model1, model2, separate=True)] == [
+        "response", "energy", "response", "energy", "sweep"]
+    assert [p.kind for p in pages_of(model1, model2, sweep=False)] == ["response", "energy"]
+    one = pages_of(model1, model2, separate=True)[0]
+    assert len(one.runs) == 1 and [len(ax.lines) for ax in one.figure.axes][0] == 1
+
+
+def test_identical_labels_are_disambiguated(model1, edited_label):
+    runs = load_runs([model1, edited_label])
+    assert len({r.label for r in runs}) == 2
+
+
+@pytest.fixture
+def edited_label(model1, tmp_path):
+    """A copy of model1 under another run id (same config: same label)."""
+    import shutil
+
+    import h5py
+
+    p = tmp_path / "copy.h5"
+    shutil.copy(model1, p)
+    with h5py.File(p, "r+") as f:
+        f.attrs["run_id"] = "0123456789abcdef"
+    return p
