@@ -96,8 +96,8 @@ def test_zip_pairs_values():
 
 def test_random_is_reproducible_and_in_range():
     table = {"method": "random", "samples": 50, "seed": 7,
-             "params": {"payload.mass": "interval(0.0, 0.5)", "joints.0.ks": "loginterval(10, 1000)",
-                        "basis": "paper,clamped-mass"}}
+             "params": {"payload.mass": "interval(0.0, 0.5)",
+                        "joints.0.ks": "loginterval(10, 1000)", "basis": "paper,clamped-mass"}}
     a, b = parse_spec(table).expand(), parse_spec(table).expand()
     assert a == b and len(a) == 50
     c = parse_spec({**table, "seed": 8}).expand()

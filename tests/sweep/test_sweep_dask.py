@@ -1,0 +1,56 @@
+"""The same sweep through a real Dask LocalCluster (loopback, two worker processes)."""
+
+from __future__ import annotations
+
+import pytest
+
+distributed = pytest.importorskip("distributed")
+
+from flexrun.executors import DaskPool  # noqa: E402
+from flexrun.io.hdf5 import read_result  # noqa: E402
+from flexrun.store import Store  # noqa: E402
+from flexrun.sweep import build_sweep  # noqa: E402
+from flexrun.sweep_runner import run_sweep  # noqa: E402
+
+DATA = {"preset": "III", "input": {"type": "bang-bang", "amplitude": 0.2, "duration": 0.1},
+        "solver": {"t_end": 0.2, "output_dt": 0.04, "check_step": False},
+        "sweep": {"params": {"payload.mass": "0.0, 0.1, 0.2", "solver.dt": "0.001, 0.04"}}}
+
+
+@pytest.fixture(scope="module")
+def client():
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                       host="127.0.0.1", dashboard_address=None)
+    c = distributed.Client(cluster)
+    yield c
+    c.close()
+    cluster.close()
+
+
+def test_sweep_on_a_local_cluster(client, tmp_path):
+    sweep = build_sweep(DATA, "dask.toml")
+    seen = []
+    report = run_sweep(sweep, tmp_path, DaskPool(client=client),
+                       on_event=lambda kind, payload: seen.append(kind))
+    assert report.execution and not report.execution.interrupted
+    by_point = report.outcomes
+    assert len(by_point) == 6
+    workers = {o.worker for o in by_point.values()}
+    assert len(workers) == 2  # both worker processes took jobs
+    for p in sweep.points:
+        o = by_point[p.index]
+        r = read_result(tmp_path / f"{p.run_id}.h5")
+        assert r.run_id == p.run_id and r.status == o.status
+        # dt = 40 ms with the step check off goes non-finite: failed, with its reason
+        assert o.ok == (p.params["solver.dt"] == 0.001)
+        if not o.ok:
+            assert "non-finite" in o.error
+    assert seen.count("done") == 6
+    m = Store(tmp_path).load_manifest("dask")
+    assert m.state == "failed" and m.counts() == {"ok": 3, "failed": 3}
+    # the cluster is left running for its owner; a second run redoes only the failed points
+    again = run_sweep(build_sweep(DATA, "dask.toml"), tmp_path, DaskPool(client=client))
+    assert sorted(again.outcomes) == [p.index for p in sweep.points
+                                      if p.params["solver.dt"] != 0.001]
+    assert again.count("cached") == 3
+    assert client.status == "running"
