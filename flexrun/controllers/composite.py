@@ -1,0 +1,180 @@
+"""``composite-sp``: the composite singular-perturbation controller (spec section 7).
+
+    tau   = tau_s + tau_f
+    tau_s = eq 106 (:class:`~flexrun.controllers.computed_torque.ComputedTorque`)
+    tau_f = -K_f (e - e_bar, e_dot - [e_bar_dot])
+
+with ``e = (q, delta)`` the elastic coordinates (``q`` alone for rigid joints) and
+``e_bar`` their quasi-steady-state values along the reference (eqs 101-102 with the
+reference acceleration, :class:`~flexrun.controllers.reference.Reference`). ``K_f`` is
+python-control's ``lqr`` of the complete fast subsystem
+(:func:`~flexrun.controllers.linear.fast_subsystem`) with the config's weights ``Q`` (on
+``(e, e_dot)``, size ``2 n_e``) and ``R`` (on tau, size n), computed at the reference's
+final configuration (``schedule = "final"``) or at ``schedule_points`` configurations
+along the reference and interpolated linearly in time (``schedule = "trajectory"``).
+
+Diagnostics (in ``/metrics``): the spectrum of the designed fast loop, and of the
+linearised *composite* loop (slow and fast parts together, about the final configuration),
+which is what the weak time-scale separation of the paper's Model IV puts at risk.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+
+from flexrun.controllers.computed_torque import ComputedTorque
+from flexrun.controllers.linear import (
+    fast_subsystem,
+    full_linearization,
+    lqr_gain,
+    max_real,
+    rest_configuration,
+)
+from flexrun.controllers.options import as_bool, as_choice, as_positive_int, as_weight
+from flexrun.registry import controller_registry
+
+__all__ = ["CompositeSP", "default_fast_weights"]
+
+
+def default_fast_weights(n_q: int, n_flex: int) -> list[float]:
+    """Default diagonal of ``Q`` on ``(q, delta, q_dot, delta_dot)``."""
+    return [100.0] * n_q + [100.0] * n_flex + [1.0] * n_q + [1.0] * n_flex
+
+
+@controller_registry.register("composite-sp")
+class CompositeSP(ComputedTorque):
+    """Slow computed torque plus fast LQR state feedback (see the module docstring).
+
+    Options (besides those of ``computed-torque``): ``Q``, ``R`` (LQR weights; a number,
+    the diagonal, or a matrix), ``schedule`` (``"final"`` or ``"trajectory"``),
+    ``schedule_points`` (default 11), ``quasi_static`` (use e_bar, default true),
+    ``quasi_static_rates`` (also subtract e_bar_dot from the rates, default false).
+    """
+
+    name = "composite-sp"
+    OPTIONS: ClassVar[dict[str, Any]] = {
+        **ComputedTorque.OPTIONS, "Q": None, "R": 1.0, "schedule": "final",
+        "schedule_points": 11, "quasi_static": "reference", "quasi_static_rates": False}
+
+    def __init__(self, model, reference=None, **options: Any):
+        super().__init__(model, reference, **options)
+        c = self.coords
+        self.n_z = 2 * c.n_e
+        self.qss = as_choice(self.opts["quasi_static"], ("reference", "commanded", "none"),
+                             "quasi_static")
+        self.use_qss_rates = as_bool(self.opts["quasi_static_rates"], "quasi_static_rates")
+        self.schedule = as_choice(self.opts.get("schedule", "final"), ("final", "trajectory"),
+                                  "schedule")
+        self.schedule_points = as_positive_int(self.opts.get("schedule_points", 11),
+                                               "schedule_points", minimum=2)
+        if self.schedule == "final":
+            times = np.array([self.ref.t_d])
+        else:
+            times = np.linspace(0.0, self.ref.t_d, self.schedule_points)
+        self.gain_times = times
+        self.gains = self.design_gains(times)             # (k, n, 2 n_e)
+        self.K_f = self.gains[-1]
+        self.fast_eigs = np.array([np.linalg.eigvals(A - B @ K) for (A, B), K in zip(
+            (fast_subsystem(model, self._design_configuration(t), c) for t in times),
+            self.gains, strict=True)])                    # (k, 2 n_e)
+
+    # ----------------------------------------------------------------- design
+    @property
+    def k_c(self) -> float:
+        """The paper's common scale factor: the smallest modal or joint stiffness [N m]."""
+        k = np.concatenate([np.asarray(self.model.K_w, float),
+                            [self.model.params.joints[j].ks for j in self.flex]])
+        return float(np.min(k))
+
+    def design_gains(self, times: np.ndarray) -> np.ndarray:
+        """Fast gains (k, n, 2 n_e) at the configurations of the reference at ``times``."""
+        c = self.coords
+        Q = self.opts["Q"]
+        if Q is None:
+            Q = default_fast_weights(c.n_q, c.n_e - c.n_q)
+        self.Q = as_weight(Q, self.n_z, "Q", definite=False)
+        self.R = as_weight(self.opts["R"], self.n, "R", definite=True)
+        return np.array([self.fast_gain(self._design_configuration(t))[0] for t in times])
+
+    def _design_configuration(self, t: float) -> np.ndarray:
+        return rest_configuration(self.model, self.ref.theta(t)[0])
+
+    def fast_gain(self, Q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """LQR gain (n, 2 n_e) of the fast subsystem at ``Q0`` and its closed-loop spectrum."""
+        A, B = fast_subsystem(self.model, Q0, self.coords)
+        return lqr_gain(A, B, self.Q, self.R, q_field="controller.Q")
+
+    # ----------------------------------------------------------------- run time
+    def gain_at(self, t: float) -> np.ndarray:
+        """The fast gain in use at time t (interpolated when scheduled)."""
+        times = self.gain_times
+        if len(times) == 1 or t >= times[-1]:
+            return self.K_f
+        if t <= times[0]:
+            return self.gains[0]
+        k = min(int(np.searchsorted(times, t, side="right")) - 1, len(times) - 2)
+        f = (t - times[k]) / (times[k + 1] - times[k])
+        return (1.0 - f) * self.gains[k] + f * self.gains[k + 1]
+
+    def fast_torque(self, t: float, x: np.ndarray, e_bar: np.ndarray | None = None,
+                    e_bar_dot: np.ndarray | None = None) -> np.ndarray:
+        """``tau_f`` [N m], shape (n,), about the quasi-steady ``e_bar`` and ``e_bar_dot``
+        (each (n_e,); None: zero)."""
+        z = self.elastic_state(x)
+        ne = self.coords.n_e
+        if e_bar is not None:
+            z[:ne] -= e_bar
+        if e_bar_dot is not None:
+            z[ne:] -= e_bar_dot
+        return -(self.gain_at(t) @ z)
+
+    def feedback(self, t: float, x: np.ndarray) -> np.ndarray:
+        tau_s, M, h, v = self.slow_parts(t, x)
+        ne = self.coords.n_e
+        e_bar = e_bar_dot = None
+        if self.qss == "commanded":
+            e_bar = self.slow.deflection(M, h, v)
+            if self.use_qss_rates:
+                # on the slow manifold theta_dd = v, so v_dot follows from the state
+                v_dot = (self.ref.jerk(t) + self.Kps @ (self.ref.theta(t)[1] - x[self.i_theta_dot])
+                         + self.Kvs @ (self.ref.theta(t)[2] - v))
+                e_bar_dot = self.slow.deflection(M, 0.0 * h, v_dot)
+        elif self.qss == "reference":
+            e = self.ref.elastic(t)
+            e_bar = e[:ne]
+            if self.use_qss_rates:
+                e_bar_dot = e[ne:2 * ne]
+        return tau_s + self.fast_torque(t, x, e_bar, e_bar_dot)
+
+    # ----------------------------------------------------------------- diagnostics
+    def closed_loop_matrix(self) -> np.ndarray:
+        """State matrix of the linearised composite loop about the final configuration,
+        state ``(Q, Q_dot)`` deviations, shape (2 n_dof, 2 n_dof)."""
+        chain, nd, c = self.model, self.nd, self.coords
+        Q0 = rest_configuration(chain, self.ref.theta_final)
+        A, B = full_linearization(chain, Q0)
+        Mr, _ = self.slow.inertia(self.ref.theta_final)
+        E = np.zeros((self.n, nd))
+        E[np.arange(self.n), self.i_theta] = 1.0
+        ne = c.n_e
+        Kp, Kv = Mr @ self.Kps @ E, Mr @ self.Kvs @ E
+        if self.qss == "commanded":      # e_bar = G v, v = -(Kps dtheta + Kvs dtheta_dot)
+            M, h = self.slow.mass_bias(self.ref.theta_final)
+            G = np.column_stack([self.slow.deflection(M, h, u) for u in np.eye(self.n)])
+            Kp = Kp + self.K_f[:, :ne] @ G @ self.Kps @ E
+            Kv = Kv + self.K_f[:, :ne] @ G @ self.Kvs @ E
+            if self.use_qss_rates:   # e_bar_dot = G v_dot, v_dot = -Kps dth_dot - Kvs v
+                Kp = Kp - self.K_f[:, ne:] @ G @ self.Kvs @ self.Kps @ E
+                Kv = Kv + self.K_f[:, ne:] @ G @ (self.Kps - self.Kvs @ self.Kvs) @ E
+        K = np.hstack([Kp + self.K_f[:, :ne] @ c.S, Kv + self.K_f[:, ne:] @ c.S])
+        return A - B @ K
+
+    def metrics(self, outputs: dict[str, np.ndarray]) -> dict[str, Any]:
+        return {
+            "fast_loop_max_real_eig": max_real(self.fast_eigs.ravel()),
+            "closed_loop_max_real_eig": max_real(np.linalg.eigvals(self.closed_loop_matrix())),
+            "k_c": self.k_c,
+            "mu": 1.0 / self.k_c,
+        }

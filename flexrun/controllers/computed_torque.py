@@ -1,0 +1,65 @@
+"""``computed-torque``: the slow control of eq 106 alone.
+
+    tau_s = M_r(theta) (theta_dd_d + Kps (theta_d - theta) + Kvs (theta_dot_d - theta_dot))
+            [+ f1(theta, theta_dot)]
+
+with ``M_r = M11(theta, q = 0) + J`` the rigid-arm inertia (rotors included) and ``f1`` the
+rigid-arm velocity terms, both at the measured link angles (see
+:class:`~flexrun.controllers.slow.SlowModel`). ``velocity_terms = true`` adds f1 (the
+paper's eq 106 leaves it out).
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+
+from flexrun.controllers.options import as_bool, as_matrix
+from flexrun.controllers.tracking import TrackingController
+from flexrun.registry import controller_registry
+
+__all__ = ["ComputedTorque", "PAPER_KPS", "PAPER_KVS"]
+
+#: Slow gains of the paper's section 9 (diagonal) [1/s^2], [1/s].
+PAPER_KPS = 5.0
+PAPER_KVS = 2.0
+
+
+@controller_registry.register("computed-torque")
+class ComputedTorque(TrackingController):
+    """Computed-torque slow control (eq 106). Options: ``Kps`` [1/s^2] (default 5),
+    ``Kvs`` [1/s] (default 2), ``velocity_terms`` (default false)."""
+
+    name = "computed-torque"
+    OPTIONS: ClassVar[dict[str, Any]] = {"Kps": PAPER_KPS, "Kvs": PAPER_KVS,
+                                         "velocity_terms": False}
+
+    def __init__(self, model, reference=None, **options: Any):
+        super().__init__(model, reference, **options)
+        n = self.n
+        self.Kps = as_matrix(self.opts["Kps"], (n, n), "Kps")
+        self.Kvs = as_matrix(self.opts["Kvs"], (n, n), "Kvs")
+        self.velocity_terms = as_bool(self.opts["velocity_terms"], "velocity_terms")
+
+    def slow_parts(self, t: float, x: np.ndarray):
+        """``tau_s`` of eq 106 [N m] (n,), with what it was computed from: ``M`` and ``h`` at
+        the measured ``(theta, theta_dot)`` with q = 0 (see :meth:`SlowModel.mass_bias`) and
+        the commanded link acceleration ``v`` [rad/s^2] (n,)."""
+        pos, vel, acc = self.ref.theta(t)
+        th = x[self.i_theta]
+        thd = x[self.i_theta_dot]
+        M, h = self.slow.mass_bias(th, thd)
+        Mr, f1 = self.slow.rigid_part(M, h)
+        v = acc + self.Kps @ (pos - th) + self.Kvs @ (vel - thd)
+        tau = Mr @ v
+        if self.velocity_terms:
+            tau += f1
+        return tau, M, h, v
+
+    def slow_torque(self, t: float, x: np.ndarray) -> np.ndarray:
+        """``tau_s`` of eq 106 [N m], shape (n,)."""
+        return self.slow_parts(t, x)[0]
+
+    def feedback(self, t: float, x: np.ndarray) -> np.ndarray:
+        return self.slow_parts(t, x)[0]

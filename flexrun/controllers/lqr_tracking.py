@@ -1,0 +1,92 @@
+"""``lqr-tracking``: full-state LQR about the final configuration, with feedforward.
+
+    tau = tau_ff(t) - K (x - x_ref(t)),   x = (Q, Q_dot)
+
+``K`` is python-control's ``lqr`` of the complete linearisation
+(:func:`~flexrun.controllers.linear.full_linearization`: rotor and link angles, modes and
+their rates) about the reference's final configuration, with weights ``Q`` (size
+``2 n_dof``, in the state order ``(alpha_flex, theta, q, alpha_dot_flex, theta_dot,
+q_dot)``) and ``R`` (size n). The reference state contains the quasi-static deflection
+the trajectory needs (``deflection = true``): ``q = q_bar``, ``alpha = theta_d +
+delta_bar`` and their rates (:class:`~flexrun.controllers.reference.Reference`). The
+feedforward is the computed torque of the rigid arm along the reference,
+``M_r(theta_d) theta_dd_d + f1(theta_d, theta_dot_d)``, plus ``J delta_bar_dd`` (the
+rotors' share of the deflection) when the deflection is in the reference.
+``deflection = false`` gives the plain version (rigid reference, rigid feedforward).
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+
+from flexrun.controllers.linear import full_linearization, lqr_gain, max_real, rest_configuration
+from flexrun.controllers.options import as_bool, as_weight
+from flexrun.controllers.tracking import TrackingController
+from flexrun.registry import controller_registry
+
+__all__ = ["LQRTracking", "default_tracking_weights"]
+
+
+def default_tracking_weights(chain) -> np.ndarray:
+    """Default diagonal of ``Q`` on ``(Q, Q_dot)``: link angles 100, modes 10, rates 1,
+    rotor angles 0 (they follow from the links and the joint deflection)."""
+    nd = chain.n_dof
+    w = np.zeros(2 * nd)
+    w[chain.i_theta] = 100.0
+    w[chain.n_flex + chain.n:nd] = 10.0
+    w[nd:] = 1.0
+    return w
+
+
+@controller_registry.register("lqr-tracking")
+class LQRTracking(TrackingController):
+    """Full-state LQR tracking (see the module docstring). Options: ``Q``, ``R`` (a number,
+    the diagonal or a matrix), ``deflection`` (default true), ``velocity_terms`` (f1 in the
+    feedforward, default true)."""
+
+    name = "lqr-tracking"
+    OPTIONS: ClassVar[dict[str, Any]] = {"Q": None, "R": 1.0, "deflection": True,
+                                         "velocity_terms": True}
+
+    def __init__(self, model, reference=None, **options: Any):
+        super().__init__(model, reference, **options)
+        nd = self.nd
+        Q = self.opts["Q"]
+        self.Q = as_weight(default_tracking_weights(model) if Q is None else Q, 2 * nd, "Q",
+                           definite=False)
+        self.R = as_weight(self.opts["R"], self.n, "R", definite=True)
+        self.deflection = as_bool(self.opts["deflection"], "deflection")
+        self.velocity_terms = as_bool(self.opts["velocity_terms"], "velocity_terms")
+        self.Q0 = rest_configuration(model, self.ref.theta_final)
+        A, B = full_linearization(model, self.Q0)
+        self.K, self.eigs = lqr_gain(A, B, self.Q, self.R, q_field="controller.Q")
+        self._A, self._B = A, B
+        c = self.coords
+        self._Te, self._Tth = c.T_e, c.T_theta
+        self._xref = np.zeros(2 * nd)
+
+    def reference_state(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """``x_ref = (Q_ref, Q_dot_ref)`` (2 n_dof,) and ``tau_ff`` (n,) at time t."""
+        nd, ne = self.nd, self.coords.n_e
+        pos, vel, acc = self.ref.theta(t)
+        x = self._xref
+        x[:nd] = self._Tth @ pos
+        x[nd:] = self._Tth @ vel
+        M, h = self.slow.mass_bias(pos, vel if self.velocity_terms else None)
+        Mr, f1 = self.slow.rigid_part(M, h)
+        tau = Mr @ acc + f1
+        if self.deflection and 0.0 <= t < self.ref.t_d:
+            e = self.ref.elastic(t)
+            x[:nd] += self._Te @ e[:ne]
+            x[nd:] += self._Te @ e[ne:2 * ne]
+            tau[self.flex] += self.slow.J_flex[self.flex] * e[2 * ne + self.coords.n_q:]
+        return x, tau
+
+    def feedback(self, t: float, x: np.ndarray) -> np.ndarray:
+        x_ref, tau_ff = self.reference_state(t)
+        return tau_ff - self.K @ (x[:2 * self.nd] - x_ref)
+
+    def metrics(self, outputs: dict[str, np.ndarray]) -> dict[str, Any]:
+        return {"closed_loop_max_real_eig": max_real(self.eigs)}

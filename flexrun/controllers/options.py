@@ -1,0 +1,117 @@
+"""Validation of controller options (the extra keys of the config's ``[controller]`` table).
+
+Every helper raises :class:`~flexrun.errors.ConfigError` with ``field`` set to the dotted
+path ``controller.<key>``, so that the CLI reports the offending field and exits with
+code 2. Nothing here is evaluated: options are plain numbers, lists and strings.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+import numpy as np
+
+from flexrun.errors import ConfigError
+
+__all__ = ["field", "check_keys", "as_vector", "as_matrix", "as_weight", "as_choice",
+           "as_bool", "as_positive_int"]
+
+
+def field(key: str) -> str:
+    """The dotted config path of controller option ``key``."""
+    return f"controller.{key}"
+
+
+def check_keys(options: Mapping[str, Any], allowed: Iterable[str], controller: str) -> None:
+    """Refuse options that ``controller`` does not know (a typo would otherwise be ignored)."""
+    allowed = set(allowed)
+    for key in options:
+        if key not in allowed:
+            raise ConfigError(f"unknown option for controller {controller!r}; expected one of "
+                              f"{', '.join(sorted(allowed)) or '(none)'}", field=field(key))
+
+
+def _array(value: Any, key: str) -> np.ndarray:
+    if isinstance(value, str | bytes | Mapping):
+        raise ConfigError(f"expected a number or an array of numbers, got {value!r}",
+                          field=field(key))
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError("expected a number or a rectangular array of numbers",
+                          field=field(key)) from None
+    if not np.all(np.isfinite(a)):
+        raise ConfigError("values must be finite", field=field(key))
+    return a
+
+
+def as_vector(value: Any, n: int, key: str, *, nonnegative: bool = False) -> np.ndarray:
+    """A scalar (broadcast) or a list of ``n`` numbers -> array of shape (n,)."""
+    a = _array(value, key)
+    if a.ndim == 0:
+        a = np.full(n, float(a))
+    if a.shape != (n,):
+        raise ConfigError(f"expected a number or {n} numbers, got shape {a.shape}",
+                          field=field(key))
+    if nonnegative and np.any(a < 0):
+        raise ConfigError("values must be >= 0", field=field(key))
+    return a
+
+
+def as_matrix(value: Any, shape: tuple[int, int], key: str, *, diagonal_ok: bool = True
+              ) -> np.ndarray:
+    """A gain matrix of ``shape``; a scalar or a list of ``shape[0]`` numbers is a diagonal
+    (square shapes only, if ``diagonal_ok``)."""
+    a = _array(value, key)
+    square = shape[0] == shape[1]
+    if diagonal_ok and square and a.ndim == 0:
+        a = np.eye(shape[0]) * float(a)
+    elif diagonal_ok and square and a.ndim == 1 and a.shape == (shape[0],):
+        a = np.diag(a)
+    if a.shape != shape:
+        what = f"a {shape[0]} x {shape[1]} matrix"
+        if diagonal_ok and square:
+            what += f" (or a number, or {shape[0]} diagonal values)"
+        raise ConfigError(f"expected {what}, got shape {a.shape}", field=field(key))
+    return a
+
+
+def as_weight(value: Any, n: int, key: str, *, definite: bool) -> np.ndarray:
+    """An LQR weight: symmetric, positive definite (``definite``) or semi-definite.
+
+    Accepts a number, ``n`` diagonal values or an ``n x n`` matrix.
+    """
+    W = as_matrix(value, (n, n), key)
+    if not np.allclose(W, W.T, rtol=1e-10, atol=1e-12 * max(1.0, float(np.max(np.abs(W))))):
+        raise ConfigError("the weight matrix must be symmetric", field=field(key))
+    W = 0.5 * (W + W.T)
+    lam = np.linalg.eigvalsh(W) if n else np.zeros(0)
+    scale = max(1.0, float(np.max(np.abs(lam)))) if n else 1.0
+    if definite and (n == 0 or np.min(lam) <= 1e-9 * scale):
+        raise ConfigError(f"must be positive definite (smallest eigenvalue "
+                          f"{np.min(lam) if n else 0:.3g})", field=field(key))
+    if not definite and n and np.min(lam) < -1e-9 * scale:
+        raise ConfigError(f"must be positive semi-definite (smallest eigenvalue "
+                          f"{np.min(lam):.3g})", field=field(key))
+    return W
+
+
+def as_choice(value: Any, choices: Iterable[str], key: str) -> str:
+    choices = tuple(choices)
+    if value not in choices:
+        raise ConfigError(f"expected one of {', '.join(map(repr, choices))}, got {value!r}",
+                          field=field(key))
+    return str(value)
+
+
+def as_bool(value: Any, key: str) -> bool:
+    if not isinstance(value, bool):
+        raise ConfigError(f"expected true or false, got {value!r}", field=field(key))
+    return value
+
+
+def as_positive_int(value: Any, key: str, minimum: int = 1) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ConfigError(f"expected an integer >= {minimum}, got {value!r}", field=field(key))
+    return int(value)

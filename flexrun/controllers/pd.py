@@ -1,0 +1,43 @@
+"""``pd``: independent joint PD control on the link angles or on the rotor angles.
+
+    tau = Kp (theta_d - y) + Kd (theta_dot_d - y_dot),   y = theta ("link") or alpha ("rotor")
+
+``Kp`` [N m/rad] and ``Kd`` [N m s/rad] are per joint (a number for every joint, a list, or
+an n x n matrix). On the rotor angles the loop is collocated (passive for any positive
+gains); on the link angles of a flexible-joint arm it is not, and high gains destabilise it.
+For rigid joints alpha is theta, so both choices coincide.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+
+from flexrun.controllers.options import as_choice, as_matrix
+from flexrun.controllers.tracking import TrackingController
+from flexrun.registry import controller_registry
+
+__all__ = ["PD"]
+
+
+@controller_registry.register("pd")
+class PD(TrackingController):
+    """Joint PD control. Options: ``Kp`` (default 10), ``Kd`` (default 4), ``on``
+    (``"link"``, default, or ``"rotor"``)."""
+
+    name = "pd"
+    OPTIONS: ClassVar[dict[str, Any]] = {"Kp": 10.0, "Kd": 4.0, "on": "link"}
+
+    def __init__(self, model, reference=None, **options: Any):
+        super().__init__(model, reference, **options)
+        n = self.n
+        self.Kp = as_matrix(self.opts["Kp"], (n, n), "Kp")
+        self.Kd = as_matrix(self.opts["Kd"], (n, n), "Kd")
+        self.on = as_choice(self.opts["on"], ("link", "rotor"), "on")
+        self._iy = self.i_theta if self.on == "link" else self.i_act
+
+    def feedback(self, t: float, x: np.ndarray) -> np.ndarray:
+        pos, vel, _ = self.ref.theta(t)
+        iy = self._iy
+        return self.Kp @ (pos - x[iy]) + self.Kd @ (vel - x[self.nd + iy])

@@ -1,0 +1,104 @@
+"""The slow (rigid-arm) model of a chain and its quasi-steady-state deflection.
+
+With the elastic coordinates frozen at zero the chain is a rigid arm whose rotors turn with
+their links: inertia ``M_r(theta) = M_theta,theta(theta, q = 0) + J_flex`` (the rotor
+inertia of the flexible joints sits on alpha, that of rigid joints is already in
+``M_theta,theta``) and velocity terms ``f1(theta, theta_dot)`` (the paper's f1). These give
+the slow control of eq 106.
+
+Quasi-steady state (paper eqs 101-102, the boundary layer at mu = 0): while the links follow
+``theta(t)`` with acceleration ``theta_dd``, the elastic coordinates that hold the
+equations of motion with ``q_dd = delta_dd = 0`` and ``q_dot = 0`` are
+
+    K_w q_bar        = -(M_q,theta theta_dd + f2)        (q rows)
+    k_s,j delta_bar_j =  (M_theta,theta theta_dd + f1)_j  (theta row of flexible joint j)
+
+with M and the velocity terms at ``(theta, q = 0)``. This is eqs 101-102 written without H:
+with the block inverse identity ``H22^-1 H21 = -M21 M11^-1`` they are the same.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from flexrun._jit import kernels
+
+__all__ = ["SlowModel"]
+
+
+class SlowModel:
+    """Rigid-arm inertia, velocity terms and quasi-static deflection of a chain.
+
+    Parameters
+    ----------
+    chain : Chain
+    """
+
+    def __init__(self, chain):
+        self.chain = chain
+        self.P = chain.kernel_params
+        n, nd = chain.n, chain.n_dof
+        self.n = n
+        self.i_theta = np.asarray(chain.i_theta)
+        self.i_q = np.arange(chain.n_flex + n, nd)
+        self.flex = np.nonzero(chain.flexible)[0]
+        self.i_alpha_flex = np.asarray(chain.i_alpha)[self.flex]
+        self.J_flex = np.array([j.J if j.flexible else 0.0 for j in chain.params.joints])
+        self.ks_flex = np.array([chain.params.joints[j].ks for j in self.flex])
+        self.K_w = np.asarray(chain.K_w, float)
+        self._Q = np.zeros(nd)
+        self._Qd = np.zeros(nd)
+        self._ix_tt = np.ix_(self.i_theta, self.i_theta)
+
+    def mass_bias(self, theta: np.ndarray, theta_dot: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray]:
+        """``M`` (n_dof, n_dof) and velocity terms ``h`` (n_dof,) at ``(theta, q = 0)``, the
+        rotors aligned with their links; ``h = 0`` when ``theta_dot`` is None."""
+        Q, Qd = self._Q, self._Qd
+        Q[self.i_theta] = theta
+        Q[self.i_alpha_flex] = theta[self.flex]
+        if theta_dot is None:
+            Qd[:] = 0.0
+        else:
+            Qd[self.i_theta] = theta_dot
+            Qd[self.i_alpha_flex] = theta_dot[self.flex]
+        return kernels.mass_bias(Q, Qd, self.P)
+
+    def rigid_part(self, M: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``M_r`` (n, n) [kg m^2] and ``f1`` (n,) [N m] from :meth:`mass_bias`'s output."""
+        Mr = M[self._ix_tt]
+        Mr[np.diag_indices(self.n)] += self.J_flex
+        return Mr, h[self.i_theta]
+
+    def deflection(self, M: np.ndarray, h: np.ndarray, theta_dd: np.ndarray) -> np.ndarray:
+        """Quasi-steady ``e_bar = (q_bar, delta_bar)`` for link accelerations ``theta_dd``,
+        from :meth:`mass_bias`'s output; shape (n * n_m + n_flex,)."""
+        gen = M[:, self.i_theta] @ theta_dd + h          # generalised force the motion needs
+        q_bar = -gen[self.i_q] / self.K_w
+        delta_bar = gen[self.i_theta[self.flex]] / self.ks_flex
+        return np.concatenate([q_bar, delta_bar])
+
+    def inertia(self, theta: np.ndarray, theta_dot: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """``M_r(theta)`` (n, n) [kg m^2] and ``f1(theta, theta_dot)`` (n,) [N m].
+
+        ``f1`` is zero when ``theta_dot`` is None.
+        """
+        return self.rigid_part(*self.mass_bias(theta, theta_dot))
+
+    def quasi_static(self, theta: np.ndarray, theta_dot: np.ndarray, theta_dd: np.ndarray
+                     ) -> np.ndarray:
+        """Quasi-steady elastic coordinates ``e_bar = (q_bar, delta_bar)``.
+
+        Parameters
+        ----------
+        theta, theta_dot, theta_dd : ndarray, shape (n,)
+            Slow motion [rad, rad/s, rad/s^2].
+
+        Returns
+        -------
+        ndarray, shape (n * n_m + n_flex,)
+            ``q_bar`` (modal, link-major) then ``delta_bar`` [rad] of the flexible joints.
+        """
+        M, h = self.mass_bias(theta, theta_dot)
+        return self.deflection(M, h, theta_dd)

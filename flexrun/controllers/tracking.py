@@ -1,0 +1,73 @@
+"""Common parts of the controllers that track the run's reference trajectory.
+
+:class:`TrackingController` checks that the run has a reference, keeps the index arrays to
+read the augmented state ``x = (Q, Q_dot, W_in, W_d)`` cheaply, the chain's
+:class:`~flexrun.controllers.slow.SlowModel` and the precomputed
+:class:`~flexrun.controllers.reference.Reference`. Subclasses declare their options in
+``OPTIONS`` (name -> default) and parse them in ``__init__``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+
+from flexrun.controllers.base import Controller
+from flexrun.controllers.linear import ElasticCoordinates, elastic_coordinates
+from flexrun.controllers.options import check_keys
+from flexrun.controllers.reference import Reference
+from flexrun.controllers.slow import SlowModel
+from flexrun.errors import ConfigError
+
+__all__ = ["TrackingController"]
+
+
+class TrackingController(Controller):
+    """Base of the tracking controllers (see the module docstring).
+
+    Parameters
+    ----------
+    model : Chain
+    reference : Quintic
+        Required; a run without ``[reference]`` is a ConfigError.
+    **options
+        The controller's own options, checked against ``OPTIONS``.
+    """
+
+    #: Option names and their defaults (``None``: computed by the controller).
+    OPTIONS: ClassVar[dict[str, Any]] = {}
+
+    def __init__(self, model, reference=None, **options: Any):
+        super().__init__(model, reference)
+        check_keys(options, self.OPTIONS, self.name)
+        if reference is None:
+            raise ConfigError(f"controller {self.name!r} tracks a reference trajectory; add a "
+                              f"[reference] table", field="reference")
+        self.opts = {**self.OPTIONS, **options}
+        chain = model
+        nd = chain.n_dof
+        self.n, self.nd = chain.n, nd
+        self.i_theta = np.asarray(chain.i_theta)
+        self.i_theta_dot = nd + self.i_theta
+        self.i_act = np.asarray(chain.i_actuated)
+        self.i_act_dot = nd + self.i_act
+        self.flex = np.nonzero(chain.flexible)[0]
+        self.i_alpha_f = np.asarray(chain.i_alpha)[self.flex]
+        self.i_theta_f = self.i_theta[self.flex]
+        self.q0 = chain.n_flex + chain.n
+        self.coords: ElasticCoordinates = elastic_coordinates(chain)
+        self.slow = SlowModel(chain)
+        self.ref = Reference(reference, self.slow)
+
+    @classmethod
+    def from_options(cls, model, options: dict[str, Any], reference=None) -> Controller:
+        return cls(model, reference, **options)
+
+    # ----------------------------------------------------------------- state access
+    def elastic_state(self, x: np.ndarray) -> np.ndarray:
+        """``z = (q, delta_flex, q_dot, delta_dot_flex)`` from the augmented state."""
+        nd = self.nd
+        return np.concatenate([x[self.q0:nd], x[self.i_alpha_f] - x[self.i_theta_f],
+                               x[nd + self.q0:2 * nd],
+                               x[nd + self.i_alpha_f] - x[nd + self.i_theta_f]])
