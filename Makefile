@@ -22,3 +22,10 @@ bench:
 
 lint:
 	$(PY) -m ruff check flexrun tests benchmarks
+
+# Rewrite the golden results of tests/baselines/ and print what changed:
+#   make regen-baselines                 (all cases)
+#   make regen-baselines CASES="model1_bangbang model4_*"
+regen-baselines:
+	MPLBACKEND=Agg $(PY) -m pytest -q tests/baselines/test_regression.py --regen-baselines \
+		$(foreach c,$(CASES),--baseline-case '$(c)')

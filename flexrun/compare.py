@@ -51,7 +51,7 @@ from flexrun.errors import StoreError
 __all__ = ["Tolerance", "ToleranceTable", "Row", "RunComparison", "Comparison",
            "DEFAULT_RTOL", "DEFAULT_ATOL", "BUILTIN_TOLERANCES", "EXIT_CODES",
            "compare_results", "compare_paths", "parse_window", "parse_tolerance",
-           "result_files", "write_baseline", "flatten_config"]
+           "result_files", "write_baseline", "flatten_config", "publish"]
 
 #: Default relative tolerance (fraction of each signal's range).
 DEFAULT_RTOL = 1e-6
@@ -773,6 +773,14 @@ def _astuple(t: Any) -> tuple[float, float]:
 
 
 # ------------------------------------------------------------------------------ baselines
+def publish(tmp: str | Path, path: str | Path) -> None:
+    """Rename a finished temporary file into place, with the usual (umask) permissions."""
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(tmp, 0o666 & ~mask)
+    os.replace(tmp, path)
+
+
 def write_baseline(source, path: str | Path, every: int | None = None,
                    step: float | None = None, extra_attrs: Mapping[str, Any] | None = None,
                    ) -> Path:
@@ -843,7 +851,7 @@ def write_baseline(source, path: str | Path, every: int | None = None,
             g = f.create_group("metrics")
             for k, v in res.metrics.items():
                 g.attrs[k] = v
-        os.replace(tmp, path)
+        publish(tmp, path)
     except BaseException:
         try:
             os.unlink(tmp)

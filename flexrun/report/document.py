@@ -13,6 +13,7 @@ import tempfile
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
+from flexrun.compare import publish
 from flexrun.errors import StoreError
 from flexrun.report.control import control_figures
 from flexrun.report.energy import energy_figures
@@ -88,7 +89,7 @@ def write_pdf(pages: Sequence[ReportFigure], path: str | Path) -> Path:
                                "Creator": f"flexrun {__version__}"}) as pdf:
             for page in pages:
                 pdf.savefig(page.figure)
-        os.replace(tmp, path)
+        publish(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
@@ -106,7 +107,7 @@ def write_pngs(pages: Sequence[ReportFigure], directory: str | Path,
         tmp = _atomic_target(path, ".png.tmp")
         try:
             page.figure.savefig(tmp, format="png", dpi=dpi)
-            os.replace(tmp, path)
+            publish(tmp, path)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
             raise
