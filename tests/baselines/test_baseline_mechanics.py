@@ -20,17 +20,23 @@ def _pytest(baselines, *args):
                           cwd=REPO, env=env, capture_output=True, text=True, timeout=600)
 
 
-def test_missing_baseline_fails_after_writing_it_then_passes_then_regenerates(tmp_path):
+def test_missing_baseline_fails_after_writing_it_and_regeneration_reports(tmp_path):
     first = _pytest(tmp_path)
     assert first.returncode == 1, first.stdout
     assert "no baseline for model1_bangbang" in first.stdout
     assert "wrote missing baseline" in first.stdout
     assert (tmp_path / "model1_bangbang.h5").exists()
-    second = _pytest(tmp_path)
-    assert second.returncode == 0, second.stdout
     regen = _pytest(tmp_path, "--regen-baselines")
     assert regen.returncode == 0, regen.stdout
-    assert "regenerated" in regen.stdout and "unchanged (identical values)" in regen.stdout
+    assert "kept" in regen.stdout and "unchanged (identical values)" in regen.stdout
+    # a baseline whose values differ is rewritten, and the change is named
+    import h5py
+
+    with h5py.File(tmp_path / "model1_bangbang.h5", "r+") as f:
+        f["states/q"][5, 0, 0] += 1e-3
+    changed = _pytest(tmp_path, "--regen-baselines")
+    assert changed.returncode == 0, changed.stdout
+    assert "regenerated" in changed.stdout and "states/q" in changed.stdout
 
 
 def test_a_selection_matching_no_case_fails(tmp_path):

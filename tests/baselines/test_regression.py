@@ -51,6 +51,16 @@ def _shown(path):
     return path.relative_to(REPO) if path.is_relative_to(REPO) else path
 
 
+UNCHANGED = "unchanged (identical values)"
+
+
+def _same_identity(a, b) -> bool:
+    """Same run id, config and layout (then an unchanged baseline is kept as it is)."""
+    ra, rb = read_result(a), read_result(b)
+    keys = ("run_id", "config_hash", "config_toml", "model", "schema")
+    return all(ra.attrs.get(k) == rb.attrs.get(k) for k in keys)
+
+
 def _what_changed(old, new) -> str:
     """The largest changes between two baselines, relative to range."""
     rc = compare_results(old, new, rtol=0.0, atol=0.0)
@@ -58,7 +68,7 @@ def _what_changed(old, new) -> str:
         return "layout changed: " + "; ".join(rc.reasons)
     moved = sorted((r for r in rc.rows if r.max_abs > 0), key=lambda r: -r.max_rel)
     if not moved:
-        return "unchanged (identical values)"
+        return UNCHANGED
     return f"{len(moved)} datasets changed, largest: " + ", ".join(
         f"{r.name} {r.max_rel:.2g} of range" for r in moved[:4])
 
@@ -77,8 +87,11 @@ def test_case_against_baseline(case, config_path, baseline_path, regen, baseline
         fresh = write_baseline(new, tmp_path / "fresh.h5", step=BASELINE_STEP,
                                extra_attrs=provenance)
         change = _what_changed(base, fresh) if base.exists() else "created"
-        fresh.replace(base)
-        baseline_messages.append(f"regenerated {_shown(base)}: {change}")
+        if change == UNCHANGED and _same_identity(base, fresh):
+            baseline_messages.append(f"kept {_shown(base)}: {change}")
+        else:
+            fresh.replace(base)
+            baseline_messages.append(f"regenerated {_shown(base)}: {change}")
         return
     if not base.exists():
         write_baseline(new, base, step=BASELINE_STEP, extra_attrs=provenance)
