@@ -182,8 +182,13 @@ def warm_up(config=None) -> None:
 
 
 # ---------------------------------------------------------------------------- local pool
-def _watch_parent(ppid: int) -> None:
-    """Exit this worker as soon as the driver process is gone (killed with SIGKILL, say)."""
+def _watch_parent() -> None:
+    """Exit this worker as soon as its parent is gone (the driver killed with SIGKILL, say).
+
+    The parent is the driver (fork, spawn) or the fork server, which exits with the driver.
+    """
+    ppid = os.getppid()
+
     def loop():
         while True:
             time.sleep(0.25)
@@ -197,11 +202,11 @@ def _stop_on_sigterm(signum, frame):
     raise SystemExit(128 + signum)
 
 
-def _worker_main(conn, fn, warm, warm_config, ppid) -> None:
+def _worker_main(conn, fn, warm, warm_config) -> None:
     """Loop of a local worker process: receive a job, run it, send the outcome."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the driver's business
     signal.signal(signal.SIGTERM, _stop_on_sigterm)  # so temporaries are cleaned up
-    _watch_parent(ppid)
+    _watch_parent()
     if warm:
         warm_up(warm_config)
     while True:
@@ -238,7 +243,7 @@ class _Worker:
         parent, child = ctx.Pipe(duplex=True)
         self.conn = parent
         self.process = ctx.Process(target=_worker_main, name="flexrun-worker",
-                                   args=(child, fn, warm, warm_config, os.getpid()), daemon=True)
+                                   args=(child, fn, warm, warm_config), daemon=True)
         self.process.start()
         child.close()
         self.busy = False
@@ -269,8 +274,9 @@ class LocalPool:
     fn : callable
         The job function (default :func:`run_job`; tests pass others).
     start_method : str, optional
-        ``"fork"`` (default on Linux: workers start in milliseconds with the kernels already
-        loaded by the driver) or ``"spawn"``/``"forkserver"``.
+        ``"fork"`` (the default on Linux while the driver has a single thread: workers start
+        in milliseconds with the kernels already loaded by the driver), else
+        ``"forkserver"`` (a clean server process forks the workers) or ``"spawn"``.
     warm : bool
         Load the compiled kernels before the first job.
     warm_config : Config, optional
@@ -284,8 +290,14 @@ class LocalPool:
         self.slots = n_workers or default_workers()
         self.fn = fn
         if start_method is None:
-            start_method = "fork" if sys.platform.startswith("linux") else "spawn"
+            single = threading.active_count() == 1
+            start_method = ("fork" if single and sys.platform.startswith("linux") else
+                            "forkserver" if "forkserver" in mp.get_all_start_methods() else
+                            "spawn")
         self.ctx = mp.get_context(start_method)
+        if start_method == "forkserver":
+            self.ctx.set_forkserver_preload(["flexrun.executors", "flexrun.runner",
+                                             "flexrun.io.hdf5", "flexrun.store"])
         self.start_method = start_method
         self.warm, self.warm_config = warm, warm_config
         self.workers: list[_Worker] = []
@@ -308,11 +320,21 @@ class LocalPool:
         return _Worker(self.ctx, self.fn, warm_here, self.warm_config)
 
     def submit(self, job: Job) -> int:
+        from flexrun.errors import FlexrunError
+
         for i, w in enumerate(self.workers):
-            if not w.busy:
-                w.conn.send(job)
-                w.busy = True
-                return i
+            if w.busy:
+                continue
+            for _ in range(2):  # a worker that died while idle is replaced once
+                try:
+                    self.workers[i].conn.send(job)
+                    self.workers[i].busy = True
+                    return i
+                except (OSError, ValueError):
+                    code = self.workers[i].process.exitcode
+                    self._replace(i)
+            raise FlexrunError(f"local worker processes die before taking a job "
+                               f"({_exit_text(code)})")
         raise RuntimeError("no idle worker")  # execute() never over-submits
 
     def wait(self, handles, timeout: float) -> list[tuple[Any, str, Any]]:

@@ -213,11 +213,15 @@ class Store:
         return self._lock(f"run-{run_id}", timeout)
 
     @contextlib.contextmanager
-    def sweep_lock(self, sweep_id: str):
-        """Held for the whole of a sweep run; a second process running it is refused."""
+    def sweep_lock(self, sweep_id: str, wait: float = 3.0):
+        """Held for the whole of a sweep run; a second process running it is refused.
+
+        Waits up to ``wait`` seconds first: the workers of a runner that was just killed
+        still hold the lock for a moment (they exit once they notice).
+        """
         from filelock import Timeout
 
-        lock = self._lock(f"sweep-{sweep_id}", timeout=0)
+        lock = self._lock(f"sweep-{sweep_id}", timeout=wait)
         try:
             lock.acquire()
         except Timeout:

@@ -46,7 +46,7 @@ def fake_job(job: Job) -> Outcome:
 def test_deaths_hangs_and_errors_are_contained(tmp_path):
     jobs = make_jobs(tmp_path, [0.0, 0.1, 0.2, 0.3, 0.4, 0.5])
     events = []
-    ex = execute(jobs, LocalPool(2, fn=fake_job, warm=False), timeout=2.0,
+    ex = execute(jobs, LocalPool(2, fn=fake_job, warm=False, start_method="fork"), timeout=2.0,
                  on_event=lambda kind, job, payload: events.append((kind, job.index, payload)))
     by = {o.index: o for o in ex.outcomes}
     assert sorted(by) == [0, 1, 2, 3, 4, 5] and not ex.not_run and not ex.interrupted
@@ -68,14 +68,16 @@ def test_deaths_hangs_and_errors_are_contained(tmp_path):
 def test_fail_fast_stops_the_rest(tmp_path):
     jobs = make_jobs(tmp_path, [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7])
     jobs = [jobs[0], jobs[4]] + jobs[5:]  # index 4 raises first
-    ex = execute(jobs, LocalPool(1, fn=fake_job, warm=False), fail_fast=True)
+    ex = execute(jobs, LocalPool(1, fn=fake_job, warm=False, start_method="fork"),
+                 fail_fast=True)
     assert ex.stopped and [o.index for o in ex.outcomes] == [0, 4]
     assert [j.index for j in ex.not_run] == [5, 6, 7]
 
 
-def test_real_jobs_write_results_and_a_second_run_finds_them(tmp_path):
+@pytest.mark.parametrize("method", ["fork", "forkserver"])
+def test_real_jobs_write_results_and_a_second_run_finds_them(tmp_path, method):
     jobs = make_jobs(tmp_path, [0.0, 0.25])
-    ex = execute(jobs, LocalPool(2))
+    ex = execute(jobs, LocalPool(2, start_method=method))
     assert all(o.ok and o.computed for o in ex.outcomes)
     for j in jobs:
         r = read_result(tmp_path / f"{j.run_id}.h5")
