@@ -51,7 +51,8 @@ from flexrun.errors import StoreError
 __all__ = ["Tolerance", "ToleranceTable", "Row", "RunComparison", "Comparison",
            "DEFAULT_RTOL", "DEFAULT_ATOL", "BUILTIN_TOLERANCES", "EXIT_CODES",
            "compare_results", "compare_paths", "parse_window", "parse_tolerance",
-           "result_files", "write_baseline", "flatten_config", "publish"]
+           "result_files", "run_files", "manifest_files", "write_baseline", "flatten_config",
+           "publish"]
 
 #: Default relative tolerance (fraction of each signal's range).
 DEFAULT_RTOL = 1e-6
@@ -667,6 +668,37 @@ def result_files(directory: str | Path) -> list[Path]:
     return out
 
 
+def manifest_files(path: str | Path) -> list[Path]:
+    """The result files of a sweep manifest (``STORE/sweeps/<sweep_id>.json``) that exist.
+
+    Raises
+    ------
+    StoreError
+        The manifest cannot be read.
+    """
+    from flexrun.store import Manifest
+
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise StoreError(f"{path}: {exc.strerror or exc}") from None
+    manifest = Manifest.from_json(text, str(path))
+    root = path.parent.parent
+    files = [root / f"{p['run_id']}.h5" for p in manifest.points]
+    return [f for f in files if f.exists()]
+
+
+def run_files(target: str | Path) -> list[Path] | None:
+    """Result files of a directory or a sweep manifest (``.json``); None for a single file."""
+    target = Path(target)
+    if target.is_dir():
+        return result_files(target)
+    if target.suffix.lower() == ".json":
+        return manifest_files(target)
+    return None
+
+
 def _identity(path: Path) -> dict[str, str]:
     """Run id, config hash and a parameter key of a result file, from its attributes only."""
     import h5py
@@ -721,7 +753,7 @@ def compare_paths(baseline: str | Path, new: str | Path, rtol: float = DEFAULT_R
                   tolerances: Mapping[str, Any] | Sequence[tuple[str, Any]] = (),
                   window: tuple[float, float] | None = None, norm: str = "max",
                   ) -> Comparison:
-    """Compare two result files, or two directories of results run by run.
+    """Compare two result files, or two sets of runs (directories, sweep manifests).
 
     Directory runs are matched by run id, then config hash, then by their parameters
     (the config without name, sweep and solver sections, so a baseline can be matched by
@@ -731,7 +763,7 @@ def compare_paths(baseline: str | Path, new: str | Path, rtol: float = DEFAULT_R
     Raises
     ------
     StoreError
-        A path that does not exist or is not a result; a file compared with a directory.
+        A path that does not exist or is not a result; a file compared with a set of runs.
     """
     baseline, new = Path(baseline), Path(new)
     for p in (baseline, new):
@@ -742,14 +774,15 @@ def compare_paths(baseline: str | Path, new: str | Path, rtol: float = DEFAULT_R
                 "tolerances": {p: list(_astuple(t)) for p, t in (
                     tolerances.items() if isinstance(tolerances, Mapping) else tolerances)}}
     table = ToleranceTable(rtol, atol, tolerances)
-    if baseline.is_dir() != new.is_dir():
-        raise StoreError(f"cannot compare a {'directory' if baseline.is_dir() else 'file'} "
-                         f"({baseline}) with a {'directory' if new.is_dir() else 'file'} "
-                         f"({new})")
-    if not baseline.is_dir():
+    base_files, new_files = run_files(baseline), run_files(new)
+    if (base_files is None) != (new_files is None):
+        def kind(files):
+            return "file" if files is None else "set of runs"
+        raise StoreError(f"cannot compare a {kind(base_files)} ({baseline}) with a "
+                         f"{kind(new_files)} ({new})")
+    if base_files is None or new_files is None:
         rc = compare_results(baseline, new, tolerances=table, window=window, norm=norm)
         return Comparison(baseline, new, [rc], settings=settings)
-    base_files, new_files = result_files(baseline), result_files(new)
     if not base_files:
         raise StoreError(f"{baseline}: no result files (*.h5)")
     pairs, extra = _match(base_files, new_files)

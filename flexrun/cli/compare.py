@@ -32,11 +32,12 @@ from flexrun.cli.common import EXIT_CONFIG, handle_errors, main
 def compare(baseline: Path, new: Path, rtol: float | None, atol: float | None,
             tols: tuple[str, ...], window: str | None, norm: str, as_json: bool,
             quiet: bool) -> None:
-    """Compare NEW results with BASELINE results (two files or two directories).
+    """Compare NEW results with BASELINE results: two files, or two sets of runs
+    (directories, or sweep manifests STORE/sweeps/<id>.json).
 
     Time series are aligned (interpolated when the grids differ) and every error is
     measured against the signal's own range: a component passes when
-    max |new - base| <= atol + rtol * range. Directories compare run by run, matched by
+    max |new - base| <= atol + rtol * range. Sets of runs compare run by run, matched by
     run id, config hash or parameters; a baseline run without a match is a failure.
 
     Exit status: 0 all pass, 1 regression (or a missing or failed run), 2 the results

@@ -20,13 +20,19 @@ from flexrun.cli.common import handle_errors, main
               help="Resolution of PNG files.")
 @click.option("--separate", is_flag=True,
               help="Draw each run on its own pages instead of overlaying runs.")
+@click.option("--store", type=click.Path(file_okay=False, path_type=Path),
+              default=Path("results"), show_default=True,
+              help="Result store in which SWEEP_IDs are looked up.")
 @click.option("--sweep/--no-sweep", "sweep", default=None,
               help="Draw (or leave out) the metric-against-parameter pages [default: when "
                    "the runs differ in some parameter].")
 @handle_errors
 def report(inputs: tuple[str, ...], output: Path, fmt: str | None, dpi: int, separate: bool,
-           sweep: bool | None) -> None:
+           store: Path, sweep: bool | None) -> None:
     """Draw the figures of result files, directories of results or sweeps.
+
+    A SWEEP_ID names a sweep of the store (--store); a sweep manifest
+    (STORE/sweeps/<id>.json) may be given as a path too.
 
     Several results are overlaid on the same axes (runs with the same number of links),
     labelled from their configs. Every page has a footer with run ids, config hashes and
@@ -40,8 +46,12 @@ def report(inputs: tuple[str, ...], output: Path, fmt: str | None, dpi: int, sep
     start = time.perf_counter()
     if fmt == "png" and output == Path("report.pdf"):
         output = Path("figures")
-    files = write_report(inputs, output, fmt=fmt, dpi=dpi, separate=separate, sweep=sweep)
+    notes: list[str] = []
+    files = write_report(inputs, output, fmt=fmt, dpi=dpi, separate=separate, sweep=sweep,
+                         store=store, notes=notes)
     elapsed = time.perf_counter() - start
+    for note in notes:
+        click.echo(f"note: {note}", err=True)
     if len(files) == 1:
         click.echo(f"wrote {files[0]} ({elapsed:.1f} s)")
     else:

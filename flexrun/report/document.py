@@ -39,25 +39,30 @@ def _groups(runs: Sequence[Run], separate: bool) -> list[list[Run]]:
 
 
 def build_figures(inputs: Iterable, separate: bool = False, sweep: bool | None = None,
+                  store: str | Path = "results", notes: list[str] | None = None,
                   ) -> list[ReportFigure]:
     """Build every page of a report.
 
     Parameters
     ----------
     inputs : iterable of path, ResultFile or Run
-        Result files, directories of results, sweep ids.
+        Result files, directories of results, sweep manifests, sweep ids of ``store``.
     separate : bool
         Draw each run on its own pages instead of overlaying runs with equal link counts.
     sweep : bool, optional
         Draw the metric-against-parameter pages; default: when the runs differ in some
         parameter.
+    store : path
+        Result store in which sweep ids are looked up.
+    notes : list, optional
+        Receives a line for every input left out or incomplete.
 
     Returns
     -------
     list of ReportFigure
         In page order; each ``.figure`` is a matplotlib Figure.
     """
-    runs = load_runs(inputs)
+    runs = load_runs(inputs, store=store, notes=notes)
     pages: list[ReportFigure] = []
     for group in _groups(runs, separate):
         pages += response_figures(group)
@@ -117,7 +122,8 @@ def write_pngs(pages: Sequence[ReportFigure], directory: str | Path,
 
 def write_report(inputs: Iterable, output: str | Path, fmt: str | None = None,
                  dpi: int = DEFAULT_DPI, separate: bool = False,
-                 sweep: bool | None = None) -> list[Path]:
+                 sweep: bool | None = None, store: str | Path = "results",
+                 notes: list[str] | None = None) -> list[Path]:
     """Build the report of ``inputs`` and write it.
 
     Parameters
@@ -128,7 +134,7 @@ def write_report(inputs: Iterable, output: str | Path, fmt: str | None = None,
         Default: ``pdf`` when ``output`` ends in ``.pdf``, ``png`` (a directory) otherwise.
     dpi : int
         Resolution of PNG files.
-    separate, sweep : see :func:`build_figures`.
+    separate, sweep, store, notes : see :func:`build_figures`.
 
     Returns
     -------
@@ -149,7 +155,7 @@ def write_report(inputs: Iterable, output: str | Path, fmt: str | None = None,
         raise StoreError(f"{output} is a directory; give a .pdf file name or --format png")
     if fmt == "png" and output.exists() and not output.is_dir():
         raise StoreError(f"{output} is a file; PNG output needs a directory")
-    pages = build_figures(inputs, separate=separate, sweep=sweep)
+    pages = build_figures(inputs, separate=separate, sweep=sweep, store=store, notes=notes)
     try:
         if fmt == "pdf":
             return [write_pdf(pages, output)]

@@ -17,7 +17,7 @@ import numpy as np
 from flexrun.errors import StoreError
 from flexrun.io.hdf5 import ResultFile, read_result
 
-__all__ = ["Run", "column", "Factor", "load_runs", "resolve_inputs", "varied_factors",
+__all__ = ["Run", "column", "Factor", "Source", "load_runs", "resolve_input", "varied_factors",
            "assign_labels", "common_label"]
 
 
@@ -32,11 +32,14 @@ class Run:
         Unique within the report (the config's label, disambiguated when needed).
     config : dict
         The resolved config stored in the file (empty when unreadable).
+    swept : tuple of str
+        The swept parameters of the sweep the run came from (from its manifest).
     """
 
     result: ResultFile
     label: str = ""
     config: dict[str, Any] = field(default_factory=dict)
+    swept: tuple[str, ...] = ()
 
     def __post_init__(self):
         if not self.config:
@@ -136,79 +139,123 @@ def column(key: str, *index: int):
     return get
 
 
-def resolve_inputs(inputs: Iterable[str | Path]) -> list[Path]:
-    """Result files named by ``inputs``: files, directories (every ``*.h5`` below) or sweep ids.
+@dataclass
+class Source:
+    """The result files one input names.
+
+    Attributes
+    ----------
+    files : list of Path
+    swept : tuple of str
+        The swept parameters, when the input is a sweep with a manifest.
+    is_set : bool
+        A directory or a sweep (its runs are ordered by their parameters), not one file.
+    notes : list of str
+        What was left out (points without results).
+    """
+
+    files: list[Path]
+    swept: tuple[str, ...] = ()
+    is_set: bool = False
+    notes: list[str] = field(default_factory=list)
+
+
+def resolve_input(item: str | Path, store: str | Path = "results") -> Source:
+    """The result files of one input: a file, a directory (every ``*.h5`` below), a sweep
+    manifest (``STORE/sweeps/<id>.json``) or a sweep id of ``store``.
 
     Raises
     ------
     StoreError
-        An input that is neither a file, a directory with results, nor a known sweep.
+        An input that is neither, a directory without results, a sweep without results.
     """
     from flexrun.compare import result_files
 
-    out: list[Path] = []
-    for item in inputs:
-        p = Path(item)
-        if p.is_dir():
-            found = result_files(p)
-            if not found:
-                raise StoreError(f"{p}: no result files (*.h5) in this directory")
-            out += found
-        elif p.is_file():
-            out.append(p)
-        else:
-            found = _sweep_files(str(item))
-            if found is None:
-                raise StoreError(f"{item}: no such result file, directory or sweep")
-            out += found
-    seen: set[Path] = set()
-    unique = []
-    for p in out:
-        r = p.resolve()
-        if r not in seen:
-            seen.add(r)
-            unique.append(p)
-    return unique
+    p = Path(item)
+    if p.is_dir():
+        found = result_files(p)
+        if not found:
+            raise StoreError(f"{p}: no result files (*.h5) in this directory")
+        return Source(found, is_set=True)
+    if p.is_file() and p.suffix.lower() != ".json":
+        return Source([p])
+    manifest = p if p.is_file() else Path(store) / "sweeps" / f"{item}.json"
+    if not manifest.is_file():
+        raise StoreError(f"{item}: no such result file, directory or sweep (in store {store})")
+    return _sweep_source(manifest)
 
 
-def _sweep_files(name: str) -> list[Path] | None:
-    """Files of a sweep id, when the result store knows sweeps (else None)."""
+def _sweep_source(path: Path) -> Source:
+    from flexrun.store import Manifest
+
     try:
-        from flexrun import store
-    except ImportError:
-        return None
-    finder = getattr(store, "sweep_result_files", None)
-    if finder is None:
-        return None
-    try:
-        files = finder(name)
-    except (KeyError, LookupError, StoreError, OSError):
-        return None
-    return [Path(f) for f in files] if files else None
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise StoreError(f"{path}: {exc.strerror or exc}") from None
+    m = Manifest.from_json(text, str(path))
+    root = path.parent.parent
+    files = [root / f"{pt['run_id']}.h5" for pt in m.points]
+    present = [f for f in files if f.exists()]
+    if not present:
+        raise StoreError(f"sweep {m.sweep_id}: none of its {len(files)} points has a result "
+                         f"in {root}")
+    notes = []
+    if len(present) < len(files):
+        notes.append(f"sweep {m.sweep_id}: {len(present)} of {len(files)} points have "
+                     f"results in {root}")
+    swept = tuple(m.identity.get("definition", {}).get("params", {}))
+    return Source(present, swept, True, notes)
 
 
-def load_runs(inputs: Iterable[str | Path | ResultFile | Run]) -> list[Run]:
+def load_runs(inputs: Iterable[str | Path | ResultFile | Run], store: str | Path = "results",
+              notes: list[str] | None = None) -> list[Run]:
     """Read every result named by ``inputs`` into :class:`Run` objects with unique labels.
 
-    Results without any time sample (a run that failed before its first step) are skipped;
-    so are files that are not flexrun results when they come from a directory.
+    Results without any time sample (a run that failed before its first step) are left
+    out; so are files of a directory or sweep that are not readable results (a named file
+    that is not a result is an error). Runs of a directory or sweep are ordered by their
+    parameters.
+
+    Parameters
+    ----------
+    inputs : iterable
+        Paths (files, directories, manifests), sweep ids, ResultFile or Run objects.
+    store : path
+        The store in which sweep ids are looked up.
+    notes : list, optional
+        Receives one line per input that was left out or incomplete.
 
     Raises
     ------
     StoreError
-        No usable result at all, or a named file that is not a result.
+        No usable result at all, or a named input that is not one.
     """
+    notes = [] if notes is None else notes
     runs: list[Run] = []
+    seen: set[Path] = set()
     for item in inputs:
         if isinstance(item, Run):
             runs.append(item)
-        elif isinstance(item, ResultFile):
+            continue
+        if isinstance(item, ResultFile):
             runs.append(Run(item))
-        else:
-            found = [Run(read_result(p)) for p in resolve_inputs([item])]
-            if Path(item).is_dir():
-                found = _sorted_by_parameters(found)
-            runs += found
+            continue
+        src = resolve_input(item, store)
+        notes += src.notes
+        found = []
+        for path in src.files:
+            if path.resolve() in seen:
+                continue
+            seen.add(path.resolve())
+            try:
+                found.append(Run(read_result(path), swept=src.swept))
+            except StoreError as exc:
+                if not src.is_set:
+                    raise
+                notes.append(f"skipped {exc}")
+        runs += _sorted_by_parameters(found) if src.is_set else found
+    empty = [r for r in runs if len(r.t) == 0]
+    notes += [f"skipped {r.result.path}: no data ({r.result.status})" for r in empty]
     runs = [r for r in runs if len(r.t) > 0]
     if not runs:
         raise StoreError("no result with data to report")
@@ -273,8 +320,8 @@ def varied_factors(runs: Sequence[Run]) -> list[Factor]:
     ``II`` together with joint type ``rigid`` / ``flexible``, gear ratio and stiffness);
     a parameter whose value follows from a finer one's (the joint type from the preset
     among Models I-IV) joins that one. Each group is one factor, shown under its most
-    descriptive key: a key named in the run's ``sweep`` table, else ``preset``, else the
-    first in config order.
+    descriptive key: a swept key (from the sweep's manifest or the config's ``sweep``
+    table), else ``preset``, else the first in config order.
     """
     from flexrun.compare import flatten_config
 
@@ -289,6 +336,7 @@ def varied_factors(runs: Sequence[Run]) -> list[Factor]:
         vals = [_hashable(f.get(k)) for f in flat]
         if len(set(map(repr, vals))) > 1:
             varying.append(k)
+    swept = {k for r in runs for k in r.swept}
     sweep_text = " ".join(repr(r.config.get("sweep", "")) for r in runs)
     groups: dict[tuple, list[str]] = {}
     for k in varying:
@@ -309,7 +357,7 @@ def varied_factors(runs: Sequence[Run]) -> list[Factor]:
             members[target] += members.pop(p)
     factors = []
     for ks in members.values():
-        ranked = [(0 if k in sweep_text else 1 if k == "preset" else 2, i, k)
+        ranked = [(0 if k in swept or k in sweep_text else 1 if k == "preset" else 2, i, k)
                   for i, k in enumerate(ks)]
         ordered = [k for *_, k in sorted(ranked)]
         factors.append(Factor(ordered[0], ordered, [f.get(ordered[0]) for f in flat]))

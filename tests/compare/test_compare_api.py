@@ -275,7 +275,7 @@ def test_directories_match_runs_and_report_missing_and_extra(synthetic, tmp_path
 def test_directory_against_file_is_an_error(model1, tmp_path):
     from flexrun.errors import StoreError
 
-    with pytest.raises(StoreError, match="cannot compare a directory"):
+    with pytest.raises(StoreError, match="cannot compare a set of runs"):
         compare_paths(model1.parent, model1)
     with pytest.raises(StoreError, match="no such file"):
         compare_paths(tmp_path / "nope.h5", model1)

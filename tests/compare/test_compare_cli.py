@@ -118,3 +118,26 @@ def test_directory_compare_reports_missing_run_as_failure(model1, simulate_case,
     data = json.loads(run(base, new, "--json").output)
     assert [x["status"] for x in data["runs"]] == ["pass", "pass"]
     assert len(data["extra"]) == 1
+
+
+def test_sweep_manifests_compare_run_by_run(model1, simulate_case, tmp_path):
+    from flexrun.store import Manifest, Store
+
+    other = simulate_case("model2_bangbang", "solver.t_end=1.0")
+    stores = []
+    for name, files in (("a", (model1, other)), ("b", (model1,))):
+        store = Store(tmp_path / name)
+        store.root.mkdir()
+        points = []
+        for i, p in enumerate(files):
+            rid = read_result(p).run_id
+            shutil.copy(p, store.path(rid))
+            points.append({"index": i, "params": {"x": i}, "run_id": rid, "status": "ok"})
+        store.save_manifest(Manifest("s", "test", {}, "", points))
+        stores.append(store.manifest_path("s"))
+    r = run(stores[0], stores[0])
+    assert r.exit_code == 0, r.output
+    r = run(stores[0], stores[1])
+    assert r.exit_code == 1 and "MISSING" in r.output
+    # a set of runs against a single file cannot be compared
+    assert run(stores[0], model1).exit_code == 2

@@ -41,3 +41,25 @@ def mass_sweep(simulate_case, tmp_path):
         p = simulate_case("model1_bangbang", "solver.t_end=0.5", f"payload.mass={m}")
         shutil.copy(p, out / p.name)
     return out
+
+
+@pytest.fixture
+def sweep_store(mass_sweep, tmp_path):
+    """A result store holding the mass sweep with a manifest (one point has no result)."""
+    from flexrun.io.hdf5 import read_result
+    from flexrun.store import Manifest, Store
+
+    store = Store(tmp_path / "store")
+    store.root.mkdir()
+    points = []
+    for i, p in enumerate(sorted(mass_sweep.iterdir())):
+        res = read_result(p)
+        mass = res.config_data()["payload"]["mass"]
+        shutil.copy(p, store.root / f"{res.run_id}.h5")
+        points.append({"index": i, "params": {"payload.mass": mass}, "run_id": res.run_id,
+                       "delta": {"payload.mass": mass}, "status": "ok"})
+    points.append({"index": 3, "params": {"payload.mass": 0.4}, "run_id": "f" * 16,
+                   "delta": {"payload.mass": 0.4}, "status": "pending"})
+    definition = {"method": "grid", "params": {"payload.mass": [0.1, 0.2, 0.3, 0.4]}}
+    store.save_manifest(Manifest("mass", "test", {"definition": definition}, "", points))
+    return store.root

@@ -106,3 +106,16 @@ def test_failed_runs_without_data_are_skipped(model1, tmp_path):
     assert len(PdfReader(pages[0]).pages) == 2
     r = report(empty, "-o", tmp_path / "none.pdf")
     assert r.exit_code == 2 and "no result with data" in r.output
+
+
+def test_sweep_id_from_the_store_and_manifest_path(sweep_store, tmp_path):
+    out = tmp_path / "sweep.pdf"
+    r = report("mass", "--store", sweep_store, "-o", out)
+    assert r.exit_code == 0, r.output
+    assert "3 of 4 points have results" in r.stderr
+    texts = [p.extract_text() for p in PdfReader(out).pages]
+    assert len(texts) == 3 and "Sweep: metrics against payload.mass" in texts[2]
+    r = report(sweep_store / "sweeps" / "mass.json", "-o", tmp_path / "m.pdf")
+    assert r.exit_code == 0, r.output
+    r = report("other", "--store", sweep_store, "-o", tmp_path / "x.pdf")
+    assert r.exit_code == 2 and "no such result file, directory or sweep" in r.output
