@@ -55,6 +55,12 @@ def git_commit() -> str | None:
     return _GIT
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def _attr_value(v: Any) -> Any:
     if isinstance(v, np.ndarray | list | tuple):
         return np.asarray(v, dtype=float)
@@ -77,6 +83,7 @@ def write_result(result, path: str | Path) -> Path:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".h5.tmp", dir=path.parent)
         os.close(fd)
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; results are ordinary files
     except OSError as exc:
         raise StoreError(f"cannot write in {path.parent}: {exc}") from None
     try:
