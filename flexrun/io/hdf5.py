@@ -56,9 +56,12 @@ def git_commit() -> str | None:
 
 
 def _umask() -> int:
-    mask = os.umask(0)
+    mask = os.umask(0o022)
     os.umask(mask)
     return mask
+
+
+_UMASK = _umask()  # read once at import: os.umask is process-wide and not thread-safe
 
 
 def _attr_value(v: Any) -> Any:
@@ -83,7 +86,7 @@ def write_result(result, path: str | Path) -> Path:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".h5.tmp", dir=path.parent)
         os.close(fd)
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; results are ordinary files
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; results are ordinary files
     except OSError as exc:
         raise StoreError(f"cannot write in {path.parent}: {exc}") from None
     try:
