@@ -12,10 +12,10 @@ spreads measured on the four paper cases (5 s, RK4 1 ms; docs/compare.md has the
   1 ms barely resolves) of the range.
 
 The re-simulation with the baseline's own solver is held to ``RTOL_SAME = 1e-9``: about
-1000 times the float noise, below the method error of every signal but two (rotor angle
-and input work of Model IV), so any change of the model or of the numerics shows. The
-cross-check against an adaptive solver is held to the measured method error with a
-margin of about 3.
+1000 times the float noise, below the method error of nearly every signal (exceptions: the
+rotor angle and input work of Models II and IV, the rotor rate of Model II: 3e-11 to
+4e-10), so any change of the model or of the numerics shows. The cross-check against an
+adaptive solver is held to the measured method error with a margin of about 3.
 """
 
 from __future__ import annotations
