@@ -192,15 +192,19 @@ def test_concurrent_sweeps_into_one_store(make_config, tmp_path):
 
 
 def test_a_second_runner_of_the_same_sweep_is_refused(make_config, tmp_path, run_cli):
-    cfg = make_config(params={"payload.mass": '"linspace(0, 0.45, 10)"'}, t_end=0.5)
+    # one point of 20000 simulated seconds: the first runner is busy for the whole test
+    cfg = make_config(params={"payload.mass": "[0.1]"}, t_end=20000.0)
     store = tmp_path / "st"
-    first = start_cli(tmp_path, "sweep", cfg, "--store", store, "-j", "1")
+    first = start_cli(tmp_path, "sweep", cfg, "--store", store, "-j", "1",
+                      "--set", "solver.output_dt=10.0")
     try:
-        assert _wait_for(lambda: len(results(store)) >= 1), first.communicate()
-        second = run_cli("sweep", cfg, "--store", store, check=2)
+        assert _wait_for(lambda: (store / "sweeps" / "sweep.json").exists()), \
+            first.communicate()
+        second = run_cli("sweep", cfg, "--store", store, "--set", "solver.output_dt=10.0",
+                         check=2)
         assert "being run by another process" in second.stderr
     finally:
-        os.killpg(first.pid, signal.SIGINT)
+        os.killpg(first.pid, signal.SIGKILL)
         first.communicate(timeout=60)
 
 
