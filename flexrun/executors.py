@@ -424,10 +424,16 @@ class DaskPool:
     def start(self) -> None:
         from distributed import Client, LocalCluster
 
+        from flexrun.errors import ConfigError
+
         t0 = time.perf_counter()
         if self.client is None:
             if self.address:
-                self.client = Client(self.address, timeout="30s")
+                try:
+                    self.client = Client(self.address, timeout="30s")
+                except (OSError, ValueError, TypeError) as exc:
+                    raise ConfigError(f"cannot connect to the Dask scheduler: {exc}",
+                                      source=f"--scheduler {self.address}") from None
             else:
                 self._cluster = LocalCluster(n_workers=self.n_workers or default_workers(),
                                              threads_per_worker=1, processes=True,

@@ -319,10 +319,12 @@ def run_sweep(sweep: Sweep, store: str | Path | Store = "results", backend=None,
             if getattr(backend, "warm_config", "unset") is None:
                 backend.warm_config = to_run[0].config
             jobs = [Job(p.index, p.run_id, p.config, root, force) for p in to_run]
-            report.execution = execute(jobs, backend, timeout=timeout, fail_fast=fail_fast,
-                                       on_event=on_job)
-            manifest.state = _final_state(manifest, report.execution)
-            save(final=True)
+            try:
+                report.execution = execute(jobs, backend, timeout=timeout,
+                                           fail_fast=fail_fast, on_event=on_job)
+            finally:  # also when the backend cannot start
+                manifest.state = _final_state(manifest, report.execution)
+                save(final=True)
     return report
 
 
