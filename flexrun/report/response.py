@@ -86,7 +86,8 @@ def _link_figure(runs: Sequence[Run], i: int, n_max: int) -> ReportFigure:
     panels = [
         ("input torque", "torque τ", "inputs/torque",
          [Signal(f"τ{k}", column("inputs/torque", i))]),
-        ("rotor and link angle", "angle", "states/theta",
+        ("rotor and link angle" if any_flex else "link angle (rigid joint)", "angle",
+         "states/theta",
          [Signal(f"link θ{k}", column("states/theta", i)),
           Signal(f"rotor α{k}", _rotor(i), style="--")]),
         ("first modal coordinate", f"q{k}1", "states/q",

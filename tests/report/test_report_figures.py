@@ -54,6 +54,7 @@ def test_rigid_joint_page_has_no_rotor_line_and_no_joint_deflection(model1):
     assert len(fig.axes) == 5
     assert [len(ax.lines) for ax in fig.axes] == [1, 1, 1, 1, 1]
     assert "α1 − θ1 [rad]" not in ylabels(fig)
+    assert fig.axes[1].get_title(loc="left") == "(b) link angle (rigid joint)"
     assert [ax.get_title(loc="left")[:3] for ax in fig.axes] == ["(a)", "(b)", "(c)", "(d)",
                                                                   "(e)"]
 
