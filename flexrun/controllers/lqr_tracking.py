@@ -30,13 +30,15 @@ __all__ = ["LQRTracking", "default_tracking_weights"]
 
 
 def default_tracking_weights(chain) -> np.ndarray:
-    """Default diagonal of ``Q`` on ``(Q, Q_dot)``: link angles 100, modes 10, rates 1,
-    rotor angles 0 (they follow from the links and the joint deflection)."""
+    """Default diagonal of ``Q`` on ``(Q, Q_dot)``: link angles 1000, modes 200, link rates
+    0.8, modal rates 6, rotor angles and rates 0 (they follow from the links and the joint
+    deflection). Tuned on the paper's case (docs/controllers.md), with ``R = 0.1``."""
     nd = chain.n_dof
     w = np.zeros(2 * nd)
-    w[chain.i_theta] = 100.0
-    w[chain.n_flex + chain.n:nd] = 10.0
-    w[nd:] = 1.0
+    w[chain.i_theta] = 1000.0
+    w[chain.n_flex + chain.n:nd] = 200.0
+    w[nd + chain.i_theta] = 0.8
+    w[nd + chain.n_flex + chain.n:] = 6.0
     return w
 
 
@@ -47,7 +49,7 @@ class LQRTracking(TrackingController):
     feedforward, default true)."""
 
     name = "lqr-tracking"
-    OPTIONS: ClassVar[dict[str, Any]] = {"Q": None, "R": 1.0, "deflection": True,
+    OPTIONS: ClassVar[dict[str, Any]] = {"Q": None, "R": 0.1, "deflection": True,
                                          "velocity_terms": True}
 
     def __init__(self, model, reference=None, **options: Any):

@@ -44,6 +44,8 @@ class Reference:
         if self._quintic:
             self._theta0 = np.asarray(reference.theta0, float)
             self._span = np.asarray(reference.thetaf, float) - self._theta0
+            self._zn = np.zeros_like(self._span)
+            self._theta_f = self._theta0 + self._span
         n_grid = max(2, int(math.ceil(self.t_d / grid_dt)))
         self.h = self.t_d / n_grid
         t = np.arange(n_grid + 1) * self.h
@@ -62,22 +64,18 @@ class Reference:
         self._zero = np.zeros(3 * self.n_e)
 
     def theta(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(theta_d, theta_dot_d, theta_dd_d)`` at time t, each shape (n,)."""
+        """``(theta_d, theta_dot_d, theta_dd_d)`` at time t, each shape (n,).
+
+        The arrays may be shared between calls: do not modify them in place.
+        """
         if not self._quintic:
             pos, vel, acc = self.source(np.array([t]))
             return pos[0], vel[0], acc[0]
-        if t <= 0.0:
-            s = 0.0
-        elif t >= self.t_d:
-            s = 1.0
-        else:
-            s = t / self.t_d
-        inside = 0.0 < t < self.t_d
+        if not 0.0 < t < self.t_d:
+            return (self._theta0 if t <= 0.0 else self._theta_f), self._zn, self._zn
+        s = t / self.t_d
         s2 = s * s
         p = self._theta0 + (s2 * s * (10.0 - 15.0 * s + 6.0 * s2)) * self._span
-        if not inside:
-            z = 0.0 * self._span
-            return p, z, z
         v = (30.0 * s2 * (1.0 - 2.0 * s + s2) / self.t_d) * self._span
         a = (60.0 * s * (1.0 - 3.0 * s + 2.0 * s2) / self.t_d**2) * self._span
         return p, v, a
@@ -85,12 +83,22 @@ class Reference:
     def jerk(self, t: float) -> np.ndarray:
         """``d theta_dd_d / dt`` at time t [rad/s^3], shape (n,) (zero outside (0, t_d))."""
         if not 0.0 < t < self.t_d:
-            return 0.0 * self.theta_final
+            return np.zeros_like(self.theta_final)
         if not self._quintic:
             eps = 1e-6 * self.t_d
             return (self.theta(t + eps)[2] - self.theta(t - eps)[2]) / (2 * eps)
         s = t / self.t_d
         return (60.0 * (1.0 - 6.0 * s + 6.0 * s * s) / self.t_d**3) * self._span
+
+    def snap(self, t: float) -> np.ndarray:
+        """``d^2 theta_dd_d / dt^2`` at time t [rad/s^4], shape (n,) (zero outside (0, t_d))."""
+        if not 0.0 < t < self.t_d:
+            return np.zeros_like(self.theta_final)
+        if not self._quintic:
+            eps = 1e-4 * self.t_d
+            return (self.jerk(t + eps) - self.jerk(t - eps)) / (2 * eps)
+        s = t / self.t_d
+        return (60.0 * (12.0 * s - 6.0) / self.t_d**4) * self._span
 
     def elastic(self, t: float) -> np.ndarray:
         """``(e_bar, e_bar_dot, e_bar_ddot)`` packed, shape (3 n_e,), linear in t.

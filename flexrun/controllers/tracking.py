@@ -53,12 +53,13 @@ class TrackingController(Controller):
         self.i_act = np.asarray(chain.i_actuated)
         self.i_act_dot = nd + self.i_act
         self.flex = np.nonzero(chain.flexible)[0]
-        self.i_alpha_f = np.asarray(chain.i_alpha)[self.flex]
-        self.i_theta_f = self.i_theta[self.flex]
-        self.q0 = chain.n_flex + chain.n
         self.coords: ElasticCoordinates = elastic_coordinates(chain)
         self.slow = SlowModel(chain)
         self.ref = Reference(reference, self.slow)
+        c = self.coords
+        self._S_z = np.zeros((2 * c.n_e, chain.n_state))     # z = S_z x
+        self._S_z[:c.n_e, :nd] = c.S
+        self._S_z[c.n_e:, nd:2 * nd] = c.S
 
     @classmethod
     def from_options(cls, model, options: dict[str, Any], reference=None) -> Controller:
@@ -67,7 +68,4 @@ class TrackingController(Controller):
     # ----------------------------------------------------------------- state access
     def elastic_state(self, x: np.ndarray) -> np.ndarray:
         """``z = (q, delta_flex, q_dot, delta_dot_flex)`` from the augmented state."""
-        nd = self.nd
-        return np.concatenate([x[self.q0:nd], x[self.i_alpha_f] - x[self.i_theta_f],
-                               x[nd + self.q0:2 * nd],
-                               x[nd + self.i_alpha_f] - x[nd + self.i_theta_f]])
+        return self._S_z @ x
