@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 __all__ = ["Job", "Outcome", "Execution", "run_job", "warm_up", "LocalPool", "DaskPool",
-           "execute", "default_workers"]
+           "execute", "default_workers", "single_threaded_blas"]
 
 
 def default_workers() -> int:
@@ -202,6 +202,20 @@ def _stop_on_sigterm(signum, frame):
     raise SystemExit(128 + signum)
 
 
+def single_threaded_blas() -> None:
+    """Limit the BLAS/OpenMP libraries loaded so far to one thread (threadpoolctl).
+
+    One worker per core is the parallelism; a BLAS pool per worker on top of it (OpenBLAS
+    spins its threads between calls) made two workers on two cores as slow as one.
+    """
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - a declared dependency
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+        return
+    threadpool_limits(1)
+
+
 def _worker_main(conn, fn, warm, warm_config) -> None:
     """Loop of a local worker process: receive a job, run it, send the outcome."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the driver's business
@@ -209,6 +223,8 @@ def _worker_main(conn, fn, warm, warm_config) -> None:
     _watch_parent()
     if warm:
         warm_up(warm_config)
+    single_threaded_blas()
+    jobs_done = 0
     while True:
         try:
             job = conn.recv()
@@ -220,6 +236,9 @@ def _worker_main(conn, fn, warm, warm_config) -> None:
             msg = ("done", fn(job))
         except Exception:
             msg = ("error", traceback.format_exc())
+        jobs_done += 1
+        if jobs_done == 1:  # the first job may have loaded more libraries
+            single_threaded_blas()
         try:
             conn.send(msg)
         except (OSError, ValueError):
