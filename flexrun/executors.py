@@ -386,6 +386,10 @@ class LocalPool:
             old.conn.close()
         self.workers[i] = self._new()
 
+    def started(self, handle: int, submitted: float) -> float:
+        """When the job of ``handle`` started (monotonic): at once, an idle worker took it."""
+        return submitted
+
     def kill(self, handle: int) -> None:
         """Stop the job of worker ``handle`` at once (SIGKILL) and start a fresh worker."""
         w = self.workers[handle]
@@ -414,20 +418,27 @@ class DaskPool:
         For the LocalCluster this pool starts.
     fn : callable
         The job function (default :func:`run_job`).
+    prefetch : int
+        Jobs in flight per cluster thread (2: a worker finds its next job waiting at the
+        scheduler instead of idling for a round trip to the driver).
 
     Notes
     -----
     Workers write result files straight into the store, so the store must be on a file
     system every worker sees (the usual shared home or scratch directory of a Slurm/PBS
-    cluster). A job's timeout counts from its submission; no more jobs are in flight than the
-    cluster has threads, so that is close to its start.
+    cluster). A job's timeout counts from when the scheduler is first seen running it
+    (``Client.processing``, polled at most twice a second while a timeout is set).
     """
 
     def __init__(self, address: str | None = None, client=None, n_workers: int | None = None,
-                 fn: Callable = run_job, warm_config=None):
+                 fn: Callable = run_job, warm_config=None, prefetch: int = 2):
         self.address, self.client, self.n_workers = address, client, n_workers
         self.fn = fn
         self.warm_config = warm_config
+        self.prefetch = max(1, prefetch)
+        self._started: dict[str, float] = {}
+        self._processing_at = 0.0
+        self._futures: set = set()
         self._own_client = self._own_cluster = False
         self._cluster = None
         self._slots, self._slots_at = 1, 0.0
@@ -435,7 +446,8 @@ class DaskPool:
 
     def describe(self) -> str:
         if self.client is not None:
-            return f"Dask cluster {self.client.scheduler.address} ({self.slots} threads)"
+            threads = self.slots // self.prefetch
+            return f"Dask cluster {self.client.scheduler.address} ({threads} threads)"
         if self.address:
             return f"Dask cluster {self.address}"
         return f"a Dask LocalCluster of {self.n_workers or default_workers()} worker processes"
@@ -469,7 +481,7 @@ class DaskPool:
         now = time.monotonic()
         if force or now - self._slots_at > 2.0:
             with contextlib.suppress(Exception):
-                self._slots = max(1, sum(self.client.nthreads().values()))
+                self._slots = self.prefetch * max(1, sum(self.client.nthreads().values()))
             self._slots_at = now
 
     @property
@@ -481,8 +493,10 @@ class DaskPool:
     def submit(self, job: Job):
         import uuid
 
-        return self.client.submit(self.fn, job, pure=False, retries=0,
-                                  key=f"flexrun-{job.run_id}-{job.attempt}-{uuid.uuid4().hex[:8]}")
+        fut = self.client.submit(self.fn, job, pure=False, retries=0,
+                                 key=f"flexrun-{job.run_id}-{job.attempt}-{uuid.uuid4().hex[:8]}")
+        self._futures.add(fut)
+        return fut
 
     def wait(self, handles, timeout: float) -> list[tuple[Any, str, Any]]:
         from distributed import wait
@@ -497,6 +511,7 @@ class DaskPool:
             raise
         events = []
         for fut in done:
+            self._futures.discard(fut)
             if fut.status == "finished":
                 events.append((fut, "done", fut.result()))
                 continue
@@ -511,6 +526,17 @@ class DaskPool:
                 events.append((fut, "error", f"{type(exc).__name__}: {exc}\n{text}"))
         return events
 
+    def started(self, handle, submitted: float) -> float | None:
+        """When the scheduler was first seen running ``handle`` (monotonic), or None."""
+        key = handle.key
+        if key not in self._started and time.monotonic() - self._processing_at > 0.5:
+            self._processing_at = time.monotonic()
+            with contextlib.suppress(Exception):
+                for keys in self.client.processing().values():
+                    for k in keys:
+                        self._started.setdefault(k, self._processing_at)
+        return self._started.get(key)
+
     def kill(self, handle) -> None:
         """Cancel a job; restart the worker running it (tasks cannot be interrupted)."""
         with contextlib.suppress(Exception):
@@ -523,6 +549,9 @@ class DaskPool:
     def close(self) -> None:
         if self.client is None:
             return
+        with contextlib.suppress(Exception):  # jobs not finished (Ctrl-C, fail-fast)
+            self.client.cancel(list(self._futures))
+        self._futures.clear()
         if self._own_client:
             with contextlib.suppress(Exception):
                 self.client.close()
@@ -637,8 +666,9 @@ def execute(jobs: list[Job], backend, *, timeout: float | None = None, fail_fast
                     stopped = True
             if timeout:
                 now = time.monotonic()
-                for handle, (job, started) in list(running.items()):
-                    if now - started > timeout:
+                for handle, (job, submitted) in list(running.items()):
+                    started = backend.started(handle, submitted)
+                    if started is not None and now - started > timeout:
                         backend.kill(handle)
                         running.pop(handle)
                         outcome = _record_failure(

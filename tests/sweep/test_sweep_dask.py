@@ -54,3 +54,16 @@ def test_sweep_on_a_local_cluster(client, tmp_path):
                                       if p.params["solver.dt"] != 0.001]
     assert again.count("cached") == 3
     assert client.status == "running"
+
+
+def test_a_job_over_the_timeout_is_stopped_on_the_cluster(client, tmp_path):
+    # point 1 would take minutes; a Dask task cannot be interrupted, so its worker restarts
+    data = {**DATA, "solver": {"t_end": 0.2, "output_dt": 0.1},
+            "sweep": {"params": {"solver.t_end": "0.2, 5000.0"}}}
+    sweep = build_sweep(data, "slow.toml")
+    report = run_sweep(sweep, tmp_path, DaskPool(client=client), timeout=1.0)
+    slow = report.outcomes[1]
+    assert report.outcomes[0].ok
+    assert not slow.ok and "timed out after 1 s" in slow.error
+    assert Store(tmp_path).status(slow.run_id).state == "failed"
+    client.wait_for_workers(2, timeout=60)  # the restarted worker is back
