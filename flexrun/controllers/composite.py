@@ -2,20 +2,36 @@
 
     tau   = tau_s + tau_f
     tau_s = eq 106 (:class:`~flexrun.controllers.computed_torque.ComputedTorque`)
-    tau_f = -K_f (e - e_bar, e_dot - [e_bar_dot])
+    tau_f = -K_f (e - e_bar, e_dot - e_bar_dot)
 
 with ``e = (q, delta)`` the elastic coordinates (``q`` alone for rigid joints) and
-``e_bar`` their quasi-steady-state values along the reference (eqs 101-102 with the
-reference acceleration, :class:`~flexrun.controllers.reference.Reference`). ``K_f`` is
-python-control's ``lqr`` of the complete fast subsystem
+``e_bar`` their quasi-steady-state values (eqs 101-102, :meth:`SlowModel.deflection`).
+``K_f`` is python-control's ``lqr`` of the complete fast subsystem
 (:func:`~flexrun.controllers.linear.fast_subsystem`) with the config's weights ``Q`` (on
 ``(e, e_dot)``, size ``2 n_e``) and ``R`` (on tau, size n), computed at the reference's
 final configuration (``schedule = "final"``) or at ``schedule_points`` configurations
 along the reference and interpolated linearly in time (``schedule = "trajectory"``).
 
+The quasi-steady state (option ``quasi_static``):
+
+- ``"commanded"`` (default): eq 101 read with the slow control itself, i.e. for the
+  acceleration ``v = theta_dd_d + Kps (theta_d - theta) + Kvs (theta_dot_d - theta_dot)``
+  that tau_s commands, at the measured (theta, theta_dot). This is the slow manifold of the
+  closed slow loop, so the fast part does not resist the slow part's corrections.
+  With ``quasi_static_rates`` (default true) its rate ``e_bar_dot`` is subtracted too,
+  from ``v_dot`` on the slow manifold (where theta_dd = v).
+- ``"reference"``: along the reference (the reference acceleration, precomputed), with
+  ``quasi_static_rates`` using the reference's ``e_bar_dot``;
+- ``"none"``: ``e_bar = 0``.
+
+``quasi_static_order = 1`` adds the first-order correction for the elastic coordinates'
+own inertia and damping (:meth:`SlowModel.lag_correction`).
+
 Diagnostics (in ``/metrics``): the spectrum of the designed fast loop, and of the
-linearised *composite* loop (slow and fast parts together, about the final configuration),
-which is what the weak time-scale separation of the paper's Model IV puts at risk.
+linearised *composite* loop (slow and fast parts together, about the final configuration;
+the lag correction is left out of it), which is what the weak time-scale separation of the
+paper's Model IV puts at risk; ``k_c`` and ``mu = 1 / k_c``. The numbers and the reasons for
+the defaults are in ``docs/controllers.md``.
 """
 
 from __future__ import annotations
@@ -40,8 +56,9 @@ __all__ = ["CompositeSP", "default_fast_weights"]
 
 
 def default_fast_weights(n_q: int, n_flex: int) -> list[float]:
-    """Default diagonal of ``Q`` on ``(q, delta, q_dot, delta_dot)``."""
-    return [100.0] * n_q + [100.0] * n_flex + [1.0] * n_q + [1.0] * n_flex
+    """Default diagonal of ``Q`` on ``(q, delta, q_dot, delta_dot)``: 60, 1.4, 6, 0.12
+    (with ``R = 4``), tuned on the paper's case (docs/controllers.md)."""
+    return [60.0] * n_q + [1.4] * n_flex + [6.0] * n_q + [0.12] * n_flex
 
 
 @controller_registry.register("composite-sp")
@@ -50,14 +67,14 @@ class CompositeSP(ComputedTorque):
 
     Options (besides those of ``computed-torque``): ``Q``, ``R`` (LQR weights; a number,
     the diagonal, or a matrix), ``schedule`` (``"final"`` or ``"trajectory"``),
-    ``schedule_points`` (default 11), ``quasi_static`` (use e_bar, default true),
-    ``quasi_static_rates`` (also subtract e_bar_dot from the rates, default false).
+    ``schedule_points`` (default 11), ``quasi_static`` (``"commanded"``, ``"reference"``
+    or ``"none"``), ``quasi_static_rates`` (default true), ``quasi_static_order`` (0 or 1).
     """
 
     name = "composite-sp"
     OPTIONS: ClassVar[dict[str, Any]] = {
-        **ComputedTorque.OPTIONS, "Q": None, "R": 1.0, "schedule": "final",
-        "schedule_points": 11, "quasi_static": "reference", "quasi_static_rates": False,
+        **ComputedTorque.OPTIONS, "Q": None, "R": 4.0, "schedule": "final",
+        "schedule_points": 11, "quasi_static": "commanded", "quasi_static_rates": True,
         "quasi_static_order": 0}
 
     def __init__(self, model, reference=None, **options: Any):

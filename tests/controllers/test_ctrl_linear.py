@@ -4,8 +4,13 @@ import numpy as np
 import pytest
 
 from flexrun.controllers.composite import CompositeSP
-from flexrun.controllers.linear import (elastic_coordinates, fast_subsystem,
-                                        full_linearization, lqr_gain, rest_configuration)
+from flexrun.controllers.linear import (
+    elastic_coordinates,
+    fast_subsystem,
+    full_linearization,
+    lqr_gain,
+    rest_configuration,
+)
 from flexrun.errors import ConfigError
 
 THETA = np.array([np.pi / 2, np.pi / 6])

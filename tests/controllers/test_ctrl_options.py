@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from flexrun.controllers import CompositeSP, ComputedTorque, LQRTracking, PaperGains, PD
+from flexrun.controllers import PD, CompositeSP, ComputedTorque, LQRTracking, PaperGains
 from flexrun.controllers.options import as_matrix, as_vector, as_weight, check_keys
 from flexrun.errors import ConfigError
 
