@@ -109,7 +109,13 @@ def build_controller(config: Config, model, reference):
         raise ConfigError(f"controller {c.name!r} needs flexible joints on every link",
                           source=config.source, field="controller.name")
     options = dict(c.model_extra or {})
-    return cls.from_options(model, options, reference)
+    try:
+        return cls.from_options(model, options, reference)
+    except ConfigError as exc:
+        if exc.source is not None:
+            raise
+        raise ConfigError(exc.message, source=config.source, field=exc.field,
+                          line=exc.line) from None
 
 
 def _feedback(controller, signal, saturation, n):

@@ -45,7 +45,7 @@ def test_bad_controller_input_exits_2_naming_the_field(tmp_path, name, options, 
     res = CliRunner().invoke(main, ["simulate", str(_write(tmp_path, name, options, preset)),
                                     "-o", str(store)])
     assert res.exit_code == 2, res.output
-    assert field in res.output
+    assert f"case.toml: {field}" in res.output        # the file, then the field
     assert "Traceback" not in res.output
     assert not store.exists() or not any(store.iterdir())
 
