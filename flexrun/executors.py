@@ -267,18 +267,22 @@ class _Worker:
         child.close()
         self.busy = False
 
-    def stop(self, grace: float) -> None:
-        """SIGTERM (the job cleans up and exits), then SIGKILL after ``grace`` seconds."""
-        if self.process.is_alive():
-            if self.busy:
-                self.process.terminate()
-            else:
-                with contextlib.suppress(OSError, ValueError):
-                    self.conn.send(None)
-            self.process.join(grace)
-            if self.process.is_alive():
-                self.process.kill()
-                self.process.join(2)
+    def ask_to_stop(self) -> None:
+        """Busy: SIGTERM (the job removes its temporary file and exits). Idle: a stop message."""
+        if not self.process.is_alive():
+            return
+        if self.busy:
+            self.process.terminate()
+        else:
+            with contextlib.suppress(OSError, ValueError):
+                self.conn.send(None)
+
+    def finish(self, deadline: float) -> None:
+        """Wait for the process until ``deadline`` (monotonic), then SIGKILL it."""
+        self.process.join(max(0.0, deadline - time.monotonic()))
+        if self.process.is_alive():  # e.g. inside a compiled loop that ignores SIGTERM
+            self.process.kill()
+            self.process.join(2)
         with contextlib.suppress(OSError):
             self.conn.close()
 
@@ -397,9 +401,13 @@ class LocalPool:
         w.process.join(5)
         self._replace(handle)
 
-    def close(self) -> None:
+    def close(self, grace: float = 2.0) -> None:
+        """Stop every worker: ``grace`` seconds to finish cleanly, then SIGKILL."""
         for w in self.workers:
-            w.stop(grace=5.0)
+            w.ask_to_stop()
+        deadline = time.monotonic() + grace
+        for w in self.workers:
+            w.finish(deadline)
         self.workers = []
 
 
