@@ -6,7 +6,9 @@ takes a fraction of a second and a sweep of a few points a few seconds including
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import subprocess
 import sys
 import textwrap
@@ -67,8 +69,22 @@ def run_cli(tmp_path):
     return run
 
 
-def start_cli(tmp_path, *args) -> subprocess.Popen:
-    """Start ``flexrun ARGS`` in its own session (so a test can signal its process group)."""
-    return subprocess.Popen([sys.executable, "-m", "flexrun", *map(str, args)], cwd=tmp_path,
-                            env=cli_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
+@pytest.fixture
+def start_cli(tmp_path):
+    """``start_cli(ARGS...)`` -> Popen of ``flexrun ARGS`` in its own session (so a test can
+    signal its process group, as a terminal does on Ctrl-C)."""
+    procs = []
+
+    def start(*args) -> subprocess.Popen:
+        p = subprocess.Popen([sys.executable, "-m", "flexrun", *map(str, args)], cwd=tmp_path,
+                             env=cli_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             text=True, start_new_session=True)
+        procs.append(p)
+        return p
+
+    yield start
+    for p in procs:  # never leave a runner behind, whatever the test did
+        if p.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(p.pid, signal.SIGKILL)
+            p.communicate(timeout=30)

@@ -11,7 +11,6 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import start_cli
 
 from flexrun.io.hdf5 import read_result
 from flexrun.store import Store
@@ -136,10 +135,10 @@ def _no_children_left(pid_file_dir: Path) -> None:
     assert _wait_for(gone, timeout=10), "worker processes outlived their runner"
 
 
-def test_a_killed_sweep_resumes_where_it_stopped(make_config, run_cli, tmp_path):
+def test_a_killed_sweep_resumes_where_it_stopped(make_config, run_cli, tmp_path, start_cli):
     cfg = make_config(params={"payload.mass": '"linspace(0, 0.45, 10)"'}, t_end=0.5)
     store = tmp_path / "st"
-    proc = start_cli(tmp_path, "sweep", cfg, "--store", store, "-j", "2")
+    proc = start_cli("sweep", cfg, "--store", store, "-j", "2")
     assert _wait_for(lambda: len(results(store)) >= 3), proc.communicate()
     os.kill(proc.pid, signal.SIGKILL)  # the runner only; its workers must notice
     proc.communicate()
@@ -154,10 +153,10 @@ def test_a_killed_sweep_resumes_where_it_stopped(make_config, run_cli, tmp_path)
     assert manifest(store, "sweep")["state"] == "complete"
 
 
-def test_ctrl_c_stops_cleanly(make_config, tmp_path):
+def test_ctrl_c_stops_cleanly(make_config, tmp_path, start_cli):
     cfg = make_config(params={"payload.mass": '"linspace(0, 0.45, 10)"'}, t_end=0.5)
     store = tmp_path / "st"
-    proc = start_cli(tmp_path, "sweep", cfg, "--store", store, "-j", "2")
+    proc = start_cli("sweep", cfg, "--store", store, "-j", "2")
     assert _wait_for(lambda: len(results(store)) >= 2), proc.communicate()
     os.killpg(proc.pid, signal.SIGINT)  # what a terminal sends on Ctrl-C: the whole group
     out, err = proc.communicate(timeout=60)
@@ -171,11 +170,11 @@ def test_ctrl_c_stops_cleanly(make_config, tmp_path):
     assert ok <= {p.stem for p in results(store)}
 
 
-def test_concurrent_sweeps_into_one_store(make_config, tmp_path):
+def test_concurrent_sweeps_into_one_store(make_config, tmp_path, start_cli):
     a = make_config("a.toml", params={"payload.mass": '"0.0, 0.1, 0.2, 0.3"'})
     b = make_config("b.toml", params={"payload.mass": '"0.2, 0.3, 0.4, 0.5"'})
     store = tmp_path / "st"
-    procs = [start_cli(tmp_path, "sweep", c, "--store", store, "-j", "1") for c in (a, b)]
+    procs = [start_cli("sweep", c, "--store", store, "-j", "1") for c in (a, b)]
     outs = [p.communicate(timeout=180) for p in procs]
     assert [p.returncode for p in procs] == [0, 0], outs
     assert len(results(store)) == 6 and all_ok(store)
@@ -191,11 +190,11 @@ def test_concurrent_sweeps_into_one_store(make_config, tmp_path):
     assert len(df) == 6 and not Store(store).problems
 
 
-def test_a_second_runner_of_the_same_sweep_is_refused(make_config, tmp_path, run_cli):
+def test_a_second_runner_of_the_same_sweep_is_refused(make_config, tmp_path, run_cli, start_cli):
     # one point of 20000 simulated seconds: the first runner is busy for the whole test
     cfg = make_config(params={"payload.mass": "[0.1]"}, t_end=20000.0)
     store = tmp_path / "st"
-    first = start_cli(tmp_path, "sweep", cfg, "--store", store, "-j", "1",
+    first = start_cli("sweep", cfg, "--store", store, "-j", "1",
                       "--set", "solver.output_dt=10.0")
     try:
         assert _wait_for(lambda: (store / "sweeps" / "sweep.json").exists()), \
