@@ -113,6 +113,7 @@ def main() -> None:
     args = ap.parse_args()
     os.environ.setdefault("MPLBACKEND", "Agg")
 
+    load_before = os.getloadavg()[0]
     warm_up()  # compile or load the kernels once, outside every timing
     rows: dict[str, dict] = {}
     for label, make in (("local -j 1", lambda: LocalPool(1)), ("local -j 2", lambda: LocalPool(2))):
@@ -138,7 +139,8 @@ def main() -> None:
 
     print(f"\nflexrun sweep benchmark: {args.n} Model III bang-bang runs of {args.t_end:g} s "
           f"(RK4 1 ms), {os.cpu_count()} cores; medians of {args.repeat} sweep(s), per-job "
-          f"figures are medians over the jobs\n")
+          f"figures are medians over the jobs; load average {load_before:.1f} before, "
+          f"{os.getloadavg()[0]:.1f} after (other processes compete for the cores)\n")
     head = (f"{'executor':<16}{'wall s':>8}{'start s':>9}{'runs/s':>9}{'sim ms':>9}"
             f"{'job ms':>9}{'worker ovh ms':>15}{'driver ovh ms':>15}")
     print(head)
