@@ -24,12 +24,9 @@ The quasi-steady state (option ``quasi_static``):
   ``quasi_static_rates`` using the reference's ``e_bar_dot``;
 - ``"none"``: ``e_bar = 0``.
 
-``quasi_static_order = 1`` adds the first-order correction for the elastic coordinates'
-own inertia and damping (:meth:`SlowModel.lag_correction`).
-
 Diagnostics (in ``/metrics``): the spectrum of the designed fast loop, and of the
-linearised *composite* loop (slow and fast parts together, about the final configuration;
-the lag correction is left out of it), which is what the weak time-scale separation of the
+linearised *composite* loop (slow and fast parts together, about the final configuration),
+which is what the weak time-scale separation of the
 paper's Model IV puts at risk; ``k_c`` and ``mu = 1 / k_c``. The numbers and the reasons for
 the defaults are in ``docs/controllers.md``.
 """
@@ -49,7 +46,6 @@ from flexrun.controllers.linear import (
     rest_configuration,
 )
 from flexrun.controllers.options import as_bool, as_choice, as_positive_int, as_weight
-from flexrun.errors import ConfigError
 from flexrun.registry import controller_registry
 
 __all__ = ["CompositeSP", "default_fast_weights"]
@@ -68,14 +64,13 @@ class CompositeSP(ComputedTorque):
     Options (besides those of ``computed-torque``): ``Q``, ``R`` (LQR weights; a number,
     the diagonal, or a matrix), ``schedule`` (``"final"`` or ``"trajectory"``),
     ``schedule_points`` (default 11), ``quasi_static`` (``"commanded"``, ``"reference"``
-    or ``"none"``), ``quasi_static_rates`` (default true), ``quasi_static_order`` (0 or 1).
+    or ``"none"``), ``quasi_static_rates`` (default true).
     """
 
     name = "composite-sp"
     OPTIONS: ClassVar[dict[str, Any]] = {
         **ComputedTorque.OPTIONS, "Q": None, "R": 4.0, "schedule": "final",
-        "schedule_points": 11, "quasi_static": "commanded", "quasi_static_rates": True,
-        "quasi_static_order": 0}
+        "schedule_points": 11, "quasi_static": "commanded", "quasi_static_rates": True}
 
     def __init__(self, model, reference=None, **options: Any):
         super().__init__(model, reference, **options)
@@ -84,11 +79,6 @@ class CompositeSP(ComputedTorque):
         self.qss = as_choice(self.opts["quasi_static"], ("reference", "commanded", "none"),
                              "quasi_static")
         self.use_qss_rates = as_bool(self.opts["quasi_static_rates"], "quasi_static_rates")
-        order = self.opts["quasi_static_order"]
-        if isinstance(order, bool) or order not in (0, 1):
-            raise ConfigError(f"expected 0 or 1, got {order!r}",
-                              field="controller.quasi_static_order")
-        self.qss_order = int(order)
         self.schedule = as_choice(self.opts.get("schedule", "final"), ("final", "trajectory"),
                                   "schedule")
         self.schedule_points = as_positive_int(self.opts.get("schedule_points", 11),
@@ -155,37 +145,15 @@ class CompositeSP(ComputedTorque):
         return -(self.gain_at(t) @ z)
 
     def feedback(self, t: float, x: np.ndarray) -> np.ndarray:
-        tau_s, M, h, v = self.slow_parts(t, x)
-        e_bar = e_bar_dot = None
-        if self.qss == "commanded":
-            e_bar, e_bar_dot = self._commanded_manifold(t, x, M, h, v)
-        elif self.qss == "reference":
+        tau_s, e_bar, e_bar_dot = self.slow_parts(t, x)
+        if self.qss == "reference":
             ne = self.coords.n_e
             e = self.ref.elastic(t)
-            e_bar = e[:ne]
-            if self.qss_order == 1:
-                e_bar = e_bar + self.slow.lag_correction(M, e[ne:2 * ne], e[2 * ne:])
-            if self.use_qss_rates:
-                e_bar_dot = e[ne:2 * ne]
-        return tau_s + self.fast_torque(t, x, e_bar, e_bar_dot)
-
-    def _commanded_manifold(self, t, x, M, h, v):
-        """``e_bar`` for the commanded acceleration v, and (with ``quasi_static_rates``) its
-        rate. On the slow manifold theta_dd = v, so the rates of v follow from the state:
-        ``v_dot = jerk_d + Kps (theta_dot_d - theta_dot) + Kvs (theta_dd_d - v)``."""
-        slow, ref = self.slow, self.ref
-        e_bar = slow.deflection(M, h, v)
-        if not (self.use_qss_rates or self.qss_order == 1):
-            return e_bar, None
-        _, vel, acc = ref.theta(t)
-        jerk = ref.jerk(t)
-        v_dot = jerk + self.Kps @ (vel - x[self.i_theta_dot]) + self.Kvs @ (acc - v)
-        zero = 0.0 * h
-        e_dot = slow.deflection(M, zero, v_dot)
-        if self.qss_order == 1:
-            v_ddot = ref.snap(t) + self.Kps @ (acc - v) + self.Kvs @ (jerk - v_dot)
-            e_bar = e_bar + slow.lag_correction(M, e_dot, slow.deflection(M, zero, v_ddot))
-        return e_bar, (e_dot if self.use_qss_rates else None)
+            e_bar, e_bar_dot = e[:ne], e[ne:2 * ne]
+        elif self.qss == "none":
+            e_bar = e_bar_dot = None
+        return tau_s + self.fast_torque(t, x, e_bar,
+                                        e_bar_dot if self.use_qss_rates else None)
 
     # ----------------------------------------------------------------- diagnostics
     def closed_loop_matrix(self) -> np.ndarray:

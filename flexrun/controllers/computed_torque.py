@@ -15,6 +15,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from flexrun._jit import kernels
+from flexrun.controllers._kernels import kernels as ck
 from flexrun.controllers.options import as_bool, as_matrix
 from flexrun.controllers.tracking import TrackingController
 from flexrun.registry import controller_registry
@@ -41,21 +43,20 @@ class ComputedTorque(TrackingController):
         self.Kps = as_matrix(self.opts["Kps"], (n, n), "Kps")
         self.Kvs = as_matrix(self.opts["Kvs"], (n, n), "Kvs")
         self.velocity_terms = as_bool(self.opts["velocity_terms"], "velocity_terms")
+        self._th0 = int(model.n_flex)             # theta_1 in Q
+        self._q0 = int(model.n_flex + model.n)    # q_11 in Q
 
-    def slow_parts(self, t: float, x: np.ndarray):
-        """``tau_s`` of eq 106 [N m] (n,), with what it was computed from: ``M`` and ``h`` at
-        the measured ``(theta, theta_dot)`` with q = 0 (see :meth:`SlowModel.mass_bias`) and
-        the commanded link acceleration ``v`` [rad/s^2] (n,)."""
-        pos, vel, acc = self.ref.theta(t)
-        th = x[self.i_theta]
-        thd = x[self.i_theta_dot]
-        M, h = self.slow.mass_bias(th, thd)
-        Mr, f1 = self.slow.rigid_part(M, h)
-        v = acc + self.Kps @ (pos - th) + self.Kvs @ (vel - thd)
-        tau = Mr @ v
-        if self.velocity_terms:
-            tau += f1
-        return tau, M, h, v
+    def slow_parts(self, t: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``tau_s`` of eq 106 [N m] (n,), and the quasi-steady state of the acceleration
+        it commands with its rate on the slow manifold (each (n_e,), see
+        :func:`flexrun.controllers._kernels.slow_control`)."""
+        ref, slow = self.ref, self.slow
+        pos, vel, acc = ref.theta(t)
+        Q, Qd = ck.rest_state(x, self.nd, self._q0)
+        M, h = kernels.mass_bias(Q, Qd, slow.P)
+        return ck.slow_control(x, M, h, pos, vel, acc, ref.jerk(t), self.Kps, self.Kvs,
+                               slow.J_flex, slow.S_def, self._th0, self.nd,
+                               self.velocity_terms)
 
     def slow_torque(self, t: float, x: np.ndarray) -> np.ndarray:
         """``tau_s`` of eq 106 [N m], shape (n,)."""

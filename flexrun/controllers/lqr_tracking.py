@@ -64,27 +64,34 @@ class LQRTracking(TrackingController):
         self.Q0 = rest_configuration(model, self.ref.theta_final)
         A, B = full_linearization(model, self.Q0)
         self.K, self.eigs = lqr_gain(A, B, self.Q, self.R, q_field="controller.Q")
-        self._A, self._B = A, B
-        c = self.coords
-        self._Te, self._Tth = c.T_e, c.T_theta
-        self._xref = np.zeros(2 * nd)
+        # x_ref and tau_ff depend on t alone: tabulated on the reference's grid
+        rows = [np.concatenate(self._reference_row(t)) for t in self.ref.t_grid]
+        self._table = np.array(rows)                          # (n_grid + 1, 2 n_dof + n)
+        self._initial = np.concatenate(self._reference_row(-1.0))
+        self._final = np.concatenate(self._reference_row(self.ref.t_d + 1.0))
 
-    def reference_state(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """``x_ref = (Q_ref, Q_dot_ref)`` (2 n_dof,) and ``tau_ff`` (n,) at time t."""
-        nd, ne = self.nd, self.coords.n_e
+    def _reference_row(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        nd, c = self.nd, self.coords
+        ne = c.n_e
         pos, vel, acc = self.ref.theta(t)
-        x = self._xref
-        x[:nd] = self._Tth @ pos
-        x[nd:] = self._Tth @ vel
+        x = np.concatenate([c.T_theta @ pos, c.T_theta @ vel])
         M, h = self.slow.mass_bias(pos, vel if self.velocity_terms else None)
         Mr, f1 = self.slow.rigid_part(M, h)
         tau = Mr @ acc + f1
         if self.deflection and 0.0 <= t < self.ref.t_d:
             e = self.ref.elastic(t)
-            x[:nd] += self._Te @ e[:ne]
-            x[nd:] += self._Te @ e[ne:2 * ne]
-            tau[self.flex] += self.slow.J_flex[self.flex] * e[2 * ne + self.coords.n_q:]
+            x[:nd] += c.T_e @ e[:ne]
+            x[nd:] += c.T_e @ e[ne:2 * ne]
+            tau[self.flex] += self.slow.J_flex[self.flex] * e[2 * ne + c.n_q:]
         return x, tau
+
+    def reference_state(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """``x_ref = (Q_ref, Q_dot_ref)`` (2 n_dof,) and ``tau_ff`` (n,) at time t."""
+        if 0.0 <= t < self.ref.t_d:
+            row = self.ref.interpolate(self._table, t)
+        else:
+            row = self._initial if t < 0.0 else self._final
+        return row[:2 * self.nd], row[2 * self.nd:]
 
     def feedback(self, t: float, x: np.ndarray) -> np.ndarray:
         x_ref, tau_ff = self.reference_state(t)

@@ -90,16 +90,6 @@ class Reference:
         s = t / self.t_d
         return (60.0 * (1.0 - 6.0 * s + 6.0 * s * s) / self.t_d**3) * self._span
 
-    def snap(self, t: float) -> np.ndarray:
-        """``d^2 theta_dd_d / dt^2`` at time t [rad/s^4], shape (n,) (zero outside (0, t_d))."""
-        if not 0.0 < t < self.t_d:
-            return np.zeros_like(self.theta_final)
-        if not self._quintic:
-            eps = 1e-4 * self.t_d
-            return (self.jerk(t + eps) - self.jerk(t - eps)) / (2 * eps)
-        s = t / self.t_d
-        return (60.0 * (12.0 * s - 6.0) / self.t_d**4) * self._span
-
     def elastic(self, t: float) -> np.ndarray:
         """``(e_bar, e_bar_dot, e_bar_ddot)`` packed, shape (3 n_e,), linear in t.
 
@@ -108,7 +98,12 @@ class Reference:
         """
         if t < 0.0 or t >= self.t_d:
             return self._zero
+        return self.interpolate(self._packed, t)
+
+    def interpolate(self, table: np.ndarray, t: float) -> np.ndarray:
+        """Row of ``table`` (one row per grid time, shape (n_grid + 1, k)) at t in
+        [0, t_d], linear between grid times."""
         x = t / self.h
         i = min(int(x), self._n_grid - 1)
         f = x - i
-        return (1.0 - f) * self._packed[i] + f * self._packed[i + 1]
+        return (1.0 - f) * table[i] + f * table[i + 1]

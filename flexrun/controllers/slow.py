@@ -46,15 +46,20 @@ class SlowModel:
         self.J_flex = np.array([j.J if j.flexible else 0.0 for j in chain.params.joints])
         self.ks_flex = np.array([chain.params.joints[j].ks for j in self.flex])
         self.K_w = np.asarray(chain.K_w, float)
-        self.D_q = np.asarray(chain.D, float)[self.i_q]
         # Q = T theta for a rest configuration (rotors aligned); kept contiguous for the kernel
         T = np.zeros((nd, n))
         T[self.i_theta, np.arange(n)] = 1.0
         T[self.i_alpha_flex, self.flex] = 1.0
         self._T = T
         self._zero = np.zeros(nd)
-        self._ix_tt = np.ix_(self.i_theta, self.i_theta)
+        self.theta_slice = slice(chain.n_flex, chain.n_flex + n)   # i_theta is contiguous
         self._J_diag = np.diag(self.J_flex)
+        # e_bar = S_def (M_:,theta theta_dd + h): modal rows over -K_w, joint rows over k_s
+        S_def = np.zeros((len(self.i_q) + len(self.flex), nd))
+        S_def[np.arange(len(self.i_q)), self.i_q] = -1.0 / self.K_w
+        S_def[len(self.i_q) + np.arange(len(self.flex)), self.i_theta[self.flex]] = (
+            1.0 / self.ks_flex)
+        self.S_def = S_def
 
     def mass_bias(self, theta: np.ndarray, theta_dot: np.ndarray | None = None
                   ) -> tuple[np.ndarray, np.ndarray]:
@@ -65,38 +70,13 @@ class SlowModel:
 
     def rigid_part(self, M: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``M_r`` (n, n) [kg m^2] and ``f1`` (n,) [N m] from :meth:`mass_bias`'s output."""
-        return M[self._ix_tt] + self._J_diag, h[self.i_theta]
+        th = self.theta_slice
+        return M[th, th] + self._J_diag, h[th]
 
     def deflection(self, M: np.ndarray, h: np.ndarray, theta_dd: np.ndarray) -> np.ndarray:
         """Quasi-steady ``e_bar = (q_bar, delta_bar)`` for link accelerations ``theta_dd``,
         from :meth:`mass_bias`'s output; shape (n * n_m + n_flex,)."""
-        gen = M[:, self.i_theta] @ theta_dd + h          # generalised force the motion needs
-        q_bar = -gen[self.i_q] / self.K_w
-        delta_bar = gen[self.i_theta[self.flex]] / self.ks_flex
-        return np.concatenate([q_bar, delta_bar])
-
-    def lag_correction(self, M: np.ndarray, e_dot: np.ndarray, e_ddot: np.ndarray
-                       ) -> np.ndarray:
-        """First-order correction of the quasi-steady state for the inertia and damping of
-        the elastic coordinates themselves (the terms eqs 101-102 drop at mu = 0).
-
-        With the modal rows ``K_w q = -(M_q,theta theta_dd + f2 + M_qq q_dd + D q_dot)``
-        and the joint rows ``k_s delta = (M_theta,theta theta_dd + f1 + M_theta,q q_dd)``
-        evaluated on the zeroth-order manifold (``q_dd ~ q_bar_dd``, ``q_dot ~ q_bar_dot``),
-        the correction to add to ``e_bar`` is returned, shape (n_e,).
-
-        Parameters
-        ----------
-        M : ndarray, shape (n_dof, n_dof)
-            From :meth:`mass_bias`.
-        e_dot, e_ddot : ndarray, shape (n_e,)
-            Rate and acceleration of the zeroth-order ``e_bar``.
-        """
-        nq = len(self.i_q)
-        qd, qdd = e_dot[:nq], e_ddot[:nq]
-        dq = -(M[np.ix_(self.i_q, self.i_q)] @ qdd + self.D_q * qd) / self.K_w
-        ddelta = (M[np.ix_(self.i_theta[self.flex], self.i_q)] @ qdd) / self.ks_flex
-        return np.concatenate([dq, ddelta])
+        return self.S_def @ (M[:, self.theta_slice] @ theta_dd + h)
 
     def inertia(self, theta: np.ndarray, theta_dot: np.ndarray | None = None
                 ) -> tuple[np.ndarray, np.ndarray]:

@@ -106,3 +106,29 @@ def test_reference_deflection_table(model4, quintic):
         pp = [slow.quasi_static(*(a[0] for a in quintic(np.array([s])))) for s in (t - h, t + h)]
         np.testing.assert_allclose(e[ne:2 * ne], (pp[1] - pp[0]) / (2 * h), rtol=1e-4,
                                    atol=1e-6 * np.abs(e[ne:2 * ne]).max())
+
+
+def test_slow_control_kernel_is_eq_106_and_the_commanded_manifold(model4, quintic):
+    """The per-step kernel against the same quantities from SlowModel (numpy), compiled and
+    pure Python."""
+    from flexrun.controllers import _kernels as ck
+
+    c = model4
+    slow = SlowModel(c)
+    x = c.pack(theta=THETA, theta_dot=THETA_DOT, alpha=THETA + 0.01,
+               q=[[0.02, 0.001], [0.003, 0.0]])
+    Q, Qd = ck.rest_state(x, c.n_dof, c.n_flex + c.n)
+    M, h = slow.mass_bias(THETA, THETA_DOT)
+    pos, vel, acc = (np.array(a) for a in ([0.5, 0.8], [0.3, -0.2], [1.0, 2.0]))
+    jerk = np.array([3.0, -1.0])
+    Kps, Kvs = np.diag([5.0, 4.0]), np.array([[2.0, 0.1], [0.0, 3.0]])
+    v = acc + Kps @ (pos - THETA) + Kvs @ (vel - THETA_DOT)
+    v_dot = jerk + Kps @ (vel - THETA_DOT) + Kvs @ (acc - v)
+    Mr, f1 = slow.inertia(THETA, THETA_DOT)
+    want = (Mr @ v + f1, slow.quasi_static(THETA, THETA_DOT, v),
+            slow.deflection(M, 0 * h, v_dot))
+    args = (x, M, h, pos, vel, acc, jerk, Kps, Kvs, slow.J_flex, slow.S_def, c.n_flex,
+            c.n_dof, True)
+    for fn in (ck.slow_control, ck.kernels.slow_control):
+        for got, w in zip(fn(*args), want, strict=True):
+            np.testing.assert_allclose(got, w, rtol=1e-12, atol=1e-14)

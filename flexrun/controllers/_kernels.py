@@ -1,0 +1,114 @@
+"""Per-step arithmetic of the tracking controllers, compiled with numba when available.
+
+A controller is called from Python at every 1 ms step; with numpy each of its dozens of
+operations on 2-vectors costs about a microsecond. These plain-Python functions do the
+same work in one call; :data:`kernels` holds their numba-compiled versions (``cache=True``,
+like :mod:`flexrun._jit`) or, with ``FLEXRUN_JIT=0`` or without numba, the functions
+themselves. They call no other compiled function, so their on-disk cache cannot go stale
+when :mod:`flexrun._kernels` changes.
+
+Shapes: n links, ``n_dof`` coordinates, ``n_e`` elastic coordinates, x the augmented state.
+"""
+
+from __future__ import annotations
+
+import os
+import types
+
+import numpy as np
+
+__all__ = ["kernels", "rest_state", "slow_control"]
+
+
+def rest_state(x, nd, q0):
+    """``(Q, Q_dot)`` of x with the modal coordinates and rates set to zero (each (n_dof,))."""
+    Q = x[:nd].copy()
+    Qd = x[nd:2 * nd].copy()
+    for i in range(q0, nd):
+        Q[i] = 0.0
+        Qd[i] = 0.0
+    return Q, Qd
+
+
+def slow_control(x, M, h, pos, vel, acc, jerk, Kps, Kvs, J_flex, S_def, th0, nd, use_f1):
+    """Slow control of eq 106 and the quasi-steady state of the commanded acceleration.
+
+    Parameters
+    ----------
+    x : (n_state,)
+    M, h : (n_dof, n_dof), (n_dof,)
+        Mass matrix and velocity terms at the measured (theta, theta_dot), q = 0.
+    pos, vel, acc, jerk : (n,)
+        Reference and its derivatives at this time.
+    Kps, Kvs : (n, n)
+    J_flex : (n,)
+        Rotor inertia of the flexible joints (0 for rigid ones).
+    S_def : (n_e, n_dof)
+        Quasi-steady map: ``e_bar = S_def (M[:, theta] theta_dd + h)``.
+    th0 : int
+        Index of theta_1 in Q (the link angles are contiguous).
+    use_f1 : bool
+        Add the velocity terms f1 to the slow torque.
+
+    Returns
+    -------
+    tau : (n,)
+        ``M_r (v) [+ f1]`` with ``v = acc + Kps (pos - theta) + Kvs (vel - theta_dot)``.
+    e_bar : (n_e,)
+        Quasi-steady elastic coordinates for the acceleration v.
+    e_bar_dot : (n_e,)
+        Their rate on the slow manifold (theta_dd = v):
+        ``v_dot = jerk + Kps (vel - theta_dot) + Kvs (acc - v)``.
+    """
+    n = pos.shape[0]
+    ne = S_def.shape[0]
+    ep = np.empty(n)
+    ev = np.empty(n)
+    for i in range(n):
+        ep[i] = pos[i] - x[th0 + i]
+        ev[i] = vel[i] - x[nd + th0 + i]
+    v = acc.copy()
+    for i in range(n):
+        for j in range(n):
+            v[i] += Kps[i, j] * ep[j] + Kvs[i, j] * ev[j]
+    v_dot = jerk.copy()
+    for i in range(n):
+        for j in range(n):
+            v_dot[i] += Kps[i, j] * ev[j] + Kvs[i, j] * (acc[j] - v[j])
+    tau = np.zeros(n)
+    for i in range(n):
+        s = J_flex[i] * v[i]
+        for j in range(n):
+            s += M[th0 + i, th0 + j] * v[j]
+        tau[i] = s + h[th0 + i] if use_f1 else s
+    gen = h.copy()          # generalised force of the motion: M[:, theta] v + h
+    gen_dot = np.zeros(nd)
+    for a in range(nd):
+        for j in range(n):
+            gen[a] += M[a, th0 + j] * v[j]
+            gen_dot[a] += M[a, th0 + j] * v_dot[j]
+    e_bar = np.zeros(ne)
+    e_dot = np.zeros(ne)
+    for k in range(ne):
+        for a in range(nd):
+            e_bar[k] += S_def[k, a] * gen[a]
+            e_dot[k] += S_def[k, a] * gen_dot[a]
+    return tau, e_bar, e_dot
+
+
+def _compile() -> types.SimpleNamespace | None:
+    if os.environ.get("FLEXRUN_JIT", "1") == "0":
+        return None
+    try:
+        import numba
+    except ImportError:  # pragma: no cover - numba is a declared dependency
+        return None
+    return types.SimpleNamespace(
+        rest_state=numba.njit(cache=True, nogil=True)(rest_state),
+        slow_control=numba.njit(cache=True, nogil=True)(slow_control))
+
+
+_compiled = _compile()
+#: The functions in use: compiled when numba is available, else the Python ones above.
+kernels = _compiled if _compiled is not None else types.SimpleNamespace(
+    rest_state=rest_state, slow_control=slow_control)
