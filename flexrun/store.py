@@ -232,6 +232,18 @@ class Store:
         finally:
             lock.release()
 
+    def sweep_running(self, sweep_id: str) -> bool:
+        """Whether a process holds the sweep's lock (is running it) right now."""
+        from filelock import Timeout
+
+        if not (self.root / ".locks" / f"sweep-{sweep_id}.lock").exists():
+            return False
+        try:
+            with self._lock(f"sweep-{sweep_id}", timeout=0):
+                return False
+        except (Timeout, StoreError):
+            return True
+
     # ------------------------------------------------------------------ runs
     def status(self, run_id: str) -> RunState:
         """State of ``run_id`` in the store (reads only the file's attributes)."""

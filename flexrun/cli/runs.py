@@ -105,7 +105,10 @@ def _show_sweep(st, m) -> None:
 
     click.echo(f"sweep {m.sweep_id}  ({st.manifest_path(m.sweep_id)})")
     click.echo(f"  source        {m.source}")
-    click.echo(f"  state         {m.state}")
+    state = m.state
+    if state == "running" and not st.sweep_running(m.sweep_id):
+        state = "running when its runner stopped (killed?); run its command again to resume"
+    click.echo(f"  state         {state}")
     click.echo(f"  created       {m.created_utc}   updated {m.updated_utc}")
     d = m.identity.get("definition", {})
     click.echo(f"  method        {d.get('method')}" + (

@@ -146,6 +146,8 @@ def test_a_killed_sweep_resumes_where_it_stopped(make_config, run_cli, tmp_path,
     done = results(store)
     assert 3 <= len(done) < 10
     assert all_ok(store)  # every finished result is intact
+    assert manifest(store, "sweep")["state"] == "running"  # as the runner left it
+    assert not Store(store).sweep_running("sweep")       # but nobody runs it
     resumed = run_cli("sweep", cfg, "--store", store, "-j", "2", check=0)
     assert f"{len(done)} in store, {10 - len(done)} to run" in resumed.stdout
     assert len(results(store)) == 10 and all_ok(store)
@@ -199,6 +201,7 @@ def test_a_second_runner_of_the_same_sweep_is_refused(make_config, tmp_path, run
     try:
         assert _wait_for(lambda: (store / "sweeps" / "sweep.json").exists()), \
             first.communicate()
+        assert Store(store).sweep_running("sweep")
         second = run_cli("sweep", cfg, "--store", store, "--set", "solver.output_dt=10.0",
                          check=2)
         assert "being run by another process" in second.stderr
