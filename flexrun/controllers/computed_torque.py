@@ -58,9 +58,5 @@ class ComputedTorque(TrackingController):
                                slow.J_flex, slow.S_def, self._th0, self.nd,
                                self.velocity_terms)
 
-    def slow_torque(self, t: float, x: np.ndarray) -> np.ndarray:
-        """``tau_s`` of eq 106 [N m], shape (n,)."""
-        return self.slow_parts(t, x)[0]
-
     def feedback(self, t: float, x: np.ndarray) -> np.ndarray:
         return self.slow_parts(t, x)[0]

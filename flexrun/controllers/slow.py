@@ -46,7 +46,7 @@ class SlowModel:
         self.J_flex = np.array([j.J if j.flexible else 0.0 for j in chain.params.joints])
         self.ks_flex = np.array([chain.params.joints[j].ks for j in self.flex])
         self.K_w = np.asarray(chain.K_w, float)
-        # Q = T theta for a rest configuration (rotors aligned); kept contiguous for the kernel
+        # Q = T theta: a rest configuration with the rotors aligned with their links
         T = np.zeros((nd, n))
         T[self.i_theta, np.arange(n)] = 1.0
         T[self.i_alpha_flex, self.flex] = 1.0

@@ -49,11 +49,7 @@ class TrackingController(Controller):
         nd = chain.n_dof
         self.n, self.nd = chain.n, nd
         self.i_theta = np.asarray(chain.i_theta)
-        self.i_theta_dot = nd + self.i_theta
-        self.theta_slice = slice(chain.n_flex, chain.n_flex + chain.n)   # contiguous
-        self.theta_dot_slice = slice(nd + chain.n_flex, nd + chain.n_flex + chain.n)
         self.i_act = np.asarray(chain.i_actuated)
-        self.i_act_dot = nd + self.i_act
         self.flex = np.nonzero(chain.flexible)[0]
         self.coords: ElasticCoordinates = elastic_coordinates(chain)
         self.slow = SlowModel(chain)
