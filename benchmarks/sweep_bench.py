@@ -46,9 +46,10 @@ def sweep_data(n: int, t_end: float) -> dict:
 def run_once(backend, n: int, t_end: float) -> dict:
     with tempfile.TemporaryDirectory(prefix="flexrun-bench-") as store:
         sweep = build_sweep(sweep_data(n, t_end), "bench.toml")
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         report = run_sweep(sweep, store, backend)
         wall = time.perf_counter() - t0
+        driver_cpu = time.process_time() - c0
     ex = report.execution
     outs = list(report.outcomes.values())
     bad = [o for o in outs if not o.ok]
@@ -58,9 +59,10 @@ def run_once(backend, n: int, t_end: float) -> dict:
     sim = statistics.median(o.sim_time_s for o in outs)
     job = statistics.median(o.job_time_s for o in outs)
     busy = wall - ex.start_time_s
+    cpu = statistics.median(o.cpu_time_s for o in outs)
     return {"wall": wall, "start": ex.start_time_s, "busy": busy, "rate": n / busy,
-            "sim": sim, "job": job, "worker_overhead": job - sim,
-            "driver_overhead": busy * workers / n - job}
+            "sim": sim, "job": job, "cpu": cpu, "worker_overhead": job - sim,
+            "driver_overhead": busy * workers / n - job, "driver_cpu": driver_cpu / n}
 
 
 def median_of(runs: list[dict]) -> dict:
@@ -142,13 +144,15 @@ def main() -> None:
           f"figures are medians over the jobs; load average {load_before:.1f} before, "
           f"{os.getloadavg()[0]:.1f} after (other processes compete for the cores)\n")
     head = (f"{'executor':<16}{'wall s':>8}{'start s':>9}{'runs/s':>9}{'sim ms':>9}"
-            f"{'job ms':>9}{'worker ovh ms':>15}{'driver ovh ms':>15}")
+            f"{'job ms':>9}{'job cpu ms':>12}{'worker ovh ms':>15}{'driver ovh ms':>15}"
+            f"{'driver cpu ms':>15}")
     print(head)
     print("-" * len(head))
     for label, r in rows.items():
         print(f"{label:<16}{r['wall']:>8.2f}{r['start']:>9.2f}{r['rate']:>9.1f}"
-              f"{1e3 * r['sim']:>9.1f}{1e3 * r['job']:>9.1f}{1e3 * r['worker_overhead']:>15.1f}"
-              f"{1e3 * r['driver_overhead']:>15.1f}")
+              f"{1e3 * r['sim']:>9.1f}{1e3 * r['job']:>9.1f}{1e3 * r['cpu']:>12.1f}"
+              f"{1e3 * r['worker_overhead']:>15.1f}{1e3 * r['driver_overhead']:>15.1f}"
+              f"{1e3 * r['driver_cpu']:>15.1f}")
     j1, j2 = rows["local -j 1"], rows["local -j 2"]
     print(f"\nspeed-up -j 2 / -j 1: {j1['wall'] / j2['wall']:.2f} (whole sweep), "
           f"{j1['busy'] / j2['busy']:.2f} (after start-up)")
@@ -162,8 +166,10 @@ def main() -> None:
     print(f"one `flexrun simulate` in a fresh process: {cold:.2f} s wall against "
           f"{1e3 * j1['job']:.0f} ms per job in the pool")
     print("\ncolumns: sim = simulate() alone; job = the job on its worker (run lock, store "
-          "check, simulate, HDF5 write); worker ovh = job - sim; driver ovh = the rest of "
-          "the wall time per job and worker (dispatch, outcome, manifest, progress)")
+          "check, simulate, HDF5 write); job cpu = CPU time of that job (job cpu well below "
+          "job: the worker waited for a core); worker ovh = job - sim; driver ovh = the rest "
+          "of the wall time per job and worker (dispatch, outcome, manifest, progress); "
+          "driver cpu = the driver process's CPU time per job")
 
 
 if __name__ == "__main__":

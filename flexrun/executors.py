@@ -94,6 +94,9 @@ class Outcome:
     worker : str
         Host and process id of the worker.
     attempts : int
+    cpu_time_s : float
+        CPU time of the job's thread on the worker [s] (against ``job_time_s``: how much of
+        the job the worker actually had a core for).
     """
 
     index: int
@@ -106,6 +109,7 @@ class Outcome:
     computed: bool = True
     worker: str = ""
     attempts: int = 1
+    cpu_time_s: float = 0.0
 
     @property
     def ok(self) -> bool:
@@ -151,18 +155,19 @@ def run_job(job: Job) -> Outcome:
     from flexrun.store import Store, plain
 
     store = Store(job.store)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     with store.run_lock(job.run_id):
         if not job.force:
             state = store.status(job.run_id)
             if state.ok:
                 return Outcome(job.index, job.run_id, "ok", None, state.metrics, 0.0,
-                               time.perf_counter() - t0, False, _worker_name(), job.attempt + 1)
+                               time.perf_counter() - t0, False, _worker_name(), job.attempt + 1,
+                               time.thread_time() - c0)
         result = _simulate_safely(job.config)
         store.write(result)
     return Outcome(job.index, job.run_id, result.status, result.error, plain(result.metrics),
                    float(result.info.get("wall_time_s", 0.0)), time.perf_counter() - t0, True,
-                   _worker_name(), job.attempt + 1)
+                   _worker_name(), job.attempt + 1, time.thread_time() - c0)
 
 
 def warm_up(config=None) -> None:
