@@ -37,8 +37,6 @@ import datetime as _dt
 import fnmatch
 import json
 import math
-import os
-import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -47,12 +45,12 @@ from typing import Any
 import numpy as np
 
 from flexrun.errors import StoreError
+from flexrun.io.atomic import atomic_path
 
 __all__ = ["Tolerance", "ToleranceTable", "Row", "RunComparison", "Comparison",
            "DEFAULT_RTOL", "DEFAULT_ATOL", "BUILTIN_TOLERANCES", "EXIT_CODES",
            "compare_results", "compare_paths", "parse_window", "parse_tolerance",
-           "result_files", "run_files", "manifest_files", "write_baseline", "flatten_config",
-           "publish"]
+           "result_files", "run_files", "manifest_files", "write_baseline", "flatten_config"]
 
 #: Default relative tolerance (fraction of each signal's range).
 DEFAULT_RTOL = 1e-6
@@ -806,14 +804,6 @@ def _astuple(t: Any) -> tuple[float, float]:
 
 
 # ------------------------------------------------------------------------------ baselines
-def publish(tmp: str | Path, path: str | Path) -> None:
-    """Rename a finished temporary file into place, with the usual (umask) permissions."""
-    mask = os.umask(0)
-    os.umask(mask)
-    os.chmod(tmp, 0o666 & ~mask)
-    os.replace(tmp, path)
-
-
 def write_baseline(source, path: str | Path, every: int | None = None,
                    step: float | None = None, extra_attrs: Mapping[str, Any] | None = None,
                    ) -> Path:
@@ -851,44 +841,33 @@ def write_baseline(source, path: str | Path, every: int | None = None,
     if len(t) and keep[-1] != len(t) - 1:
         keep = np.append(keep, len(t) - 1)
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
     opts = {"compression": "gzip", "compression_opts": 9, "shuffle": True}
-    try:
-        with h5py.File(tmp, "w", libver=("v108", "latest")) as f:
-            for k, v in res.attrs.items():
-                f.attrs[k] = v
-            f.attrs["baseline_downsample"] = int(every)
-            f.attrs["baseline_source_samples"] = len(t)
-            f.attrs["baseline_created_utc"] = _dt.datetime.now(_dt.UTC).isoformat(
-                timespec="seconds")
-            for k, v in (extra_attrs or {}).items():
-                f.attrs[k] = v
-            tds = f.create_dataset("time", data=t[keep], **opts)
-            tds.attrs["units"] = "s"
-            tds.make_scale("time")
-            series = set(res.series_keys())
-            with h5py.File(res.path, "r") as src:
-                units = {k: src[k].attrs.get("units", "") for k in res.data}
-            for k, v in sorted(res.data.items()):
-                if k == "time":
-                    continue
-                data = v[keep] if k in series else v
-                ds = f.create_dataset(k, data=data, **(opts if np.ndim(data) else {}))
-                u = units.get(k, "")
-                ds.attrs["units"] = u.decode() if isinstance(u, bytes) else u
-                if k in series:
-                    ds.dims[0].attach_scale(tds)
-                    ds.dims[0].label = "time"
-            g = f.create_group("metrics")
-            for k, v in res.metrics.items():
-                g.attrs[k] = v
-        publish(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    with atomic_path(path) as tmp, h5py.File(tmp, "w", libver=("v108", "latest")) as f:
+        for k, v in res.attrs.items():
+            f.attrs[k] = v
+        f.attrs["baseline_downsample"] = int(every)
+        f.attrs["baseline_source_samples"] = len(t)
+        f.attrs["baseline_created_utc"] = _dt.datetime.now(_dt.UTC).isoformat(
+            timespec="seconds")
+        for k, v in (extra_attrs or {}).items():
+            f.attrs[k] = v
+        tds = f.create_dataset("time", data=t[keep], **opts)
+        tds.attrs["units"] = "s"
+        tds.make_scale("time")
+        series = set(res.series_keys())
+        with h5py.File(res.path, "r") as src:
+            units = {k: src[k].attrs.get("units", "") for k in res.data}
+        for k, v in sorted(res.data.items()):
+            if k == "time":
+                continue
+            data = v[keep] if k in series else v
+            ds = f.create_dataset(k, data=data, **(opts if np.ndim(data) else {}))
+            u = units.get(k, "")
+            ds.attrs["units"] = u.decode() if isinstance(u, bytes) else u
+            if k in series:
+                ds.dims[0].attach_scale(tds)
+                ds.dims[0].label = "time"
+        g = f.create_group("metrics")
+        for k, v in res.metrics.items():
+            g.attrs[k] = v
     return path

@@ -7,16 +7,15 @@ renamed into place, so an interrupted run never leaves a partial file under the 
 from __future__ import annotations
 
 import datetime as _dt
-import os
 import platform
 import subprocess
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from flexrun.errors import StoreError
+from flexrun.io.atomic import atomic_path
 from flexrun.version import SCHEMA, __version__
 
 __all__ = ["UNITS", "write_result", "read_result", "ResultFile", "git_commit"]
@@ -55,15 +54,6 @@ def git_commit() -> str | None:
     return _GIT
 
 
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
-_UMASK = _umask()  # read once at import: os.umask is process-wide and not thread-safe
-
-
 def _attr_value(v: Any) -> Any:
     if isinstance(v, np.ndarray | list | tuple):
         return np.asarray(v, dtype=float)
@@ -84,57 +74,46 @@ def write_result(result, path: str | Path) -> Path:
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".h5.tmp", dir=path.parent)
-        os.close(fd)
-        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; results are ordinary files
     except OSError as exc:
         raise StoreError(f"cannot write in {path.parent}: {exc}") from None
-    try:
-        with h5py.File(tmp, "w") as f:
-            a = f.attrs
-            a["schema"] = SCHEMA
-            a["flexrun_version"] = __version__
-            a["run_id"] = result.run_id
-            a["config_hash"] = result.config_hash
-            a["config_toml"] = to_toml(result.config)
-            a["model"] = result.config.preset or result.config.model
-            a["label"] = result.config.label
-            a["controller"] = result.config.controller.name
-            a["status"] = result.status
-            a["error"] = result.error or ""
-            a["created_utc"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
-            a["wall_time_s"] = float(result.info.get("wall_time_s", 0.0))
-            a["python"] = platform.python_version()
-            a["numpy"] = np.__version__
-            a["scipy"] = scipy.__version__
-            a["solver"] = result.config.solver.method
-            for k in ("nfev", "n_steps", "message"):
-                if k in result.info:
-                    a[f"solver_{k}"] = result.info[k]
-            commit = git_commit()
-            if commit:
-                a["git_commit"] = commit
-            tds = f.create_dataset("time", data=np.asarray(result.time, float))
-            tds.attrs["units"] = "s"
-            tds.make_scale("time")
-            for key, arr in result.data.items():
-                ds = f.create_dataset(key, data=np.asarray(arr))
-                ds.attrs["units"] = UNITS.get(key, "")
-                ds.dims[0].attach_scale(tds)
-                ds.dims[0].label = "time"
-            for key, arr in result.modes.items():
-                ds = f.create_dataset(f"modes/{key}", data=np.asarray(arr, float))
-                ds.attrs["units"] = UNITS[f"modes/{key}"]
-            g = f.create_group("metrics")
-            for k, v in result.metrics.items():
-                g.attrs[k] = _attr_value(v)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    with atomic_path(path, ".h5.tmp") as tmp, h5py.File(tmp, "w") as f:
+        a = f.attrs
+        a["schema"] = SCHEMA
+        a["flexrun_version"] = __version__
+        a["run_id"] = result.run_id
+        a["config_hash"] = result.config_hash
+        a["config_toml"] = to_toml(result.config)
+        a["model"] = result.config.preset or result.config.model
+        a["label"] = result.config.label
+        a["controller"] = result.config.controller.name
+        a["status"] = result.status
+        a["error"] = result.error or ""
+        a["created_utc"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+        a["wall_time_s"] = float(result.info.get("wall_time_s", 0.0))
+        a["python"] = platform.python_version()
+        a["numpy"] = np.__version__
+        a["scipy"] = scipy.__version__
+        a["solver"] = result.config.solver.method
+        for k in ("nfev", "n_steps", "message"):
+            if k in result.info:
+                a[f"solver_{k}"] = result.info[k]
+        commit = git_commit()
+        if commit:
+            a["git_commit"] = commit
+        tds = f.create_dataset("time", data=np.asarray(result.time, float))
+        tds.attrs["units"] = "s"
+        tds.make_scale("time")
+        for key, arr in result.data.items():
+            ds = f.create_dataset(key, data=np.asarray(arr))
+            ds.attrs["units"] = UNITS.get(key, "")
+            ds.dims[0].attach_scale(tds)
+            ds.dims[0].label = "time"
+        for key, arr in result.modes.items():
+            ds = f.create_dataset(f"modes/{key}", data=np.asarray(arr, float))
+            ds.attrs["units"] = UNITS[f"modes/{key}"]
+        g = f.create_group("metrics")
+        for k, v in result.metrics.items():
+            g.attrs[k] = _attr_value(v)
     return path
 
 

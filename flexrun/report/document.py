@@ -8,13 +8,11 @@ same number of links, or each on its own pages with ``separate=True``.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
-from flexrun.compare import publish
 from flexrun.errors import StoreError
+from flexrun.io.atomic import atomic_path
 from flexrun.report.control import control_figures
 from flexrun.report.energy import energy_figures
 from flexrun.report.response import response_figures
@@ -73,31 +71,18 @@ def build_figures(inputs: Iterable, separate: bool = False, sweep: bool | None =
     return pages
 
 
-def _atomic_target(path: Path, suffix: str) -> str:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=suffix, dir=path.parent)
-    os.close(fd)
-    return tmp
-
-
 def write_pdf(pages: Sequence[ReportFigure], path: str | Path) -> Path:
     """All pages into one PDF (written under a temporary name, then renamed)."""
     import matplotlib
     from matplotlib.backends.backend_pdf import PdfPages
 
     path = Path(path)
-    tmp = _atomic_target(path, ".pdf.tmp")
-    try:
-        # TrueType fonts: the text of the PDF stays searchable and extractable
-        with matplotlib.rc_context({"pdf.fonttype": 42}), PdfPages(
-                tmp, metadata={"Title": "flexrun report",
-                               "Creator": f"flexrun {__version__}"}) as pdf:
-            for page in pages:
-                pdf.savefig(page.figure)
-        publish(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    # TrueType fonts: the text of the PDF stays searchable and extractable
+    with atomic_path(path, ".pdf.tmp") as tmp, matplotlib.rc_context(
+            {"pdf.fonttype": 42}), PdfPages(tmp, metadata={
+                "Title": "flexrun report", "Creator": f"flexrun {__version__}"}) as pdf:
+        for page in pages:
+            pdf.savefig(page.figure)
     return path
 
 
@@ -109,13 +94,8 @@ def write_pngs(pages: Sequence[ReportFigure], directory: str | Path,
     width = max(2, len(str(len(pages))))
     for i, page in enumerate(pages, start=1):
         path = directory / f"{i:0{width}d}_{page.name}.png"
-        tmp = _atomic_target(path, ".png.tmp")
-        try:
+        with atomic_path(path, ".png.tmp") as tmp:
             page.figure.savefig(tmp, format="png", dpi=dpi)
-            publish(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
         out.append(path)
     return out
 

@@ -1,0 +1,55 @@
+"""Atomic file writes: write under a temporary name in the target's directory, then rename.
+
+An interrupted write never leaves a partial file under the final name, and a reader never
+sees one half-written (``os.replace`` is atomic on POSIX within one file system).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+__all__ = ["atomic_path"]
+
+
+def _read_umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+_UMASK = _read_umask()  # read once at import: os.umask is process-wide and not thread-safe
+
+
+@contextmanager
+def atomic_path(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; on success rename it to ``path``.
+
+    On any exception (KeyboardInterrupt included) the temporary file is removed and the
+    exception propagates; ``path`` is left as it was. The file gets the usual permissions
+    (``0666`` less the umask), not ``mkstemp``'s ``0600``.
+
+    Parameters
+    ----------
+    path : str or Path
+        Final file name; its directory is created if needed.
+    suffix : str
+        Suffix of the temporary name (it starts with a dot, so store scans skip it).
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+    os.close(fd)
+    os.chmod(tmp, 0o666 & ~_UMASK)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
