@@ -6,13 +6,18 @@ PY ?= python3
 install:
 	$(PY) -m pip install --quiet -e ".[dev]"
 
-# Main job: install, simulate the paper's cases, write a report.
+# Main job: install, simulate the paper's cases (bang-bang Models I-IV, and the Model IV
+# tracking case under three controllers), write two reports.
 demo: install
 	$(PY) -m flexrun simulate experiments/paper/model1_bangbang.toml -o results/paper
 	$(PY) -m flexrun simulate experiments/paper/model2_bangbang.toml -o results/paper
 	$(PY) -m flexrun simulate experiments/paper/model3_bangbang.toml -o results/paper
 	$(PY) -m flexrun simulate experiments/paper/model4_bangbang.toml -o results/paper
 	$(PY) -m flexrun report results/paper -o results/paper_report.pdf
+	$(PY) -m flexrun simulate experiments/paper/model4_computed_torque.toml -o results/control
+	$(PY) -m flexrun simulate experiments/paper/model4_composite.toml -o results/control
+	$(PY) -m flexrun simulate experiments/paper/model4_lqr_tracking.toml -o results/control
+	$(PY) -m flexrun report results/control -o results/control_report.pdf
 
 test: install
 	MPLBACKEND=Agg $(PY) -m pytest -q
