@@ -1,10 +1,14 @@
 """Compiled versions of :mod:`flexrun._kernels`.
 
 Each kernel is compiled with numba (``cache=True``: compiled code is kept on disk next to the
-package, so only the first run on a machine pays for compilation). The compiled functions
-see each other, not the Python originals, so a whole RK4 run executes without returning to
-the interpreter. ``FLEXRUN_JIT=0`` in the environment, or a missing numba, falls back to the
-pure-Python kernels (the reference path, about 1000 times slower).
+package, so only the first run on a machine pays for compilation; ``nogil=True``, so several
+threads can integrate at once, see :mod:`flexrun.batch`). The compiled functions see each
+other, not the Python originals, so a whole RK4 run executes without returning to the
+interpreter. Compilation is lazy: a kernel is compiled (or loaded from the cache) on its
+first call, so importing this module costs only the numba import.
+
+``FLEXRUN_JIT=0`` in the environment, or a missing numba, falls back to the pure-Python
+kernels (the reference path, several thousand times slower).
 """
 
 from __future__ import annotations
@@ -14,11 +18,14 @@ import types
 
 from flexrun import _kernels
 
-__all__ = ["kernels", "JIT_ENABLED"]
+__all__ = ["kernels", "JIT_ENABLED", "KERNEL_NAMES"]
 
-_NAMES = ("mass_bias", "_add_gram", "_add_point", "tip_position", "chol_solve", "rhs",
-          "input_value", "input_vector", "rk4_step", "rk4_step_held", "rk4_integrate",
-          "sample_outputs")
+#: Every function of :mod:`flexrun._kernels` that is compiled, callees before callers.
+KERNEL_NAMES = ("compact", "work", "mass_bias_into", "chol_solve_into", "rhs_into",
+                "compact_input", "input_value", "input_into", "rk4_step_into",
+                "rk4_integrate_into", "rk4_integrate_batch", "mass_bias", "chol_solve", "rhs",
+                "input_vector", "rk4_step", "rk4_step_held", "rk4_integrate", "tip_position",
+                "sample_outputs")
 
 
 def _compile() -> types.SimpleNamespace | None:
@@ -28,9 +35,10 @@ def _compile() -> types.SimpleNamespace | None:
         import numba
     except ImportError:  # pragma: no cover - numba is a declared dependency
         return None
+    # Clones of the Python functions whose globals resolve to the compiled versions.
     g = dict(vars(_kernels))
     out = {}
-    for name in _NAMES:
+    for name in KERNEL_NAMES:
         fn = getattr(_kernels, name)
         clone = types.FunctionType(fn.__code__, g, name, fn.__defaults__, fn.__closure__)
         clone.__qualname__ = fn.__qualname__
