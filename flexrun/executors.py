@@ -222,7 +222,8 @@ def single_threaded_blas() -> None:
 
 
 def _worker_main(conn, fn, warm, warm_config) -> None:
-    """Loop of a local worker process: receive a job, run it, send the outcome."""
+    """Loop of a local worker process: receive ``(ticket, job)``, say it starts, run it, send
+    the outcome. A second job may wait in the pipe meanwhile (the pool's prefetch)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the driver's business
     signal.signal(signal.SIGTERM, _stop_on_sigterm)  # so temporaries are cleaned up
     _watch_parent()
@@ -232,20 +233,22 @@ def _worker_main(conn, fn, warm, warm_config) -> None:
     jobs_done = 0
     while True:
         try:
-            job = conn.recv()
+            msg = conn.recv()
         except (EOFError, OSError):
             return
-        if job is None:
+        if msg is None:
             return
+        ticket, job = msg
         try:
-            msg = ("done", fn(job))
-        except Exception:
-            msg = ("error", traceback.format_exc())
-        jobs_done += 1
-        if jobs_done == 1:  # the first job may have loaded more libraries
-            single_threaded_blas()
-        try:
-            conn.send(msg)
+            conn.send(("start", ticket, None))
+            try:
+                reply = ("done", ticket, fn(job))
+            except Exception:
+                reply = ("error", ticket, traceback.format_exc())
+            jobs_done += 1
+            if jobs_done == 1:  # the first job may have loaded more libraries
+                single_threaded_blas()
+            conn.send(reply)
         except (OSError, ValueError):
             return
 
@@ -263,6 +266,8 @@ def _exit_text(code: int | None) -> str:
 
 
 class _Worker:
+    """One worker process, its pipe, and the tickets sent to it (first = running or next)."""
+
     def __init__(self, ctx, fn, warm, warm_config):
         parent, child = ctx.Pipe(duplex=True)
         self.conn = parent
@@ -270,7 +275,13 @@ class _Worker:
                                    args=(child, fn, warm, warm_config), daemon=True)
         self.process.start()
         child.close()
-        self.busy = False
+        self.tickets: list[int] = []
+        self.started: dict[int, float] = {}
+        self.broken = False  # its pipe failed: it is dying
+
+    @property
+    def busy(self) -> bool:
+        return bool(self.tickets)
 
     def ask_to_stop(self) -> None:
         """Busy: SIGTERM (the job removes its temporary file and exits). Idle: a stop message."""
@@ -309,13 +320,26 @@ class LocalPool:
         Load the compiled kernels before the first job.
     warm_config : Config, optional
         The config to warm up with (the first job's, typically).
+    prefetch : int
+        Jobs sent to a worker at a time (2: the next job waits in the worker's pipe, so the
+        worker never idles while the driver handles an outcome).
+
+    Notes
+    -----
+    Each job is a ticket. A worker announces a ticket when it starts it, so the driver knows
+    which job a worker is running: that job's timeout counts from then, and if the worker
+    dies it is that job that is blamed (retried), while the ticket still waiting behind it is
+    handed back untouched (``"requeue"``).
     """
 
     def __init__(self, n_workers: int | None = None, fn: Callable = run_job,
-                 start_method: str | None = None, warm: bool = True, warm_config=None):
+                 start_method: str | None = None, warm: bool = True, warm_config=None,
+                 prefetch: int = 2):
         import multiprocessing as mp
 
-        self.slots = n_workers or default_workers()
+        self.n_workers = n_workers or default_workers()
+        self.prefetch = max(1, prefetch)
+        self.slots = self.n_workers * self.prefetch
         self.fn = fn
         if start_method is None:
             single = threading.active_count() == 1
@@ -329,64 +353,94 @@ class LocalPool:
         self.start_method = start_method
         self.warm, self.warm_config = warm, warm_config
         self.workers: list[_Worker] = []
+        self._next_ticket = 0
+        self._where: dict[int, _Worker] = {}
         #: Seconds spent starting the workers (and warming up in the driver for fork).
         self.start_time_s = 0.0
 
     def describe(self) -> str:
-        return f"{self.slots} local worker process{'es' if self.slots != 1 else ''}"
+        return f"{self.n_workers} local worker process{'es' if self.n_workers != 1 else ''}"
 
     def start(self) -> None:
         t0 = time.perf_counter()
-        in_driver = self.start_method == "fork" and self.warm
-        if in_driver:
-            warm_up(self.warm_config)
-        self.workers = [self._new() for _ in range(self.slots)]
+        if self.start_method == "fork" and self.warm:
+            warm_up(self.warm_config)  # once here; the forked workers inherit the kernels
+        self.workers = [self._new() for _ in range(self.n_workers)]
         self.start_time_s = time.perf_counter() - t0
 
     def _new(self) -> _Worker:
         warm_here = self.warm and self.start_method != "fork"
         return _Worker(self.ctx, self.fn, warm_here, self.warm_config)
 
-    def submit(self, job: Job) -> int:
+    def submit(self, job: Job) -> int | None:
+        """Send ``job`` to the least loaded worker; returns its ticket, or ``None`` when no
+        worker can take it right now (one just died: :meth:`wait` reports it)."""
         from flexrun.errors import FlexrunError
 
-        for i, w in enumerate(self.workers):
-            if w.busy:
+        order = sorted(range(len(self.workers)), key=lambda k: len(self.workers[k].tickets))
+        for i in order:
+            w = self.workers[i]
+            if len(w.tickets) >= self.prefetch or w.broken:
                 continue
-            for _ in range(2):  # a worker that died while idle is replaced once
+            for attempt in range(2):
                 try:
-                    self.workers[i].conn.send(job)
-                    self.workers[i].busy = True
-                    return i
+                    w.conn.send((self._next_ticket, job))
                 except (OSError, ValueError):
-                    code = self.workers[i].process.exitcode
-                    self._replace(i)
-            raise FlexrunError(f"local worker processes die before taking a job "
-                               f"({_exit_text(code)})")
-        raise RuntimeError("no idle worker")  # execute() never over-submits
+                    if w.busy:  # it died with jobs: wait() reports them
+                        w.broken = True
+                        break
+                    if attempt:
+                        raise FlexrunError("local worker processes die before taking a job "
+                                           f"({_exit_text(w.process.exitcode)})") from None
+                    self._replace(i)  # it died while idle: a fresh one, once
+                    w = self.workers[i]
+                    continue
+                ticket = self._next_ticket
+                self._next_ticket += 1
+                w.tickets.append(ticket)
+                self._where[ticket] = w
+                return ticket
+        return None
 
     def wait(self, handles, timeout: float) -> list[tuple[Any, str, Any]]:
+        """Events for finished tickets: ``done``, ``error``, ``died`` and ``requeue``."""
         from multiprocessing.connection import wait
 
-        busy = [i for i in handles if self.workers[i].busy]
-        objs = [self.workers[i].conn for i in busy] + [self.workers[i].process.sentinel
-                                                        for i in busy]
+        busy = [w for w in self.workers if w.busy]
+        objs = [w.conn for w in busy] + [w.process.sentinel for w in busy]
         ready = set(wait(objs, timeout)) if objs else set()
+        events: list[tuple[Any, str, Any]] = []
+        for w in busy:
+            if w.conn not in ready and w.process.sentinel not in ready:
+                continue
+            alive = True
+            try:
+                while w.conn.poll():
+                    kind, ticket, payload = w.conn.recv()
+                    if kind == "start":
+                        w.started[ticket] = time.monotonic()
+                    else:
+                        w.tickets.remove(ticket)
+                        w.started.pop(ticket, None)
+                        self._where.pop(ticket, None)
+                        events.append((ticket, kind, payload))
+            except (EOFError, OSError):
+                alive = False
+            if not alive or (w.process.sentinel in ready and not w.process.is_alive()):
+                w.process.join(1)
+                events += self._lost(w, _exit_text(w.process.exitcode))
+        return events
+
+    def _lost(self, w: _Worker, why: str, spare: int | None = None) -> list:
+        """Events for the tickets of a dead worker: the running one died, the rest requeue."""
         events = []
-        for i in busy:
-            w = self.workers[i]
-            if w.conn in ready or w.process.sentinel in ready:
-                try:
-                    kind, payload = w.conn.recv() if w.conn.poll() else (None, None)
-                except (EOFError, OSError):
-                    kind = None
-                if kind is None:
-                    w.process.join(1)
-                    events.append((i, "died", _exit_text(w.process.exitcode)))
-                    self._replace(i)
-                else:
-                    w.busy = False
-                    events.append((i, kind, payload))
+        for t in w.tickets:
+            self._where.pop(t, None)
+            if t == spare:
+                continue
+            events.append((t, "died", why) if t in w.started else (t, "requeue", None))
+        w.tickets = []
+        self._replace(self.workers.index(w))
         return events
 
     def _replace(self, i: int) -> None:
@@ -395,16 +449,22 @@ class LocalPool:
             old.conn.close()
         self.workers[i] = self._new()
 
-    def started(self, handle: int, submitted: float) -> float:
-        """When the job of ``handle`` started (monotonic): at once, an idle worker took it."""
-        return submitted
+    def started(self, handle: int, submitted: float) -> float | None:
+        """When the worker started ticket ``handle`` (monotonic), or None if it has not."""
+        w = self._where.get(handle)
+        return None if w is None else w.started.get(handle)
 
-    def kill(self, handle: int) -> None:
-        """Stop the job of worker ``handle`` at once (SIGKILL) and start a fresh worker."""
-        w = self.workers[handle]
+    def kill(self, handle: int) -> list:
+        """Stop ticket ``handle`` at once (SIGKILL its worker, start a fresh one).
+
+        Returns the tickets that were waiting behind it, to be submitted again.
+        """
+        w = self._where.get(handle)
+        if w is None:
+            return []
         w.process.kill()
         w.process.join(5)
-        self._replace(handle)
+        return [t for t, kind, _ in self._lost(w, "killed", spare=handle) if kind == "requeue"]
 
     def close(self, grace: float = 2.0) -> None:
         """Stop every worker: ``grace`` seconds to finish cleanly, then SIGKILL."""
@@ -550,14 +610,19 @@ class DaskPool:
                         self._started.setdefault(k, self._processing_at)
         return self._started.get(key)
 
-    def kill(self, handle) -> None:
-        """Cancel a job; restart the worker running it (tasks cannot be interrupted)."""
+    def kill(self, handle) -> list:
+        """Cancel a job; restart the worker running it (tasks cannot be interrupted).
+
+        Returns ``[]``: the scheduler itself reschedules other tasks of that worker.
+        """
+        self._futures.discard(handle)
         with contextlib.suppress(Exception):
             processing = self.client.processing()
             addrs = [a for a, keys in processing.items() if handle.key in keys]
             handle.cancel()
             if addrs:
                 self.client.restart_workers(addrs, timeout=30, raise_for_error=False)
+        return []
 
     def close(self) -> None:
         if self.client is None:
@@ -659,9 +724,16 @@ def execute(jobs: list[Job], backend, *, timeout: float | None = None, fail_fast
         while (pending and not stopped) or running:
             while pending and not stopped and len(running) < backend.slots:
                 job = pending.popleft()
-                running[backend.submit(job)] = (job, time.monotonic())
+                handle = backend.submit(job)
+                if handle is None:  # no worker can take it until wait() has seen a death
+                    pending.appendleft(job)
+                    break
+                running[handle] = (job, time.monotonic())
             for handle, kind, payload in backend.wait(list(running), poll):
                 job, _ = running.pop(handle)
+                if kind == "requeue":  # was waiting on a worker that died: not its fault
+                    pending.appendleft(job)
+                    continue
                 if kind == "done":
                     outcome = payload
                 elif kind == "died" and job.attempt < retries:
@@ -682,7 +754,8 @@ def execute(jobs: list[Job], backend, *, timeout: float | None = None, fail_fast
                 for handle, (job, submitted) in list(running.items()):
                     started = backend.started(handle, submitted)
                     if started is not None and now - started > timeout:
-                        backend.kill(handle)
+                        for other in backend.kill(handle):
+                            pending.appendleft(running.pop(other)[0])
                         running.pop(handle)
                         outcome = _record_failure(
                             job, f"timed out after {timeout:g} s (job stopped)")

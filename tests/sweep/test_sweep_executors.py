@@ -65,13 +65,31 @@ def test_deaths_hangs_and_errors_are_contained(tmp_path):
     assert "timed out" in st.status(jobs[3].run_id).error
 
 
+def test_a_job_waiting_behind_a_dead_or_killed_one_is_not_blamed(tmp_path):
+    jobs = make_jobs(tmp_path, [0.0, 0.1, 0.2, 0.3])
+    # one worker, two jobs at a time: job 0 waits in the pipe behind job 1, which dies
+    ex = execute([jobs[1], jobs[0]], LocalPool(1, fn=fake_job, warm=False,
+                                               start_method="fork"))
+    by = {o.index: o for o in ex.outcomes}
+    assert by[1].ok and by[1].attempts == 2 and by[0].ok and by[0].attempts == 1
+    # job 0 waits behind job 3, which hangs and is killed at the timeout
+    ex = execute([jobs[3], jobs[0]], LocalPool(1, fn=fake_job, warm=False,
+                                               start_method="fork"), timeout=1.0)
+    by = {o.index: o for o in ex.outcomes}
+    assert not by[3].ok and "timed out" in by[3].error
+    assert by[0].ok and by[0].attempts == 1
+
+
 def test_fail_fast_stops_the_rest(tmp_path):
     jobs = make_jobs(tmp_path, [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7])
     jobs = [jobs[0], jobs[4]] + jobs[5:]  # index 4 raises first
     ex = execute(jobs, LocalPool(1, fn=fake_job, warm=False, start_method="fork"),
                  fail_fast=True)
-    assert ex.stopped and [o.index for o in ex.outcomes] == [0, 4]
-    assert [j.index for j in ex.not_run] == [5, 6, 7]
+    done = [o.index for o in ex.outcomes]
+    # a job already prefetched by the worker may finish in the same breath; no later one
+    assert ex.stopped and done[:2] == [0, 4] and len(done) <= 3
+    assert sorted(done + [j.index for j in ex.not_run]) == [0, 4, 5, 6, 7]
+    assert ex.not_run
 
 
 @pytest.mark.parametrize("method", ["fork", "forkserver"])
