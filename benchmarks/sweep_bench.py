@@ -55,7 +55,7 @@ def run_once(backend, n: int, t_end: float) -> dict:
     bad = [o for o in outs if not o.ok]
     if bad or len(outs) != n:
         raise SystemExit(f"benchmark sweep failed: {len(bad)} failed, {len(outs)} of {n} done")
-    workers = backend.slots
+    workers = backend.slots // getattr(backend, "prefetch", 1)  # processes (threads)
     sim = statistics.median(o.sim_time_s for o in outs)
     job = statistics.median(o.job_time_s for o in outs)
     busy = wall - ex.start_time_s
