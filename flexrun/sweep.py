@@ -47,13 +47,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from flexrun.config import Config, parse_config, run_id
+from flexrun.config import Config, load_config, parse_config, run_id
 from flexrun.errors import ConfigError
 from flexrun.version import MODEL_VERSION
 
 __all__ = ["Axis", "SweepSpec", "Point", "Sweep", "parse_values", "parse_param",
            "parse_spec", "build_sweep", "load_sweep", "flatten", "diff_flat",
-           "definition_diff", "format_value", "METHODS"]
+           "definition_diff", "format_value", "params_text", "METHODS"]
 
 #: Sampling methods of a sweep.
 METHODS = ("grid", "zip", "random", "lhs")
@@ -270,6 +270,11 @@ def format_value(v: Any) -> str:
     if isinstance(v, list):
         return "[" + ",".join(format_value(x) for x in v) + "]"
     return str(v)
+
+
+def params_text(params: dict[str, Any]) -> str:
+    """``payload.mass=0.15, joints.0.ks=100`` (labels and messages)."""
+    return ", ".join(f"{k}={format_value(v)}" for k, v in params.items())
 
 
 # ---------------------------------------------------------------------------- spec
@@ -513,7 +518,7 @@ class Point:
     delta: dict[str, Any]
 
     def label(self) -> str:
-        return ", ".join(f"{k}={format_value(v)}" for k, v in self.params.items())
+        return params_text(self.params)
 
 
 @dataclass
@@ -602,12 +607,10 @@ def build_sweep(data: dict, source: str = "config", params: list[str] = (),
     base_flat = flatten({k: v for k, v in base_data.items() if k != "name"})
     points = []
     for i, combo in enumerate(combos):
-        point_src = f"{source} (sweep point {i}: " + ", ".join(
-            f"{k}={format_value(v)}" for k, v in combo.items()) + ")"
+        text = params_text(combo)
         ov = list(overrides) + [f"{k}={_toml_literal(v)}" for k, v in combo.items()]
-        cfg = parse_config(data, source=point_src, overrides=ov)
-        cfg.name = f"{label} [" + ", ".join(f"{k}={format_value(v)}"
-                                             for k, v in combo.items()) + "]"
+        cfg = parse_config(data, source=f"{source} (sweep point {i}: {text})", overrides=ov)
+        cfg.name = f"{label} [{text}]"
         cfg.sweep = None  # each point is a single run
         resolved = cfg.resolved()
         resolved.pop("sweep", None)
@@ -644,14 +647,8 @@ def load_sweep(path: str | Path, params: list[str] = (), overrides: list[str] = 
     """Read a TOML config and expand its sweep (see :func:`build_sweep`)."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"cannot read file: {exc.strerror or exc}", source=str(path)) from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        m = re.search(r"at line (\d+)", str(exc))
-        msg = re.sub(r"\s*\(at line \d+, column \d+\)", "", str(exc))
-        raise ConfigError(f"invalid TOML: {msg}", source=str(path),
-                          line=int(m.group(1)) if m else None) from None
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        load_config(path)  # raises the ConfigError `flexrun simulate` gives (file, line)
+        raise
     return build_sweep(data, str(path), params, overrides, sweep_id)

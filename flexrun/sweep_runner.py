@@ -30,7 +30,6 @@ from flexrun.sweep import (
     definition_diff,
     diff_flat,
     format_diff,
-    format_value,
 )
 
 __all__ = ["PlanEntry", "SweepReport", "SweepChanged", "plan_sweep", "run_sweep",
@@ -330,5 +329,4 @@ def run_sweep(sweep: Sweep, store: str | Path | Store = "results", backend=None,
 
 def describe_point(point: Point) -> str:
     """``point 3 (payload.mass=0.15)``."""
-    return f"point {point.index} (" + ", ".join(
-        f"{k}={format_value(v)}" for k, v in point.params.items()) + ")"
+    return f"point {point.index} ({point.label()})"
