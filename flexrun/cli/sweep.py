@@ -149,7 +149,7 @@ def _print_summary(report, progress, rerun: str, quiet: bool) -> int:
         click.echo("rerun just those with:", err=True)
         click.echo(f"  {rerun}{_compact(p.index for p, _ in failed)}", err=True)
     if ex and ex.interrupted:
-        click.echo(f"interrupted: {sum(1 for _ in report.outcomes)} of {n} points finished "
+        click.echo(f"interrupted: {len(report.outcomes)} of {n} points finished "
                    "in this run; run the same command to resume", err=True)
         return EXIT_INTERRUPTED
     if ex and ex.stopped:
