@@ -10,8 +10,6 @@ import signal
 import time
 from pathlib import Path
 
-import pytest
-
 from flexrun.io.hdf5 import read_result
 from flexrun.store import Store
 
@@ -136,27 +134,28 @@ def _no_children_left(pid_file_dir: Path) -> None:
 
 
 def test_a_killed_sweep_resumes_where_it_stopped(make_config, run_cli, tmp_path, start_cli):
-    cfg = make_config(params={"payload.mass": '"linspace(0, 0.45, 10)"'}, t_end=0.5)
+    # 12 points of 20 simulated seconds: long enough to be caught in the middle
+    cfg = make_config(params={"payload.mass": '"linspace(0, 0.55, 12)"'}, t_end=20.0)
     store = tmp_path / "st"
     proc = start_cli("sweep", cfg, "--store", store, "-j", "2")
-    assert _wait_for(lambda: len(results(store)) >= 3), proc.communicate()
+    assert _wait_for(lambda: len(results(store)) >= 2), proc.communicate()
     os.kill(proc.pid, signal.SIGKILL)  # the runner only; its workers must notice
     proc.communicate()
     _no_children_left(tmp_path)
     done = results(store)
-    assert 3 <= len(done) < 10
+    assert 2 <= len(done) < 12
     assert all_ok(store)  # every finished result is intact
     assert manifest(store, "sweep")["state"] == "running"  # as the runner left it
     assert not Store(store).sweep_running("sweep")       # but nobody runs it
     resumed = run_cli("sweep", cfg, "--store", store, "-j", "2", check=0)
-    assert f"{len(done)} in store, {10 - len(done)} to run" in resumed.stdout
-    assert len(results(store)) == 10 and all_ok(store)
+    assert f"{len(done)} in store, {12 - len(done)} to run" in resumed.stdout
+    assert len(results(store)) == 12 and all_ok(store)
     assert not list(store.glob(".*.tmp"))
     assert manifest(store, "sweep")["state"] == "complete"
 
 
 def test_ctrl_c_stops_cleanly(make_config, tmp_path, start_cli):
-    cfg = make_config(params={"payload.mass": '"linspace(0, 0.45, 10)"'}, t_end=0.5)
+    cfg = make_config(params={"payload.mass": '"linspace(0, 0.55, 12)"'}, t_end=20.0)
     store = tmp_path / "st"
     proc = start_cli("sweep", cfg, "--store", store, "-j", "2")
     assert _wait_for(lambda: len(results(store)) >= 2), proc.communicate()
@@ -210,14 +209,14 @@ def test_a_second_runner_of_the_same_sweep_is_refused(make_config, tmp_path, run
         first.communicate(timeout=60)
 
 
-@pytest.mark.parametrize("executor", ["local"])
-def test_job_timeout_records_a_failure(make_config, run_cli, tmp_path, executor):
-    # point 1 runs 600 s of simulated time (several seconds of wall time); the limit stops it
-    cfg = make_config(params={"solver.t_end": '"0.1, 600.0"'})
+def test_job_timeout_records_a_failure(make_config, run_cli, tmp_path):
+    # point 1 is 20000 simulated seconds (far beyond the limit at any speed); point 0 is short
+    cfg = make_config(params={"solver.t_end": '"0.1, 20000.0"',
+                              "solver.output_dt": '"0.01, 10.0"'},
+                      extra='[sweep]\nzip = [["solver.t_end", "solver.output_dt"]]\n')
     store = tmp_path / "st"
-    proc = run_cli("sweep", cfg, "--store", store, "--job-timeout", "0.3", "-j", "2",
-                   "--executor", executor, check=1)
-    assert "timed out after 0.3 s" in proc.stderr
+    proc = run_cli("sweep", cfg, "--store", store, "--job-timeout", "2", "-j", "2", check=1)
+    assert "timed out after 2 s" in proc.stderr
     m = manifest(store, "sweep")
     assert [p["status"] for p in m["points"]] == ["ok", "failed"]
     assert not list(store.glob(".*.tmp"))
