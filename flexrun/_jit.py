@@ -22,10 +22,10 @@ __all__ = ["kernels", "JIT_ENABLED", "KERNEL_NAMES"]
 
 #: Every function of :mod:`flexrun._kernels` that is compiled, callees before callers.
 KERNEL_NAMES = ("compact", "work", "mass_bias_into", "chol_solve_into", "rhs_into",
-                "compact_input", "input_value", "input_into", "rk4_step_into",
-                "rk4_integrate_into", "rk4_integrate_batch", "mass_bias", "chol_solve", "rhs",
-                "input_vector", "rk4_step", "rk4_step_held", "rk4_integrate", "tip_position",
-                "sample_outputs")
+                "to_internal", "from_internal", "compact_input", "input_value", "input_into",
+                "rk4_step_into", "rk4_integrate_into", "rk4_integrate_batch", "mass_bias",
+                "chol_solve", "rhs", "input_vector", "_step", "rk4_step", "rk4_step_held",
+                "rk4_integrate", "tip_position", "sample_outputs")
 
 
 def _compile() -> types.SimpleNamespace | None:
