@@ -113,7 +113,7 @@ def rk4_max_stable_step(eigenvalues: np.ndarray) -> tuple[float, complex]:
         unit = lam / r
         # march along the ray to the first exit, then bisect
         hs = np.linspace(0, 3.2, 3201)[1:]
-        amp = np.array([_rk4_amplification(h * unit) for h in hs])
+        amp = _rk4_amplification(hs * unit)   # vectorised over the ray
         out = np.nonzero(amp > 1 + 1e-12)[0]
         if len(out) == 0:
             continue
