@@ -21,6 +21,7 @@ Everything here is a pure function of the link data: no I/O, no global state.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -156,8 +157,14 @@ class LinkModes:
         return np.vstack([shear / scale1, moment / scale2])
 
 
+@functools.lru_cache(maxsize=4)
+def _gauss_legendre(n: int) -> tuple[np.ndarray, np.ndarray]:
+    # leggauss solves an eigenproblem (about 10 ms for 96 points): compute it once
+    return np.polynomial.legendre.leggauss(n)
+
+
 def _quadrature(length: float) -> tuple[np.ndarray, np.ndarray]:
-    z, w = np.polynomial.legendre.leggauss(N_QUADRATURE)
+    z, w = _gauss_legendre(N_QUADRATURE)
     return 0.5 * length * (z + 1.0), 0.5 * length * w
 
 
