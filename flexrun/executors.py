@@ -164,6 +164,8 @@ def run_job(job: Job) -> Outcome:
                                time.perf_counter() - t0, False, _worker_name(), job.attempt + 1,
                                time.thread_time() - c0)
         result = _simulate_safely(job.config)
+        if _terminating:  # stopped, not failed: numba may have turned SystemExit into an error
+            raise SystemExit(143)
         store.write(result)
     return Outcome(job.index, job.run_id, result.status, result.error, plain(result.metrics),
                    float(result.info.get("wall_time_s", 0.0)), time.perf_counter() - t0, True,
@@ -178,12 +180,18 @@ def warm_up(config=None) -> None:
     from flexrun.config import parse_config
     from flexrun.runner import simulate
 
-    with contextlib.suppress(Exception):
+    try:
         if config is None:
             config = parse_config({"preset": "IV"})
         dt = config.solver.dt
         solver = config.solver.model_copy(update={"t_end": 2 * dt, "output_dt": None})
         simulate(config.model_copy(update={"solver": solver}))
+    except Exception as exc:  # a warm-up is only an optimisation...
+        cause = exc
+        while cause is not None:  # ...but a Ctrl-C that numba wrapped in an error is not
+            if isinstance(cause, KeyboardInterrupt | SystemExit):
+                raise cause from None
+            cause = cause.__cause__ or cause.__context__
 
 
 # ---------------------------------------------------------------------------- local pool
@@ -203,7 +211,13 @@ def _watch_parent() -> None:
     threading.Thread(target=loop, name="flexrun-parent-watch", daemon=True).start()
 
 
+#: Set in a local worker when the driver asked it to stop (SIGTERM).
+_terminating = False
+
+
 def _stop_on_sigterm(signum, frame):
+    global _terminating
+    _terminating = True
     raise SystemExit(128 + signum)
 
 
@@ -244,6 +258,8 @@ def _worker_main(conn, fn, warm, warm_config) -> None:
             try:
                 reply = ("done", ticket, fn(job))
             except Exception:
+                if _terminating:
+                    return
                 reply = ("error", ticket, traceback.format_exc())
             jobs_done += 1
             if jobs_done == 1:  # the first job may have loaded more libraries
