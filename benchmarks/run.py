@@ -1,0 +1,225 @@
+"""flexrun's performance figures (issue 6), each next to a baseline measured in the same run.
+
+Prints a table of medians over repeated runs:
+
+- one right-hand-side evaluation, Models I-IV: flexrun's compiled kernel against the sympy
+  baseline (Lagrange's equations derived with sympy, cse, lambdify; benchmarks/
+  sympy_baseline.py), after checking that the two agree to 1e-9;
+- a 10 s Model IV run at RK4 1 ms, warm, against the sympy baseline stepped by the same RK4
+  (the baseline runs 1 s and is scaled by 10: it takes about 0.5 ms per evaluation);
+- cold ``flexrun simulate experiments/paper/model4_bangbang.toml`` (a fresh process, imports
+  and cached compiled code included) against a bare ``python -c pass`` start-up;
+- the same 10 s Model IV with adaptive solvers (rtol 1e-8), with nfev;
+- scaling of the cost per step with 1-6 modes per link and 1-5 links, and its log-log slope
+  against the number of degrees of freedom (the target: no faster than dof^3);
+- a sweep of 256 Model III variants (5 s each) with ``-j 2``, runs per second.
+
+Usage::
+
+    python benchmarks/run.py            # everything (about two minutes plus the sympy build)
+    python benchmarks/run.py --quick    # fewer repeats, no sweep
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from flexrun._jit import kernels  # noqa: E402
+from flexrun.chain import Chain, ChainParams, Joint, Link, Payload  # noqa: E402
+from flexrun.inputs import bang_bang  # noqa: E402
+from flexrun.integrators import integrate  # noqa: E402
+
+
+def _load_sympy_baseline():
+    spec = importlib.util.spec_from_file_location("sympy_baseline",
+                                                  ROOT / "benchmarks" / "sympy_baseline.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["sympy_baseline"] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def median_time(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def row(name: str, value: str, baseline: str = "", ratio: str = "") -> None:
+    print(f"| {name:<46} | {value:>14} | {baseline:>16} | {ratio:>9} |")
+
+
+def header(title: str) -> None:
+    print(f"\n{title}\n")
+    print(f"| {'figure':<46} | {'flexrun':>14} | {'baseline':>16} | {'ratio':>9} |")
+    print(f"|{'-' * 48}|{'-' * 16}|{'-' * 18}|{'-' * 11}|")
+
+
+AMPLITUDE = {"I": 2.0, "II": 2.0, "III": 0.2, "IV": 0.2}
+
+
+def rhs_and_runs(sb, repeats: int) -> None:
+    header("Right-hand side and RK4 runs (medians; baseline = sympy lambdify, same RK4)")
+    for name in ("I", "II", "III", "IV"):
+        params = sb.preset_params(name)
+        chain = Chain(params)
+        t0 = time.perf_counter()
+        model = sb.build(params)
+        derive = time.perf_counter() - t0
+        agree = sb.agreement(model, chain)
+        worst = max(agree.values()) if isinstance(agree, dict) else max(agree)
+        if worst > 1e-9:
+            raise SystemExit(f"Model {name}: sympy baseline disagrees with flexrun ({agree})")
+        rng = np.random.default_rng(1)
+        x = chain.pack()
+        x[:chain.n_dof] = rng.normal(size=chain.n_dof) * 0.1
+        x[chain.n_dof:2 * chain.n_dof] = rng.normal(size=chain.n_dof)
+        tau = np.full(chain.n, 0.1)
+        P = chain.kernel_params
+        k = 2000
+        kernels.rhs(x, tau, P)
+        t_fast = median_time(lambda: [kernels.rhs(x, tau, P) for _ in range(k)], repeats) / k
+        kb = 200
+        t_base = median_time(lambda: [model.rhs(x, tau) for _ in range(kb)], repeats) / kb
+        row(f"Model {name}: one rhs (python call) [us]", f"{t_fast * 1e6:.2f}",
+            f"{t_base * 1e6:.1f}", f"{t_base / t_fast:.0f}x")
+        sig = bang_bang(chain.n, AMPLITUDE[name], 0.5)
+        t_end = 10.0
+        run = lambda: integrate(chain, chain.pack(), t_end, dt=1e-3, signal=sig)  # noqa: E731
+        run()
+        t_run = median_time(run, repeats)
+        t_b1 = median_time(lambda: model.simulate_rk4(chain.pack(), 1.0, 1e-3, sig),
+                           max(1, repeats // 2))
+        row(f"Model {name}: 10 s RK4 1 ms warm [s]", f"{t_run:.4f}", f"{10 * t_b1:.2f} (1 s x10)",
+            f"{10 * t_b1 / t_run:.0f}x")
+        row(f"Model {name}: per rhs inside the run [us]", f"{t_run / 40000 * 1e6:.2f}",
+            f"{t_b1 / 4000 * 1e6:.1f}", "")
+        print(f"|   (sympy derivation {derive:.1f} s; agreement {worst:.1e})"
+              f"{'':<14}|{'':>16}|{'':>18}|{'':>11}|")
+
+
+def cold_start(repeats: int) -> None:
+    header("Cold start (fresh process; medians)")
+    with tempfile.TemporaryDirectory() as store:
+        cmd = [sys.executable, "-m", "flexrun", "simulate",
+               str(ROOT / "experiments/paper/model4_bangbang.toml"), "-o", store, "-q"]
+        subprocess.run(cmd, check=True, capture_output=True)  # fills the numba cache
+
+        def once(c):
+            t0 = time.perf_counter()
+            subprocess.run(c, check=True, capture_output=True)
+            return time.perf_counter() - t0
+        t_sim = statistics.median(once(cmd) for _ in range(repeats))
+        t_py = statistics.median(once([sys.executable, "-c", "pass"]) for _ in range(repeats))
+        t_imp = statistics.median(once([sys.executable, "-c", "import flexrun.cli"])
+                                  for _ in range(repeats))
+    row("flexrun simulate model4_bangbang (5 s) [s]", f"{t_sim:.2f}", f"{t_py:.2f} (python)",
+        "")
+    row("  of which: import flexrun.cli [s]", f"{t_imp:.2f}", "", "")
+
+
+def adaptive(repeats: int) -> None:
+    header("Model IV, 10 s, adaptive solvers (rtol 1e-8, atol 1e-10; medians)")
+    chain = Chain(_sb.preset_params("IV"))
+    sig = bang_bang(2, 0.2, 0.5)
+    t_rk4 = median_time(lambda: integrate(chain, chain.pack(), 10.0, signal=sig), repeats)
+    row("RK4 1 ms (reference for this table) [s]", f"{t_rk4:.3f}", "", "")
+    for method in ("DOP853", "RK45", "Radau"):
+        res = {}
+
+        def run(method=method, res=res):
+            res["r"] = integrate(chain, chain.pack(), 10.0, method=method, rtol=1e-8,
+                                 atol=1e-10, signal=sig)
+        t = median_time(run, max(1, repeats // 2) if method == "Radau" else repeats)
+        row(f"{method} [s] (nfev {res['r'].nfev})", f"{t:.3f}", "", f"{t / t_rk4:.1f}x RK4")
+
+
+def scaling(repeats: int) -> None:
+    header("Cost per RK4 step against size (tiny dt so every size is stable; medians)")
+    steps = 2000
+    dofs, costs = [], []
+
+    def chain_of(n, nm):
+        links = tuple(Link(0.5, 0.2, 1.0, (0.015, 0.02)) for _ in range(n))
+        joints = tuple(Joint(True, 0.02, 10.0, 100.0) for _ in range(n))
+        return Chain(ChainParams(links, joints, Payload(0.1, 0.005), n_modes=nm))
+
+    for n, nm in [(2, m) for m in range(1, 7)] + [(k, 2) for k in range(1, 6)]:
+        chain = chain_of(n, nm)
+        sig = bang_bang(n, 0.01, 0.5)
+        t_end = steps * 1e-6
+
+        def run(chain=chain, sig=sig, t_end=t_end):
+            integrate(chain, chain.pack(), t_end, dt=1e-6, signal=sig, check_step=False,
+                      t_out=np.array([0.0, t_end]))
+        run()
+        t = median_time(run, repeats) / steps
+        dofs.append(chain.n_dof)
+        costs.append(t)
+        row(f"{n} links x {nm} modes (dof {chain.n_dof}) [us/step]", f"{t * 1e6:.2f}", "", "")
+    slope = np.polyfit(np.log(dofs), np.log(costs), 1)[0]
+    row("log-log slope of cost against dof", f"{slope:.2f}", "3 (target max)", "")
+
+
+def sweep(n: int = 256) -> None:
+    header(f"Sweep of {n} Model III variants, 5 s each, -j 2 (one run)")
+    with tempfile.TemporaryDirectory() as tmp:
+        cfg = Path(tmp) / "sweep.toml"
+        cfg.write_text('preset = "III"\n[input]\ntype = "bang-bang"\namplitude = 0.2\n'
+                       '[solver]\nt_end = 5.0\n')
+        cmd = [sys.executable, "-m", "flexrun", "sweep", str(cfg), "--param",
+               f"payload.mass=linspace(0,0.5,{n})", "-j", "2", "--store",
+               str(Path(tmp) / "store"), "-q"]
+        t0 = time.perf_counter()
+        p = subprocess.run(cmd, capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        if p.returncode != 0:
+            print(p.stdout[-2000:], p.stderr[-2000:])
+            raise SystemExit("sweep failed")
+        one = [sys.executable, "-m", "flexrun", "simulate", str(cfg), "-o",
+               str(Path(tmp) / "one"), "-q"]
+        t0 = time.perf_counter()
+        subprocess.run(one, check=True, capture_output=True)
+        single = time.perf_counter() - t0
+    row(f"{n} runs, -j 2, wall [s]", f"{wall:.2f}", f"{n * single:.0f} (n x cold)", "")
+    row("runs per second", f"{n / wall:.1f}", f"{1 / single:.2f}", f"{single * n / wall:.0f}x")
+
+
+_sb = None
+
+
+def main() -> int:
+    global _sb
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repeats, no sweep")
+    args = ap.parse_args()
+    repeats = 3 if args.quick else 5
+    _sb = _load_sympy_baseline()
+    print(f"flexrun benchmarks: python {sys.version.split()[0]}, numpy {np.__version__}; "
+          f"medians of {repeats} repeats")
+    rhs_and_runs(_sb, repeats)
+    cold_start(repeats)
+    adaptive(repeats)
+    scaling(repeats)
+    if not args.quick:
+        sweep()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
