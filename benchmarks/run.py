@@ -76,41 +76,48 @@ AMPLITUDE = {"I": 2.0, "II": 2.0, "III": 0.2, "IV": 0.2}
 def rhs_and_runs(sb, repeats: int) -> None:
     header("Right-hand side and RK4 runs (medians; baseline = sympy lambdify, same RK4)")
     for name in ("I", "II", "III", "IV"):
-        params = sb.preset_params(name)
-        chain = Chain(params)
-        t0 = time.perf_counter()
-        model = sb.build(params)
-        derive = time.perf_counter() - t0
-        agree = sb.agreement(model, chain)
-        worst = max(agree.values()) if isinstance(agree, dict) else max(agree)
-        if worst > 1e-9:
-            raise SystemExit(f"Model {name}: sympy baseline disagrees with flexrun ({agree})")
-        rng = np.random.default_rng(1)
-        x = chain.pack()
-        x[:chain.n_dof] = rng.normal(size=chain.n_dof) * 0.1
-        x[chain.n_dof:2 * chain.n_dof] = rng.normal(size=chain.n_dof)
-        tau = np.full(chain.n, 0.1)
-        P = chain.kernel_params
-        k = 2000
-        kernels.rhs(x, tau, P)
-        t_fast = median_time(lambda: [kernels.rhs(x, tau, P) for _ in range(k)], repeats) / k
-        kb = 200
-        t_base = median_time(lambda: [model.rhs(x, tau) for _ in range(kb)], repeats) / kb
-        row(f"Model {name}: one rhs (python call) [us]", f"{t_fast * 1e6:.2f}",
-            f"{t_base * 1e6:.1f}", f"{t_base / t_fast:.0f}x")
-        sig = bang_bang(chain.n, AMPLITUDE[name], 0.5)
-        t_end = 10.0
-        run = lambda: integrate(chain, chain.pack(), t_end, dt=1e-3, signal=sig)  # noqa: E731
-        run()
-        t_run = median_time(run, repeats)
-        t_b1 = median_time(lambda: model.simulate_rk4(chain.pack(), 1.0, 1e-3, sig),
-                           max(1, repeats // 2))
-        row(f"Model {name}: 10 s RK4 1 ms warm [s]", f"{t_run:.4f}", f"{10 * t_b1:.2f} (1 s x10)",
-            f"{10 * t_b1 / t_run:.0f}x")
-        row(f"Model {name}: per rhs inside the run [us]", f"{t_run / 40000 * 1e6:.2f}",
-            f"{t_b1 / 4000 * 1e6:.1f}", "")
-        print(f"|   (sympy derivation {derive:.1f} s; agreement {worst:.1e})"
-              f"{'':<14}|{'':>16}|{'':>18}|{'':>11}|")
+        model_figures(sb, name, repeats)
+
+
+def model_figures(sb, name: str, repeats: int) -> None:
+    params = sb.preset_params(name)
+    chain = Chain(params)
+    t0 = time.perf_counter()
+    model = sb.build(params)
+    derive = time.perf_counter() - t0
+    agree = sb.agreement(model, chain)
+    worst = max(agree.values()) if isinstance(agree, dict) else max(agree)
+    if worst > 1e-9:
+        raise SystemExit(f"Model {name}: sympy baseline disagrees with flexrun ({agree})")
+    rng = np.random.default_rng(1)
+    x = chain.pack()
+    x[:chain.n_dof] = rng.normal(size=chain.n_dof) * 0.1
+    x[chain.n_dof:2 * chain.n_dof] = rng.normal(size=chain.n_dof)
+    tau = np.full(chain.n, 0.1)
+    P = chain.kernel_params
+    k = 2000
+    kernels.rhs(x, tau, P)
+    t_fast = median_time(lambda: [kernels.rhs(x, tau, P) for _ in range(k)], repeats) / k
+    kb = 200
+    t_base = median_time(lambda: [model.rhs(x, tau) for _ in range(kb)], repeats) / kb
+    row(f"Model {name}: one rhs (python call) [us]", f"{t_fast * 1e6:.2f}",
+        f"{t_base * 1e6:.1f}", f"{t_base / t_fast:.0f}x")
+    sig = bang_bang(chain.n, AMPLITUDE[name], 0.5)
+    t_end = 10.0
+    def run():
+        return integrate(chain, chain.pack(), t_end, dt=1e-3, signal=sig)
+    run()
+    t_run = median_time(run, repeats)
+    t_b1 = median_time(lambda: model.simulate_rk4(chain.pack(), 1.0, 1e-3, sig),
+                       max(1, repeats // 2))
+    row(f"Model {name}: 10 s RK4 1 ms warm [s]", f"{t_run:.4f}", f"{10 * t_b1:.2f} (1 s x10)",
+        f"{10 * t_b1 / t_run:.0f}x")
+    row(f"Model {name}: per rhs inside the run [us]", f"{t_run / 40000 * 1e6:.2f}",
+        f"{t_b1 / 4000 * 1e6:.1f}", "")
+    print(f"|   (sympy derivation {derive:.1f} s; agreement {worst:.1e})"
+          f"{'':<14}|{'':>16}|{'':>18}|{'':>11}|")
+
+
 
 
 def cold_start(repeats: int) -> None:
