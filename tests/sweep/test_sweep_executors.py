@@ -96,7 +96,7 @@ def test_fail_fast_stops_the_rest(tmp_path):
 def test_real_jobs_write_results_and_a_second_run_finds_them(tmp_path, method):
     jobs = make_jobs(tmp_path, [0.0, 0.25])
     ex = execute(jobs, LocalPool(2, start_method=method))
-    assert all(o.ok and o.computed for o in ex.outcomes)
+    assert len(ex.outcomes) == 2 and all(o.ok and o.computed for o in ex.outcomes), ex
     for j in jobs:
         r = read_result(tmp_path / f"{j.run_id}.h5")
         assert r.status == "ok" and r.run_id == j.run_id
