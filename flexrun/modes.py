@@ -12,7 +12,7 @@ that with ``omega^2 = b^4 EI / rho``::
     EI phi''(l)  = +omega^2 (St phi(l) + It phi'(l))
 
 The eigenvalues ``b`` are the positive roots of the 2x2 determinant of these conditions, found
-numerically by bracketing on a fine grid and refining with Brent's method. The shapes are
+numerically by bracketing on a fine grid and refining by bisection to the last bit. The shapes are
 normalised so that the mass operator (beam plus tip body) is ``m = rho l`` times the identity,
 and they are signed so that ``phi(l) > 0``.
 
@@ -25,7 +25,6 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
 
 from flexrun.errors import ModelError
 
@@ -207,6 +206,26 @@ def _det(lam, mu, sigma, iota):
     return R[0, 0] * R[1, 1] - R[0, 1] * R[1, 0]
 
 
+def _bisect(f, a: float, b: float, fa: float, args: tuple) -> float:
+    """Root of f in [a, b] (f(a) = fa and f(b) of opposite signs) to the last bit.
+
+    Plain bisection: 60 halvings of a 0.01-wide bracket reach the spacing of doubles, and
+    it avoids importing scipy.optimize (a third of a cold start).
+    """
+    for _ in range(200):
+        m = 0.5 * (a + b)
+        if m <= a or m >= b:
+            break
+        fm = f(m, *args)
+        if fm == 0.0:
+            return m
+        if np.sign(fm) == np.sign(fa):
+            a, fa = m, fm
+        else:
+            b = m
+    return 0.5 * (a + b)
+
+
 def link_modes(length: float, rho: float, EI: float, n_modes: int, tip: TipBody | None = None,
                ) -> LinkModes:
     """Mode shapes of one link with a rigid tip body.
@@ -254,8 +273,7 @@ def link_modes(length: float, rho: float, EI: float, n_modes: int, tip: TipBody 
         if d == 0.0:
             roots.append(lam)
         elif np.sign(d) != np.sign(d_prev):
-            roots.append(brentq(_det, lam_prev, lam, args=(mu, sigma, iota), xtol=1e-15, rtol=1e-15,
-                                maxiter=200))
+            roots.append(_bisect(_det, lam_prev, lam, d_prev, (mu, sigma, iota)))
         lam_prev, d_prev = lam, d
     if len(roots) < n_modes:
         raise ModelError(f"found only {len(roots)} of {n_modes} mode eigenvalues")
