@@ -676,14 +676,7 @@ def manifest_files(path: str | Path) -> list[Path]:
     """
     from flexrun.store import Manifest
 
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise StoreError(f"{path}: {exc.strerror or exc}") from None
-    manifest = Manifest.from_json(text, str(path))
-    root = path.parent.parent
-    files = [root / f"{p['run_id']}.h5" for p in manifest.points]
+    _, files = Manifest.read(path)
     return [f for f in files if f.exists()]
 
 

@@ -24,14 +24,13 @@ import contextlib
 import datetime as _dt
 import json
 import math
-import os
 import re
-import tempfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 from flexrun.errors import StoreError
+from flexrun.io.atomic import atomic_path
 
 __all__ = ["Store", "RunState", "Manifest", "Problem", "load_runs", "failed_result", "read_attrs",
            "plain"]
@@ -40,12 +39,6 @@ _RUN_FILE = re.compile(r"[0-9a-f]{16}\.h5")
 _INDEX_VERSION = 1
 _MANIFEST_VERSION = 1
 _META = ("run_id", "status", "error", "label", "created_utc", "wall_time_s", "file")
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 def _now() -> str:
@@ -68,17 +61,8 @@ def plain(v: Any) -> Any:
 
 
 def _atomic_write_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
 
 
 @dataclass
@@ -173,6 +157,22 @@ class Manifest:
             return cls(**data)
         except (ValueError, TypeError, AttributeError) as exc:
             raise StoreError(f"{where}: not a readable sweep manifest ({exc})") from None
+
+    @classmethod
+    def read(cls, path: str | Path) -> tuple[Manifest, list[Path]]:
+        """Read ``STORE/sweeps/<id>.json``: the manifest and its points' result paths.
+
+        The paths are where the results belong (``STORE/<run_id>.h5``), whether or not
+        they exist yet.
+        """
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except OSError as exc:
+            raise StoreError(f"{path}: {exc.strerror or exc}") from None
+        manifest = cls.from_json(text, str(path))
+        root = path.parent.parent
+        return manifest, [root / f"{pt['run_id']}.h5" for pt in manifest.points]
 
 
 class Store:

@@ -188,13 +188,8 @@ def resolve_input(item: str | Path, store: str | Path = "results") -> Source:
 def _sweep_source(path: Path) -> Source:
     from flexrun.store import Manifest
 
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise StoreError(f"{path}: {exc.strerror or exc}") from None
-    m = Manifest.from_json(text, str(path))
+    m, files = Manifest.read(path)
     root = path.parent.parent
-    files = [root / f"{pt['run_id']}.h5" for pt in m.points]
     present = [f for f in files if f.exists()]
     if not present:
         raise StoreError(f"sweep {m.sweep_id}: none of its {len(files)} points has a result "
