@@ -51,15 +51,6 @@ def _load_sympy_baseline():
     return mod
 
 
-def median_time(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
-
-
 def row(name: str, value: str, baseline: str = "", ratio: str = "") -> None:
     print(f"| {name:<46} | {value:>14} | {baseline:>16} | {ratio:>9} |")
 
@@ -97,9 +88,9 @@ def model_figures(sb, name: str, repeats: int) -> None:
     P = chain.kernel_params
     k = 2000
     kernels.rhs(x, tau, P)
-    t_fast = median_time(lambda: [kernels.rhs(x, tau, P) for _ in range(k)], repeats) / k
+    t_fast = _sb.median_time(lambda: [kernels.rhs(x, tau, P) for _ in range(k)], repeats) / k
     kb = 200
-    t_base = median_time(lambda: [model.rhs(x, tau) for _ in range(kb)], repeats) / kb
+    t_base = _sb.median_time(lambda: [model.rhs(x, tau) for _ in range(kb)], repeats) / kb
     row(f"Model {name}: one rhs (python call) [us]", f"{t_fast * 1e6:.2f}",
         f"{t_base * 1e6:.1f}", f"{t_base / t_fast:.0f}x")
     sig = bang_bang(chain.n, AMPLITUDE[name], 0.5)
@@ -107,8 +98,8 @@ def model_figures(sb, name: str, repeats: int) -> None:
     def run():
         return integrate(chain, chain.pack(), t_end, dt=1e-3, signal=sig)
     run()
-    t_run = median_time(run, repeats)
-    t_b1 = median_time(lambda: model.simulate_rk4(chain.pack(), 1.0, 1e-3, sig),
+    t_run = _sb.median_time(run, repeats)
+    t_b1 = _sb.median_time(lambda: model.simulate_rk4(chain.pack(), 1.0, 1e-3, sig),
                        max(1, repeats // 2))
     row(f"Model {name}: 10 s RK4 1 ms warm [s]", f"{t_run:.4f}", f"{10 * t_b1:.2f} (1 s x10)",
         f"{10 * t_b1 / t_run:.0f}x")
@@ -144,7 +135,7 @@ def adaptive(repeats: int) -> None:
     header("Model IV, 10 s, adaptive solvers (rtol 1e-8, atol 1e-10; medians)")
     chain = Chain(_sb.preset_params("IV"))
     sig = bang_bang(2, 0.2, 0.5)
-    t_rk4 = median_time(lambda: integrate(chain, chain.pack(), 10.0, signal=sig), repeats)
+    t_rk4 = _sb.median_time(lambda: integrate(chain, chain.pack(), 10.0, signal=sig), repeats)
     row("RK4 1 ms (reference for this table) [s]", f"{t_rk4:.3f}", "", "")
     for method in ("DOP853", "RK45", "Radau"):
         res = {}
@@ -152,7 +143,7 @@ def adaptive(repeats: int) -> None:
         def run(method=method, res=res):
             res["r"] = integrate(chain, chain.pack(), 10.0, method=method, rtol=1e-8,
                                  atol=1e-10, signal=sig)
-        t = median_time(run, max(1, repeats // 2) if method == "Radau" else repeats)
+        t = _sb.median_time(run, max(1, repeats // 2) if method == "Radau" else repeats)
         row(f"{method} [s] (nfev {res['r'].nfev})", f"{t:.3f}", "", f"{t / t_rk4:.1f}x RK4")
 
 
@@ -175,7 +166,7 @@ def scaling(repeats: int) -> None:
             integrate(chain, chain.pack(), t_end, dt=1e-6, signal=sig, check_step=False,
                       t_out=np.array([0.0, t_end]))
         run()
-        t = median_time(run, repeats) / steps
+        t = _sb.median_time(run, repeats) / steps
         dofs.append(chain.n_dof)
         costs.append(t)
         row(f"{n} links x {nm} modes (dof {chain.n_dof}) [us/step]", f"{t * 1e6:.2f}", "", "")

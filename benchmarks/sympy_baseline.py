@@ -324,7 +324,7 @@ def bang_bang_signal(name: str, n: int) -> InputSignal:
     return bang_bang(n, amp, 0.5)
 
 
-def _median_time(fn, repeats: int) -> float:
+def median_time(fn, repeats: int) -> float:
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -367,12 +367,12 @@ def measure(name: str, dt: float = 1e-3, t_end: float = 1.0) -> dict[str, float]
     tau = sig(np.array([0.1]))[0]
     n_eval = 200
     chain.rhs(x, tau)
-    rhs_s = _median_time(lambda: [model.rhs(x, tau) for _ in range(n_eval)], 5) / n_eval
-    rhs_f = _median_time(lambda: [chain.rhs(x, tau) for _ in range(n_eval)], 5) / n_eval
+    rhs_s = median_time(lambda: [model.rhs(x, tau) for _ in range(n_eval)], 5) / n_eval
+    rhs_f = median_time(lambda: [chain.rhs(x, tau) for _ in range(n_eval)], 5) / n_eval
     return dict(dof=chain.n_dof, derive_s=model.derivation_s, dM=em, dh=eh, dx=ex,
                 rhs_sympy_s=rhs_s, rhs_flexrun_s=rhs_f,
-                run_sympy_s=_median_time(run_sympy, 3),
-                run_flexrun_s=_median_time(run_flexrun, 7))
+                run_sympy_s=median_time(run_sympy, 3),
+                run_flexrun_s=median_time(run_flexrun, 7))
 
 
 def main() -> int:
