@@ -1,11 +1,15 @@
 """Compiled versions of :mod:`flexrun._kernels`.
 
-Each kernel is compiled with numba (``cache=True``: compiled code is kept on disk next to the
-package, so only the first run on a machine pays for compilation; ``nogil=True``, so several
-threads can integrate at once, see :mod:`flexrun.batch`). The compiled functions see each
-other, not the Python originals, so a whole RK4 run executes without returning to the
-interpreter. Compilation is lazy: a kernel is compiled (or loaded from the cache) on its
-first call, so importing this module costs only the numba import.
+The kernels are compiled with numba: ``cache=True`` keeps the compiled code on disk next to
+the package, so only the first run of a structure (number of links and modes, which joints
+are flexible) on a machine pays for compilation; ``nogil=True`` lets several threads
+integrate at once (:mod:`flexrun.batch`). The compiled functions see each other, not the
+Python originals, so a whole RK4 run executes without returning to the interpreter.
+Compilation is lazy (on a kernel's first call), so importing this module costs only the
+numba import.
+
+The interface functions of :mod:`flexrun._kernels` (``mass_bias``, ``rhs``,
+``rk4_integrate``, ...) stay Python; here they are bound to the compiled kernels.
 
 ``FLEXRUN_JIT=0`` in the environment, or a missing numba, falls back to the pure-Python
 kernels (the reference path, several thousand times slower).
@@ -18,14 +22,24 @@ import types
 
 from flexrun import _kernels
 
-__all__ = ["kernels", "JIT_ENABLED", "KERNEL_NAMES"]
+__all__ = ["kernels", "JIT_ENABLED", "KERNEL_NAMES", "INTERFACE_NAMES"]
 
-#: Every function of :mod:`flexrun._kernels` that is compiled, callees before callers.
-KERNEL_NAMES = ("compact", "work", "mass_bias_into", "chol_solve_into", "rhs_into",
-                "to_internal", "from_internal", "compact_input", "input_value", "input_into",
-                "rk4_step_into", "rk4_integrate_into", "rk4_integrate_batch", "mass_bias",
-                "chol_solve", "rhs", "input_vector", "_step", "rk4_step", "rk4_step_held",
-                "rk4_integrate", "tip_position", "sample_outputs")
+#: Functions of :mod:`flexrun._kernels` that numba compiles.
+KERNEL_NAMES = ("_layout", "compact", "work", "mass_bias_into", "chol_solve_into",
+                "_solve_blocks", "rhs_into", "to_internal", "from_internal", "kinetic_into",
+                "compact_input", "input_value", "input_into", "rk4_step_into",
+                "rk4_integrate_into", "rk4_integrate_batch", "tip_position", "sample_into")
+#: Python functions of :mod:`flexrun._kernels` that call the kernels.
+INTERFACE_NAMES = ("sizes", "prepare", "mass_bias", "chol_solve", "rhs", "input_vector",
+                   "_step", "rk4_step", "rk4_step_held", "rk4_integrate", "sample_outputs")
+
+
+def _clone(fn, g):
+    clone = types.FunctionType(fn.__code__, g, fn.__name__, fn.__defaults__, fn.__closure__)
+    clone.__qualname__ = fn.__qualname__
+    clone.__module__ = fn.__module__
+    clone.__doc__ = fn.__doc__
+    return clone
 
 
 def _compile() -> types.SimpleNamespace | None:
@@ -35,17 +49,15 @@ def _compile() -> types.SimpleNamespace | None:
         import numba
     except ImportError:  # pragma: no cover - numba is a declared dependency
         return None
-    # Clones of the Python functions whose globals resolve to the compiled versions.
+    # Clones of the Python functions whose globals resolve to the compiled kernels.
     g = dict(vars(_kernels))
+    g["_prepared"] = {}
     out = {}
     for name in KERNEL_NAMES:
-        fn = getattr(_kernels, name)
-        clone = types.FunctionType(fn.__code__, g, name, fn.__defaults__, fn.__closure__)
-        clone.__qualname__ = fn.__qualname__
-        clone.__module__ = fn.__module__
-        jitted = numba.njit(cache=True, nogil=True)(clone)
-        g[name] = jitted
-        out[name] = jitted
+        out[name] = g[name] = numba.njit(cache=True, nogil=True)(_clone(getattr(_kernels, name),
+                                                                       g))
+    for name in INTERFACE_NAMES:
+        out[name] = g[name] = _clone(getattr(_kernels, name), g)
     return types.SimpleNamespace(**out)
 
 

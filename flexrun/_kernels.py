@@ -21,30 +21,39 @@ the identity d r_dot / d Q_dot = d r / d Q holds). Point masses (hubs, payload) 
 with ``G = m``; rotors and the payload's rotational inertia add a constant matrix ``M0``.
 The equations solved are ``M(Q) Q_dd = B tau - K Q - D Q_dot - h(Q, Q_dot)``.
 
-The parameter tuple ``P`` (built by :meth:`flexrun.chain.Chain.kernel_params`) holds
-``(n, nm, i_theta, i_q, length, phi_l, dphi_l, gram, hub, payload_mass, M0, K, D, B)``.
-The functions taking ``P`` (:func:`mass_bias`, :func:`rhs`, :func:`rk4_integrate`, ...) are
-the interface the rest of flexrun calls.
+Two layers:
+
+- The interface the rest of flexrun calls takes the parameter tuple ``P`` (built by
+  :meth:`flexrun.chain.Chain.kernel_params`: ``(n, nm, i_theta, i_q, length, phi_l, dphi_l,
+  gram, hub, payload_mass, M0, K, D, B)``) and states in Q order: :func:`mass_bias`,
+  :func:`rhs`, :func:`rk4_step`, :func:`rk4_step_held`, :func:`rk4_integrate`,
+  :func:`sample_outputs`, :func:`tip_position`, :func:`chol_solve`, :func:`input_vector`.
+  These are plain Python (they prepare arguments and call the kernels).
+- The kernels (the ``*_into`` functions and their helpers), which numba compiles. They take
+  the model as flat arrays made once by :func:`prepare` (see "Performance layout").
 
 Performance layout (see ``docs/performance.md``):
 
-- *Flat arrays.* Every array a compiled function receives costs a reference-count increment
-  and decrement per call, which at these sizes outweighs the arithmetic. So the hot kernels
-  (the ``*_into`` functions) take the model as two flat arrays made once by
-  :func:`compact`: ``prm`` (float64: link data, Gram matrices, M0, K, D, B) and ``ix``
-  (int64: sizes, offsets, index maps; the header slots are the ``_X_*`` constants), and
-  their work memory as two flat arrays made by :func:`work`: ``wf`` (float64) and ``wc``
-  (complex128). The offset of each block is read from ``ix``; a matrix ``A`` of width w
-  at offset o has ``A[r, c] = arr[o + r * w + c]``.
-- *Only upstream columns.* The rotor angles alpha never enter the kinematics, so the link
-  and point-mass terms live on the ``n_k = n (1 + n_m)`` kinematic coordinates, taken in
-  link-major order ``(theta_1, q_11..q_1nm, theta_2, q_21, ...)``: the Jacobian of link i is
-  then non-zero only in its first ``(i + 1)(1 + n_m)`` columns and every loop stops there.
+- *Sizes as types.* The kernels receive ``sz = ((0,) * n, (0,) * n_m, (0,) * n_flex)``; the
+  lengths of these tuples are part of their numba type, so each structure gets its own
+  compiled code with constant loop bounds and offsets (LLVM unrolls and folds them). In
+  plain Python ``len`` of the tuples is just the size.
+- *Flat arrays.* Every array a compiled function receives costs reference counting per call,
+  which at these sizes outweighs the arithmetic, so a kernel gets few arrays: ``prm``
+  (float64: link data, Gram matrices, M0, D, B, the values of K), ``ix`` (int64: the
+  coordinate permutation, the envelope of M, K in compressed rows), the work array ``wf``,
+  and the state. :func:`_layout` gives every block's offset; a matrix of width w at offset o
+  is ``A[r, c] = arr[o + r * w + c]``.
+- *Internal order.* The rotor angles alpha never enter the kinematics, so the kernels order
+  the coordinates as ``(theta_1, q_11..q_1nm, theta_2, q_21, ..., alphas)``: the Jacobian of
+  link i is then non-zero only in its first ``(i + 1)(1 + n_m)`` columns and every loop stops
+  there; the alpha rows of M are those of M0 (the envelope Cholesky skips their zeros).
+  RK4 runs entirely in internal order; states are permuted only on the way in and out.
 - *Structured products.* Per link the product ``Re(C^H G C)`` reduces to a 2x2 core acting
   on the position and frame Jacobians plus the link's own modal columns
-  (:func:`mass_bias_into`), O(m^2) for m active columns.
-- Hand loops (no BLAS on matrices of size 3..40), no allocation per call, the hand-written
-  Cholesky solve.
+  (:func:`mass_bias_into`), O(m^2) for m active columns; complex numbers are kept as
+  (real, imaginary) pairs, since numba's mixed real-complex products cost full complex
+  multiplications.
 """
 
 from __future__ import annotations
@@ -53,21 +62,55 @@ import math
 
 import numpy as np
 
-# ---------------------------------------------------------------- flat layout (header of ix)
-# sizes
-_X_N, _X_NM, _X_ND, _X_NK, _X_NX, _X_NNZ = 0, 1, 2, 3, 4, 5
-# offsets into prm
-_X_LEN, _X_PHI, _X_DPHI, _X_GRAM, _X_HUB, _X_MP, _X_M0, _X_KV, _X_D, _X_B = (
-    6, 7, 8, 9, 10, 11, 12, 13, 14, 15)
-# offsets into ix itself
-_X_PERM, _X_KPTR, _X_KCOL, _X_START = 16, 17, 18, 19
-# offsets into wf, and its size
-_X_WM, _X_WH, _X_WF, _X_WIDG, _X_WGQ, _X_WA, _X_WGA, _X_WJ, _X_WSTAGE, _X_WTAU = (
-    20, 21, 22, 23, 24, 25, 26, 27, 28, 29)
-_X_WZERO, _X_WSIZE = 30, 31
-_X_HEADER = 32
 # flat input signal: [n, width, knots (n*width), left (n*width), right (n*width), counts (n)]
 _S_HEADER = 2
+#: Models whose flat arrays are kept by :func:`prepare` (keyed by the identity of P).
+_PREPARED_MAX = 64
+_prepared: dict[int, tuple] = {}
+
+
+# ---------------------------------------------------------------- layout
+def _layout(n, nm, nf):
+    """Sizes and offsets of the flat arrays for n links, nm modes, nf flexible joints.
+
+    Returns ``(nk, nd, nx, prm offsets (o_len, o_phi, o_dphi, o_gram, o_hub, o_mp, o_m0,
+    o_d, o_b, o_kv), ix offsets (i_perm, i_kptr, i_kcol), 0 (unused), wf offsets (w_m, w_h,
+    w_f, w_idg, w_gq, w_a, w_ga, w_j, w_stage, w_tau, w_zero), wf size)``. The values of K come
+    last in prm and its column indices last in ix (their number varies).
+    """
+    s1 = 1 + nm
+    k = 2 + nm
+    nk = n * s1
+    nd = nk + nf
+    nx = 2 * nd + 2
+    o_len = 0
+    o_phi = o_len + n
+    o_dphi = o_phi + n * nm
+    o_gram = o_dphi + n * nm
+    o_hub = o_gram + n * k * k
+    o_mp = o_hub + n + 1
+    o_m0 = o_mp + 1
+    o_d = o_m0 + nd * nd
+    o_b = o_d + nd
+    o_kv = o_b + nd * n
+    i_perm = 0
+    i_kptr = nd
+    i_kcol = 2 * nd + 1
+    w_m = 0
+    w_h = w_m + nd * nd
+    w_f = w_h + nd
+    w_idg = w_f + nd
+    w_gq = w_idg + nd
+    w_a = w_gq + nm
+    w_ga = w_a + 2 * nm
+    w_j = w_ga + 2 * k
+    w_stage = w_j + 6 * nk
+    w_tau = w_stage + 6 * nx
+    w_zero = w_tau + n
+    w_size = w_zero + nd
+    return (nk, nd, nx, o_len, o_phi, o_dphi, o_gram, o_hub, o_mp, o_m0, o_d, o_b, o_kv,
+            i_perm, i_kptr, i_kcol, 0, w_m, w_h, w_f, w_idg, w_gq, w_a, w_ga, w_j,
+            w_stage, w_tau, w_zero, w_size)
 
 
 def compact(P):
@@ -75,128 +118,130 @@ def compact(P):
 
     Internal coordinate order: the kinematic coordinates link-major
     ``(theta_1, q_11..q_1nm, theta_2, ...)`` then the rotor angles of the flexible joints.
-    ``perm[u]`` is the index in Q of internal coordinate u.
 
     Returns
     -------
     prm : ndarray of float64
         ``length (n), phi_l (n, nm), dphi_l (n, nm), gram (n, k, k), hub (n + 1),
-        payload mass (1), M0 (nd, nd), K values (nnz), D (nd), B (nd, n)``, row-major,
-        matrices in internal order, at the offsets ``ix[_X_LEN]``, ... (k = 2 + nm).
+        payload mass (1), M0 (nd, nd), D (nd), B (nd, n), K values (nnz)``, row-major,
+        matrices in internal order (offsets from :func:`_layout`, k = 2 + nm).
     ix : ndarray of int64
-        Sizes and offsets (the ``_X_*`` header slots), then ``perm (nd)``, K in compressed
-        rows (``kptr (nd + 1)``, ``kcol (nnz)``) and the first non-zero column of each row of
-        M's lower triangle (``start (nd)``, for the envelope Cholesky). Models of the same
-        structure (n, n_m, which joints are flexible, where K and M0 are non-zero) share ix.
+        ``perm (nd)``: the index in Q of each internal coordinate; ``kptr (nd + 1)``,
+        ``kcol (nnz)``: K in compressed rows. Models of the same structure (links, modes,
+        which joints are flexible, where K is non-zero) have equal ix.
+
+    Raises
+    ------
+    ValueError
+        If M0 couples a rotor angle alpha to another coordinate: the kinetic energy of a
+        rotor is ``1/2 J alpha_dot^2`` (spec section 3), so the alpha rows of M are
+        diagonal and the kernels rely on it.
     """
     n, nm, i_th, i_q, length, phi_l, dphi_l, gram, hub, mp, M0, K, D, B = P
     nd = M0.shape[0]
+    nf = nd - n * (1 + nm)
+    (nk, nd, nx, o_len, o_phi, o_dphi, o_gram, o_hub, o_mp, o_m0, o_d, o_b, o_kv,
+     i_perm, i_kptr, i_kcol) = _layout(n, nm, nf)[:16]
     s1 = 1 + nm
-    nk = n * s1
     k = 2 + nm
-    nx = 2 * nd + 2
     perm = np.empty(nd, dtype=np.int64)
     for i in range(n):
         perm[i * s1] = i_th[i]
         for j in range(nm):
             perm[i * s1 + 1 + j] = i_q[i] + j
-    for a in range(nd - nk):
+    for a in range(nf):
         perm[nk + a] = a            # the alphas come first in Q
     nnz = 0
     for a in range(nd):
         for b in range(nd):
             if K[perm[a], perm[b]] != 0.0:
                 nnz += 1
-    ix = np.empty(_X_HEADER + nd + (nd + 1) + nnz + nd, dtype=np.int64)
-    ix[_X_N] = n
-    ix[_X_NM] = nm
-    ix[_X_ND] = nd
-    ix[_X_NK] = nk
-    ix[_X_NX] = nx
-    ix[_X_NNZ] = nnz
-    o = 0
-    for slot, size in ((_X_LEN, n), (_X_PHI, n * nm), (_X_DPHI, n * nm), (_X_GRAM, n * k * k),
-                       (_X_HUB, n + 1), (_X_MP, 1), (_X_M0, nd * nd), (_X_KV, nnz),
-                       (_X_D, nd), (_X_B, nd * n)):
-        ix[slot] = o
-        o += size
-    prm = np.empty(o)
-    o = _X_HEADER
-    for slot, size in ((_X_PERM, nd), (_X_KPTR, nd + 1), (_X_KCOL, nnz), (_X_START, nd)):
-        ix[slot] = o
-        o += size
-    o = 0
-    for slot, size in ((_X_WM, nd * nd), (_X_WH, nd), (_X_WF, nd), (_X_WIDG, nd), (_X_WGQ, nm),
-                       (_X_WA, 2 * nm), (_X_WGA, 2 * k), (_X_WJ, 6 * nk), (_X_WSTAGE, 6 * nx),
-                       (_X_WTAU, n), (_X_WZERO, nd)):
-        ix[slot] = o
-        o += size
-    ix[_X_WSIZE] = o
+    prm = np.empty(o_kv + nnz)
+    ix = np.empty(i_kcol + nnz, dtype=np.int64)
     for i in range(n):
-        prm[ix[_X_LEN] + i] = length[i]
+        prm[o_len + i] = length[i]
         for j in range(nm):
-            prm[ix[_X_PHI] + i * nm + j] = phi_l[i, j]
-            prm[ix[_X_DPHI] + i * nm + j] = dphi_l[i, j]
+            prm[o_phi + i * nm + j] = phi_l[i, j]
+            prm[o_dphi + i * nm + j] = dphi_l[i, j]
         for r in range(k):
             for c in range(k):
-                prm[ix[_X_GRAM] + (i * k + r) * k + c] = gram[i, r, c]
+                prm[o_gram + (i * k + r) * k + c] = gram[i, r, c]
     for i in range(n + 1):
-        prm[ix[_X_HUB] + i] = hub[i]
-    prm[ix[_X_MP]] = mp
+        prm[o_hub + i] = hub[i]
+    prm[o_mp] = mp
     p = 0
     for a in range(nd):
         ga = perm[a]
-        ix[ix[_X_PERM] + a] = ga
-        prm[ix[_X_D] + a] = D[ga]
-        ix[ix[_X_KPTR] + a] = p
+        ix[i_perm + a] = ga
+        prm[o_d + a] = D[ga]
+        ix[i_kptr + a] = p
         for b in range(nd):
-            prm[ix[_X_M0] + a * nd + b] = M0[ga, perm[b]]
+            prm[o_m0 + a * nd + b] = M0[ga, perm[b]]
             if K[ga, perm[b]] != 0.0:
-                ix[ix[_X_KCOL] + p] = b
-                prm[ix[_X_KV] + p] = K[ga, perm[b]]
+                ix[i_kcol + p] = b
+                prm[o_kv + p] = K[ga, perm[b]]
                 p += 1
         for j in range(n):
-            prm[ix[_X_B] + a * n + j] = B[ga, j]
-        # envelope: kinematic rows are dense; other rows of M are those of M0
-        st = 0
-        if a >= nk:
-            st = a
-            for b in range(a):
-                if M0[ga, perm[b]] != 0.0:
-                    st = b
-                    break
-        ix[ix[_X_START] + a] = st
-    ix[ix[_X_KPTR] + nd] = p
+            prm[o_b + a * n + j] = B[ga, j]
+        # the rotors: the kernels solve M as blockdiag(kinematic block, diag(J_alpha))
+        for b in range(nd):
+            if (a >= nk or b >= nk) and a != b and M0[ga, perm[b]] != 0.0:
+                raise ValueError("rotor angles coupled to other coordinates in M0")
+    ix[i_kptr + nd] = p
     return prm, ix
 
 
-def work(ix):
-    """Work array ``wf`` (float64) for the ``*_into`` kernels."""
-    return np.zeros(ix[_X_WSIZE])
+def sizes(n, nm, nf):
+    """The size tag ``((0,) * n, (0,) * nm, (0,) * nf)`` the kernels take (see above)."""
+    return ((0,) * int(n), (0,) * int(nm), (0,) * int(nf))
 
 
-def mass_bias_into(Q, Qd, prm, ix, wf):
+def work(sz):
+    """Work array ``wf`` (float64) for the kernels of structure ``sz``."""
+    return np.zeros(_layout(len(sz[0]), len(sz[1]), len(sz[2]))[28])
+
+
+def prepare(P):
+    """``(prm, ix, sz)`` for the parameter tuple P (see :func:`compact`, :func:`sizes`).
+
+    Kept for the last few P objects seen (by identity), since the interface functions are
+    called many times with the same P (adaptive solvers, controllers).
+    """
+    hit = _prepared.get(id(P))
+    if hit is not None and hit[0] is P:
+        return hit[1]
+    prm, ix = compact(P)
+    nd = P[10].shape[0]
+    out = (prm, ix, sizes(P[0], P[1], nd - P[0] * (1 + P[1])))
+    if len(_prepared) >= _PREPARED_MAX:
+        _prepared.pop(next(iter(_prepared)))
+    _prepared[id(P)] = (P, out)
+    return out
+
+
+# ---------------------------------------------------------------- kernels
+def mass_bias_into(Q, Qd, prm, ix, wf, sz):
     """Lower triangle of ``M(Q)`` and ``h(Q, Q_dot)`` into ``wf``, all in internal order.
 
-    Q and Qd are in internal order (see :func:`compact`); M goes to ``wf[ix[_X_WM]:]``
-    (row-major, only ``M[a, b]`` with b <= a written), h to ``wf[ix[_X_WH]:]``.
+    Q and Qd are in internal order (see :func:`compact`); M goes to ``wf`` at ``w_m``
+    (row-major, only ``M[a, b]`` with b <= a written), h at ``w_h`` (see :func:`_layout`).
 
     Per link, with ``u_j = i q_j``, the rows of C are ``(Jp, Jc, u_j Jc + i c e_qj)``: the
     position and frame Jacobians and, for each mode, a multiple of Jc plus the link's own
     modal column ``e_qj``. So ``Re(C^H G C)`` splits into a 2x2 core
     ``H = [[G_00, G_01 + i sum_j G_0j q_j], [., G_11 + q^T G_qq q]]`` acting on ``(Jp, Jc)``,
     the cross terms with the columns ``e_qj`` and their block ``|c|^2 G_qq``; ``h`` likewise
-    with ``G A``. Complex numbers are kept as (real, imaginary) pairs of floats, since
-    numba's mixed real-complex products cost full complex multiplications.
+    with ``G A``.
     """
-    n, nm, nd, nk = ix[_X_N], ix[_X_NM], ix[_X_ND], ix[_X_NK]
+    n, nm, nf = len(sz[0]), len(sz[1]), len(sz[2])
+    L = _layout(n, nm, nf)
+    nk, nd = L[0], L[1]
+    o_len, o_phi, o_dphi, o_gram, o_hub, o_mp, o_m0 = L[3], L[4], L[5], L[6], L[7], L[8], L[9]
+    oM, oh, ogq, oA, oGA, oJ = L[17], L[18], L[21], L[22], L[23], L[24]
     s1 = 1 + nm
     k = 2 + nm
-    o_len, o_phi, o_dphi, o_gram = ix[_X_LEN], ix[_X_PHI], ix[_X_DPHI], ix[_X_GRAM]
-    o_hub, mp, o_m0 = ix[_X_HUB], prm[ix[_X_MP]], ix[_X_M0]
-    oM, oh, ogq, oA, oGA = ix[_X_WM], ix[_X_WH], ix[_X_WGQ], ix[_X_WA], ix[_X_WGA]
+    mp = prm[o_mp]
     # Jacobians of the link origin (p) and frame (c), and Y = H01 Jc: real, imaginary parts
-    oJ = ix[_X_WJ]
     opr, opi, ocr, oci, oyr, oyi = oJ, oJ + nk, oJ + 2 * nk, oJ + 3 * nk, oJ + 4 * nk, oJ + 5 * nk
     for a in range(nd):
         wf[oh + a] = 0.0
@@ -352,59 +397,68 @@ def mass_bias_into(Q, Qd, prm, ix, wf):
         cr, ci = cr - ci * s, cr * s + ci
 
 
-def chol_solve_into(M, o, nd, start, os, idg, b, x):
-    """Solve ``M x = b`` by Cholesky for the SPD matrix ``M[a, c] = M[o + a * nd + c]``.
+def chol_solve_into(M, o, w, m, idg, ob, x):
+    """Solve ``A y = b`` by Cholesky for the SPD matrix ``A[a, c] = M[o + a * w + c]``, (m, m).
 
-    Only the lower triangle is read, within the envelope: row a has no non-zero left of
-    column ``start[os + a]``. It is overwritten by the factor; ``idg`` (nd,) receives the
-    inverse diagonal. x may not alias b. Returns False (and fills x with NaN) when M is
-    not positive definite.
+    w is the row width (w >= m). The right-hand side is ``b = M[ob:ob + m]`` (the same
+    array, elsewhere). Only the lower triangle is read; it is overwritten by the factor, and
+    ``M[idg:idg + m]`` receives the inverse diagonal. The solution goes to x. Returns False
+    (and fills x with NaN) when A is not positive definite.
     """
-    for i in range(nd):
-        ri = o + i * nd
-        si = start[os + i]
-        for j in range(si, i + 1):
-            rj = o + j * nd
+    for i in range(m):
+        ri = o + i * w
+        for j in range(i + 1):
+            rj = o + j * w
             s = M[ri + j]
-            for k in range(max(si, start[os + j]), j):
-                s -= M[ri + k] * M[rj + k]
+            for kk in range(j):
+                s -= M[ri + kk] * M[rj + kk]
             if j < i:
-                M[ri + j] = s * idg[j]
+                M[ri + j] = s * M[idg + j]
             elif s > 0.0:
                 d = math.sqrt(s)
                 M[ri + i] = d
-                idg[i] = 1.0 / d
+                M[idg + i] = 1.0 / d
             else:
-                for a in range(nd):
+                for a in range(m):
                     x[a] = np.nan
                 return False
-    for i in range(nd):
-        ri = o + i * nd
-        s = b[i]
-        for k in range(start[os + i], i):
-            s -= M[ri + k] * x[k]
-        x[i] = s * idg[i]
-    for i in range(nd - 1, -1, -1):
+    for i in range(m):
+        ri = o + i * w
+        s = M[ob + i]
+        for kk in range(i):
+            s -= M[ri + kk] * x[kk]
+        x[i] = s * M[idg + i]
+    for i in range(m - 1, -1, -1):
         s = x[i]
-        for k in range(i + 1, nd):
-            if start[os + k] <= i:
-                s -= M[o + k * nd + i] * x[k]
-        x[i] = s * idg[i]
+        for kk in range(i + 1, m):
+            s -= M[o + kk * w + i] * x[kk]
+        x[i] = s * M[idg + i]
     return True
 
 
-def rhs_into(x, tau, prm, ix, wf, dx):
+def _solve_blocks(M, o, nd, nk, idg, ob, x):
+    """Solve ``M y = b`` for ``M = blockdiag(A, diag(J))``, A the leading (nk, nk) block.
+
+    The layout is that of :func:`chol_solve_into` with row width nd; x gets y.
+    """
+    ok = chol_solve_into(M, o, nd, nk, idg, ob, x[:nk])
+    for a in range(nk, nd):
+        x[a] = M[ob + a] / M[o + a * nd + a] if ok else np.nan
+
+
+def rhs_into(x, tau, prm, ix, wf, sz, dx):
     """Derivative of the augmented state ``x = (Q, Q_dot, W_in, W_d)`` into ``dx``.
 
     x and dx are in internal order (see :func:`compact`) and may not alias. tau has shape
     (n,) [N m].
     """
-    n, nd = ix[_X_N], ix[_X_ND]
-    o_kv, o_kp, o_kc, o_d, o_b = ix[_X_KV], ix[_X_KPTR], ix[_X_KCOL], ix[_X_D], ix[_X_B]
-    oF, oh = ix[_X_WF], ix[_X_WH]
+    n, nm, nf = len(sz[0]), len(sz[1]), len(sz[2])
+    L = _layout(n, nm, nf)
+    nk, nd, o_d, o_b, o_kv, i_kptr, i_kcol = L[0], L[1], L[10], L[11], L[12], L[14], L[15]
+    oM, oh, oF, oidg = L[17], L[18], L[19], L[20]
     Q = x[:nd]
     Qd = x[nd:2 * nd]
-    mass_bias_into(Q, Qd, prm, ix, wf)
+    mass_bias_into(Q, Qd, prm, ix, wf, sz)
     power = 0.0
     dissipated = 0.0
     for a in range(nd):
@@ -412,26 +466,23 @@ def rhs_into(x, tau, prm, ix, wf, dx):
         for j in range(n):
             bt += prm[o_b + a * n + j] * tau[j]
         kq = 0.0
-        for p in range(ix[o_kp + a], ix[o_kp + a + 1]):
-            kq += prm[o_kv + p] * Q[ix[o_kc + p]]
+        for p in range(ix[i_kptr + a], ix[i_kptr + a + 1]):
+            kq += prm[o_kv + p] * Q[ix[i_kcol + p]]
         da = prm[o_d + a]
         wf[oF + a] = bt - kq - da * Qd[a] - wf[oh + a]
         power += bt * Qd[a]
         dissipated += Qd[a] * (da * Qd[a])
         dx[a] = Qd[a]
-    oi = ix[_X_WIDG]
-    chol_solve_into(wf, ix[_X_WM], nd, ix, ix[_X_START], wf[oi:oi + nd], wf[oF:oF + nd],
-                    dx[nd:2 * nd])
+    _solve_blocks(wf, oM, nd, nk, oidg, oF, dx[nd:2 * nd])
     dx[2 * nd] = power
     dx[2 * nd + 1] = dissipated
 
 
 def to_internal(x, ix, out):
-    """Augmented state (or derivative) from Q order to internal order."""
-    nd = ix[_X_ND]
-    op = ix[_X_PERM]
+    """Augmented state (or derivative) from Q order to internal order (ix starts with perm)."""
+    nd = (x.shape[0] - 2) // 2
     for u in range(nd):
-        g = ix[op + u]
+        g = ix[u]
         out[u] = x[g]
         out[nd + u] = x[nd + g]
     out[2 * nd] = x[2 * nd]
@@ -440,14 +491,28 @@ def to_internal(x, ix, out):
 
 def from_internal(x, ix, out):
     """Augmented state (or derivative) from internal order to Q order."""
-    nd = ix[_X_ND]
-    op = ix[_X_PERM]
+    nd = (x.shape[0] - 2) // 2
     for u in range(nd):
-        g = ix[op + u]
+        g = ix[u]
         out[g] = x[u]
         out[nd + g] = x[nd + u]
     out[2 * nd] = x[2 * nd]
     out[2 * nd + 1] = x[2 * nd + 1]
+
+
+def kinetic_into(x, prm, ix, wf, sz):
+    """Kinetic energy ``1/2 Q_dot^T M(Q) Q_dot`` [J] of the internal-order state x."""
+    n, nm, nf = len(sz[0]), len(sz[1]), len(sz[2])
+    L = _layout(n, nm, nf)
+    nd, oM, oz = L[1], L[17], L[27]
+    mass_bias_into(x[:nd], wf[oz:oz + nd], prm, ix, wf, sz)
+    e = 0.0
+    for a in range(nd):
+        s = 0.0
+        for b in range(a):
+            s += wf[oM + a * nd + b] * x[nd + b]
+        e += x[nd + a] * (2.0 * s + wf[oM + a * nd + a] * x[nd + a])
+    return 0.5 * e
 
 
 # ---------------------------------------------------------------- inputs
@@ -513,38 +578,39 @@ def input_into(sig, t, side, tol, tau):
 
 
 # ---------------------------------------------------------------- RK4
-def rk4_step_into(x, t, dt, prm, ix, sig, tol, wf, xn):
+def rk4_step_into(x, t, dt, prm, ix, sig, tol, wf, sz, xn):
     """One classical RK4 step with one-sided input sampling (spec section 6) into ``xn``.
 
     x and xn are in internal order. The stage derivatives k1..k4 stay in ``wf`` at
-    ``ix[_X_WSTAGE]`` (k1 first).
+    ``w_stage`` (k1 first, see :func:`_layout`).
     """
-    nx = ix[_X_NX]
-    o = ix[_X_WSTAGE]
+    n, nm, nf = len(sz[0]), len(sz[1]), len(sz[2])
+    L = _layout(n, nm, nf)
+    nx, o, ot = L[2], L[25], L[26]
     k1 = wf[o:o + nx]
     k2 = wf[o + nx:o + 2 * nx]
     k3 = wf[o + 2 * nx:o + 3 * nx]
     k4 = wf[o + 3 * nx:o + 4 * nx]
     xs = wf[o + 4 * nx:o + 5 * nx]
-    tau = wf[ix[_X_WTAU]:ix[_X_WTAU] + ix[_X_N]]
+    tau = wf[ot:ot + n]
     input_into(sig, t, 1.0, tol, tau)
-    rhs_into(x, tau, prm, ix, wf, k1)
+    rhs_into(x, tau, prm, ix, wf, sz, k1)
     for a in range(nx):
         xs[a] = x[a] + 0.5 * dt * k1[a]
     input_into(sig, t + 0.5 * dt, 1.0, 0.0, tau)
-    rhs_into(xs, tau, prm, ix, wf, k2)
+    rhs_into(xs, tau, prm, ix, wf, sz, k2)
     for a in range(nx):
         xs[a] = x[a] + 0.5 * dt * k2[a]
-    rhs_into(xs, tau, prm, ix, wf, k3)
+    rhs_into(xs, tau, prm, ix, wf, sz, k3)
     for a in range(nx):
         xs[a] = x[a] + dt * k3[a]
     input_into(sig, t + dt, -1.0, tol, tau)
-    rhs_into(xs, tau, prm, ix, wf, k4)
+    rhs_into(xs, tau, prm, ix, wf, sz, k4)
     for a in range(nx):
         xn[a] = x[a] + (dt / 6.0) * (k1[a] + 2.0 * k2[a] + 2.0 * k3[a] + k4[a])
 
 
-def rk4_integrate_into(x0, t0, dt, n_steps, t_out, prm, ix, sig, wf, X):
+def rk4_integrate_into(x0, t0, dt, n_steps, t_out, prm, ix, sig, wf, sz, X):
     """Fixed-step RK4 from t0 over n_steps, sampled at ``t_out`` into X (rows must be NaN).
 
     x0 and the rows of X are in Q order (the integration itself runs in internal order).
@@ -559,17 +625,18 @@ def rk4_integrate_into(x0, t0, dt, n_steps, t_out, prm, ix, sig, wf, X):
         Steps taken.
     nfev : int
     """
-    nx = x0.shape[0]
+    n, nm, nf = len(sz[0]), len(sz[1]), len(sz[2])
+    L = _layout(n, nm, nf)
+    nx, o, ot = L[2], L[25], L[26]
     nout = t_out.shape[0]
     tol = 1e-6 * dt
     x = np.empty(nx)
     xn = np.empty(nx)
     to_internal(x0, ix, x)
-    o = ix[_X_WSTAGE]
     k1 = wf[o:o + nx]
     f1 = wf[o + 3 * nx:o + 4 * nx]      # k4 is free once the step is combined
     xo = wf[o + 5 * nx:o + 6 * nx]      # an output row in internal order
-    tau = wf[ix[_X_WTAU]:ix[_X_WTAU] + ix[_X_N]]
+    tau = wf[ot:ot + n]
     jo = 0
     while jo < nout and t_out[jo] <= t0 + tol:
         X[jo] = x0
@@ -578,7 +645,7 @@ def rk4_integrate_into(x0, t0, dt, n_steps, t_out, prm, ix, sig, wf, X):
     for step in range(n_steps):
         t = t0 + step * dt
         t1 = t0 + (step + 1) * dt
-        rk4_step_into(x, t, dt, prm, ix, sig, tol, wf, xn)
+        rk4_step_into(x, t, dt, prm, ix, sig, tol, wf, sz, xn)
         nfev += 4
         for a in range(nx):
             if not math.isfinite(xn[a]):
@@ -590,7 +657,7 @@ def rk4_integrate_into(x0, t0, dt, n_steps, t_out, prm, ix, sig, wf, X):
             else:
                 if not have_f1:
                     input_into(sig, t1, -1.0, tol, tau)
-                    rhs_into(xn, tau, prm, ix, wf, f1)
+                    rhs_into(xn, tau, prm, ix, wf, sz, f1)
                     nfev += 1
                     have_f1 = True
                 s = (t_out[jo] - t) / dt
@@ -606,7 +673,7 @@ def rk4_integrate_into(x0, t0, dt, n_steps, t_out, prm, ix, sig, wf, X):
     return jo, n_steps, nfev
 
 
-def rk4_integrate_batch(X0, t0, dt, n_steps, t_out, prm, ix, sig, X, info):
+def rk4_integrate_batch(X0, t0, dt, n_steps, t_out, prm, ix, sig, sz, X, info):
     """:func:`rk4_integrate_into` for each member of a batch of same-structure models.
 
     Parameters
@@ -621,37 +688,63 @@ def rk4_integrate_batch(X0, t0, dt, n_steps, t_out, prm, ix, sig, X, info):
     info : ndarray of int64, shape (batch, 3)
         Output ``(n_filled, steps, nfev)`` per member.
     """
-    wf = work(ix)
+    wf = work(sz)
     for b in range(X0.shape[0]):
         filled, steps, nfev = rk4_integrate_into(X0[b], t0, dt, n_steps, t_out, prm[b], ix,
-                                                 sig[b], wf, X[b])
+                                                 sig[b], wf, sz, X[b])
         info[b, 0] = filled
         info[b, 1] = steps
         info[b, 2] = nfev
 
 
-# ---------------------------------------------------------------- interface taking P (Q order)
+def sample_into(X, prm, ix, wf, sz, P, kin, ee):
+    """Kinetic energy ``kin`` (N,) and end effector ``ee`` (N, 2) of the Q-order states X."""
+    xi = np.empty(X.shape[1])
+    for r in range(X.shape[0]):
+        to_internal(X[r], ix, xi)
+        kin[r] = kinetic_into(xi, prm, ix, wf, sz)
+        p = tip_position(X[r], P)
+        ee[r, 0] = p.real
+        ee[r, 1] = p.imag
+
+
+def tip_position(Q, P):
+    """End-effector position ``p_{n+1}`` as a complex number ``x + i y`` [m] (Q order)."""
+    n, nm, i_th, i_q, length, phi_l, dphi_l = P[:7]
+    c = 1.0 + 0.0j
+    p = 0.0 + 0.0j
+    for i in range(n):
+        c = c * complex(math.cos(Q[i_th[i]]), math.sin(Q[i_th[i]]))
+        v = 0.0
+        s = 0.0
+        for j in range(nm):
+            v += phi_l[i, j] * Q[i_q[i] + j]
+            s += dphi_l[i, j] * Q[i_q[i] + j]
+        p = p + c * complex(length[i], v)
+        c = c * complex(1.0, s)
+    return p
+
+
+# ---------------------------------------------------------------- interface (Q order, P)
 def mass_bias(Q, Qd, P):
     """Mass matrix ``M(Q)`` (n_dof, n_dof) and velocity terms ``h(Q, Q_dot)`` (n_dof,)."""
-    prm, ix = compact(P)
-    wf = work(ix)
-    nd = ix[_X_ND]
+    prm, ix, sz = prepare(P)
+    nd = P[10].shape[0]
+    wf = work(sz)
     x = np.zeros(2 * nd + 2)
-    xi = np.empty(2 * nd + 2)
     x[:nd] = Q
     x[nd:2 * nd] = Qd
+    xi = np.empty(2 * nd + 2)
     to_internal(x, ix, xi)
-    mass_bias_into(xi[:nd], xi[nd:2 * nd], prm, ix, wf)
-    oM, oh, op = ix[_X_WM], ix[_X_WH], ix[_X_PERM]
+    mass_bias_into(xi[:nd], xi[nd:2 * nd], prm, ix, wf, sz)
+    L = _layout(len(sz[0]), len(sz[1]), len(sz[2]))
+    perm = ix[:nd]
+    Mi = wf[L[17]:L[17] + nd * nd].reshape(nd, nd)
+    Mi = np.tril(Mi) + np.tril(Mi, -1).T
     M = np.empty((nd, nd))
+    M[np.ix_(perm, perm)] = Mi
     h = np.empty(nd)
-    for a in range(nd):
-        ga = ix[op + a]
-        h[ga] = wf[oh + a]
-        for b in range(a + 1):
-            gb = ix[op + b]
-            M[ga, gb] = wf[oM + a * nd + b]
-            M[gb, ga] = wf[oM + a * nd + b]
+    h[perm] = wf[L[18]:L[18] + nd]
     return M, h
 
 
@@ -661,9 +754,10 @@ def chol_solve(M, b):
     Returns NaN everywhere when M is not positive definite.
     """
     nd = M.shape[0]
+    W = np.concatenate([np.asarray(M, float).reshape(nd * nd), np.zeros(nd),
+                        np.asarray(b, float)])
     x = np.empty(nd)
-    chol_solve_into(M.copy().reshape(nd * nd), 0, nd, np.zeros(nd, dtype=np.int64), 0,
-                    np.empty(nd), b, x)
+    chol_solve_into(W, 0, nd, nd, nd * nd, nd * nd + nd, x)
     return x
 
 
@@ -682,14 +776,13 @@ def rhs(x, tau, P):
     -------
     ndarray, shape (2 n_dof + 2,)
     """
-    prm, ix = compact(P)
-    wf = work(ix)
+    prm, ix, sz = prepare(P)
     nx = x.shape[0]
     xi = np.empty(nx)
     di = np.empty(nx)
     dx = np.empty(nx)
-    to_internal(x, ix, xi)
-    rhs_into(xi, tau, prm, ix, wf, di)
+    to_internal(np.ascontiguousarray(x, dtype=float), ix, xi)
+    rhs_into(xi, np.ascontiguousarray(tau, dtype=float), prm, ix, work(sz), sz, di)
     from_internal(di, ix, dx)
     return dx
 
@@ -702,17 +795,17 @@ def input_vector(inp, t, side, tol):
 
 
 def _step(x, t, dt, P, sig, tol):
-    prm, ix = compact(P)
-    wf = work(ix)
+    prm, ix, sz = prepare(P)
+    wf = work(sz)
     nx = x.shape[0]
     xi = np.empty(nx)
     xn = np.empty(nx)
-    to_internal(x, ix, xi)
-    rk4_step_into(xi, t, dt, prm, ix, sig, tol, wf, xn)
+    to_internal(np.ascontiguousarray(x, dtype=float), ix, xi)
+    rk4_step_into(xi, t, dt, prm, ix, sig, tol, wf, sz, xn)
     out = np.empty(nx)
     k1 = np.empty(nx)
     from_internal(xn, ix, out)
-    o = ix[_X_WSTAGE]
+    o = _layout(len(sz[0]), len(sz[1]), len(sz[2]))[25]
     from_internal(wf[o:o + nx], ix, k1)
     return out, k1
 
@@ -727,10 +820,8 @@ def rk4_step(x, t, dt, P, inp, tol):
 
 def rk4_step_held(x, dt, tau, P):
     """One RK4 step with the torque held constant over the step (zero-order hold)."""
-    n = tau.shape[0]
-    held = np.empty((n, 1))
-    for j in range(n):
-        held[j, 0] = tau[j]
+    held = np.asarray(tau, dtype=float).reshape(-1, 1)
+    n = held.shape[0]
     # a constant signal: one knot per joint with equal limits
     sig = compact_input((np.zeros((n, 1)), held, held, np.ones(n, dtype=np.int64)), 1)
     return _step(x, 0.0, dt, P, sig, 0.0)[0]
@@ -748,28 +839,13 @@ def rk4_integrate(x0, t0, dt, n_steps, t_out, P, inp):
     steps : int
     nfev : int
     """
-    prm, ix = compact(P)
+    prm, ix, sz = prepare(P)
     X = np.full((t_out.shape[0], x0.shape[0]), np.nan)
-    filled, steps, nfev = rk4_integrate_into(x0, t0, dt, n_steps, t_out, prm, ix,
-                                             compact_input(inp, inp[0].shape[1]), work(ix), X)
+    filled, steps, nfev = rk4_integrate_into(
+        np.ascontiguousarray(x0, dtype=float), t0, dt, int(n_steps),
+        np.ascontiguousarray(t_out, dtype=float), prm, ix,
+        compact_input(inp, inp[0].shape[1]), work(sz), sz, X)
     return X, filled, steps, nfev
-
-
-def tip_position(Q, P):
-    """End-effector position ``p_{n+1}`` as a complex number ``x + i y`` [m]."""
-    n, nm, i_th, i_q, length, phi_l, dphi_l = P[:7]
-    c = 1.0 + 0.0j
-    p = 0.0 + 0.0j
-    for i in range(n):
-        c = c * complex(math.cos(Q[i_th[i]]), math.sin(Q[i_th[i]]))
-        v = 0.0
-        s = 0.0
-        for j in range(nm):
-            v += phi_l[i, j] * Q[i_q[i] + j]
-            s += dphi_l[i, j] * Q[i_q[i] + j]
-        p = p + c * complex(length[i], v)
-        c = c * complex(1.0, s)
-    return p
 
 
 def sample_outputs(X, P):
@@ -784,26 +860,9 @@ def sample_outputs(X, P):
     kinetic : ndarray, shape (N,)
     ee : ndarray, shape (N, 2)
     """
-    prm, ix = compact(P)
-    wf = work(ix)
-    nd = ix[_X_ND]
-    oM = ix[_X_WM]
-    zero = wf[ix[_X_WZERO]:ix[_X_WZERO] + nd]
-    xi = np.empty(2 * nd + 2)
-    N = X.shape[0]
-    kin = np.empty(N)
-    ee = np.empty((N, 2))
-    for r in range(N):
-        to_internal(X[r], ix, xi)
-        mass_bias_into(xi[:nd], zero, prm, ix, wf)
-        e = 0.0
-        for a in range(nd):
-            s = 0.0
-            for b in range(a):
-                s += wf[oM + a * nd + b] * xi[nd + b]
-            e += xi[nd + a] * (2.0 * s + wf[oM + a * nd + a] * xi[nd + a])
-        kin[r] = 0.5 * e
-        p = tip_position(X[r], P)
-        ee[r, 0] = p.real
-        ee[r, 1] = p.imag
+    prm, ix, sz = prepare(P)
+    X = np.ascontiguousarray(X, dtype=float)
+    kin = np.empty(X.shape[0])
+    ee = np.empty((X.shape[0], 2))
+    sample_into(X, prm, ix, work(sz), sz, P, kin, ee)
     return kin, ee

@@ -1,0 +1,243 @@
+"""Batched fixed-step integration of many parameter variants of one chain structure.
+
+A sweep that varies only parameters (link data, joint stiffness and gear, payload, torque
+amplitudes, initial states) runs the same equations with other numbers. :func:`integrate_batch`
+integrates all such variants in one call: the states form an array of shape
+``(batch, n_state)``, the model data one row per member (``flexrun._kernels.compact``), and the
+compiled RK4 loop runs over the members in a few threads (the kernels release the GIL), with
+no Python in between. Each member executes exactly the arithmetic of a single
+:func:`flexrun.integrators.integrate` call, so a batched run equals the same points run one by
+one, bit for bit (the tests check it).
+
+Members must share the *structure* (number of links and modes, which joints are flexible,
+where the stiffness and rotor inertia are non-zero); :func:`structure_key` groups a mixed set.
+Only open-loop RK4 is batched: closed-loop and adaptive runs go through
+:func:`~flexrun.integrators.integrate`.
+
+Example::
+
+    from flexrun.batch import integrate_batch
+    res = integrate_batch(chains, None, 5.0, dt=1e-3, signals=signals, n_threads=2)
+    res.x.shape                 # (len(chains), 5001, n_state)
+    res.member(3)               # an IntegrationResult, as integrate() returns it
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+from flexrun._jit import kernels
+from flexrun.chain import Chain
+from flexrun.errors import ModelError
+from flexrun.inputs import InputSignal, constant
+from flexrun.integrators import IntegrationResult, StepTooLarge, rk4_max_stable_step
+
+__all__ = ["BatchResult", "integrate_batch", "structure_key", "BatchStepTooLarge"]
+
+
+class BatchStepTooLarge(StepTooLarge):
+    """The fixed step is outside RK4's stability region for one member of the batch.
+
+    Attributes
+    ----------
+    member : int
+        Index of the first offending member.
+    """
+
+    def __init__(self, member: int, dt: float, dt_max: float, lam: complex):
+        self.member = member
+        super().__init__(dt, dt_max, lam)
+        self.args = (f"batch member {member}: {self.args[0]}",)
+
+    def __str__(self) -> str:
+        return self.args[0]
+
+
+@dataclass
+class BatchResult:
+    """States of every member on a common output grid.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+        Output times [s].
+    x : ndarray, shape (batch, N, n_state)
+        Augmented states ``(Q, Q_dot, W_in, W_d)``; NaN after a member stopped early.
+    tau : ndarray, shape (batch, N, n)
+        Torque applied at each output time [N m].
+    n_filled : ndarray of int, shape (batch,)
+        Output rows reached per member (N when it finished).
+    n_steps, nfev : ndarray of int, shape (batch,)
+        Steps taken and right-hand-side evaluations per member.
+    dt : float
+        The step [s].
+    wall_time_s : float
+        Wall time of the whole batch [s].
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    tau: np.ndarray
+    n_filled: np.ndarray
+    n_steps: np.ndarray
+    nfev: np.ndarray
+    dt: float
+    wall_time_s: float
+
+    @property
+    def success(self) -> np.ndarray:
+        """Per member: finished without a non-finite state, shape (batch,)."""
+        return self.n_filled == len(self.t)
+
+    def __len__(self) -> int:
+        return self.x.shape[0]
+
+    def member(self, b: int) -> IntegrationResult:
+        """Member b as the :class:`IntegrationResult` that ``integrate`` returns for it.
+
+        ``wall_time_s`` is the batch's wall time divided by the batch size.
+        """
+        filled = int(self.n_filled[b])
+        ok = filled == len(self.t)
+        if ok:
+            msg = "finished"
+        else:
+            last = self.x[b, max(filled - 1, 0)]
+            msg = (f"state became non-finite at t = {(self.n_steps[b] + 1) * self.dt:.6g} s "
+                   f"(max |x| before: {np.nanmax(np.abs(last)):.3g})")
+        return IntegrationResult(self.t[:filled], self.x[b, :filled], self.tau[b, :filled], ok,
+                                 0 if ok else -1, msg, int(self.nfev[b]), int(self.n_steps[b]),
+                                 self.wall_time_s / len(self))
+
+
+def structure_key(chain: Chain) -> tuple:
+    """A key equal for chains that can share a batch (same kernel layout)."""
+    _, ix, sz = kernels.prepare(chain.kernel_params)
+    return tuple(len(s) for s in sz), ix.tobytes()
+
+
+def _signals(signals, count: int, n: int) -> list[InputSignal]:
+    if signals is None:
+        return [constant(n, 0.0)] * count
+    if isinstance(signals, InputSignal):
+        signals = [signals] * count
+    signals = list(signals)
+    if len(signals) != count:
+        raise ModelError(f"{len(signals)} signals for {count} batch members")
+    out = []
+    for b, s in enumerate(signals):
+        s = constant(n, 0.0) if s.n == 0 else s
+        if s.n != n:
+            raise ModelError(f"batch member {b}: signal has {s.n} channels, the chain {n} joints")
+        out.append(s)
+    return out
+
+
+def _chunks(count: int, parts: int) -> list[slice]:
+    edges = np.linspace(0, count, parts + 1).round().astype(int)
+    return [slice(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
+
+
+def integrate_batch(chains: Sequence[Chain], x0: np.ndarray | None, t_end: float, *,
+                    dt: float = 1e-3, t_out: np.ndarray | None = None,
+                    signals: InputSignal | Sequence[InputSignal] | None = None,
+                    check_step: bool = True, n_threads: int | None = None) -> BatchResult:
+    """Open-loop RK4 of many same-structure chains over ``[0, t_end]``.
+
+    Parameters
+    ----------
+    chains : sequence of Chain, length batch
+        Same structure (see :func:`structure_key`), any parameters.
+    x0 : ndarray, shape (batch, n_state) or (n_state,), optional
+        Initial augmented states (one for all when 1-D); default rest at zero.
+    t_end : float
+        Horizon [s], a whole number of steps.
+    dt : float
+        RK4 step [s].
+    t_out : ndarray, optional
+        Output times in [0, t_end], common to all members; default every ``dt``.
+    signals : InputSignal or sequence of InputSignal, optional
+        Open-loop torques, one for all or one per member (default zero).
+    check_step : bool
+        Refuse a step outside the RK4 stability region of any member's linearisation at its
+        x0 (raises :class:`BatchStepTooLarge`), as :func:`~flexrun.integrators.integrate` does.
+    n_threads : int, optional
+        Threads to run members in parallel (default: the cores available, at most batch).
+
+    Returns
+    -------
+    BatchResult
+
+    Raises
+    ------
+    ModelError
+        Chains of different structure, mismatched shapes, t_end not a whole number of steps.
+    """
+    start = time.perf_counter()
+    chains = list(chains)
+    count = len(chains)
+    if count == 0:
+        raise ModelError("an empty batch")
+    first = chains[0]
+    layouts = [kernels.prepare(c.kernel_params) for c in chains]
+    _, ix, sz = layouts[0]
+    for b, (_, ixb, szb) in enumerate(layouts):
+        if szb != sz or not np.array_equal(ixb, ix):
+            raise ModelError(f"batch member {b} has another structure than member 0 (links, "
+                             "modes, flexible joints); group the chains with structure_key()")
+    prm = np.ascontiguousarray(np.stack([p for p, _, _ in layouts]))
+    nx = first.n_state
+    if x0 is None:
+        X0 = np.zeros((count, nx))
+    else:
+        X0 = np.array(np.broadcast_to(np.asarray(x0, dtype=float), (count, nx)))
+    n_steps = int(round(t_end / dt))
+    if n_steps < 1 or abs(n_steps * dt - t_end) > 1e-9 * max(t_end, dt):
+        raise ModelError(f"t_end = {t_end:g} s is not a whole number of steps dt = {dt:g} s")
+    if t_out is None:
+        t_out = np.arange(n_steps + 1) * dt
+        t_out[-1] = min(t_out[-1], t_end)
+    t_out = np.ascontiguousarray(t_out, dtype=float)
+    sigs = _signals(signals, count, first.n)
+    if check_step:
+        for b, c in enumerate(chains):
+            lam = np.linalg.eigvals(c.linearize(X0[b, :c.n_dof]))
+            dt_max, worst = rk4_max_stable_step(lam)
+            if dt > dt_max:
+                raise BatchStepTooLarge(b, dt, dt_max, worst)
+    packed = [s.packed() for s in sigs]
+    width = max(p[0].shape[1] for p in packed)
+    sig = np.ascontiguousarray(np.stack([kernels.compact_input(p, width) for p in packed]))
+    X = np.full((count, len(t_out), nx), np.nan)
+    info = np.zeros((count, 3), dtype=np.int64)
+    threads = n_threads or _cores()
+    parts = _chunks(count, max(1, min(threads, count)))
+
+    def run(sl: slice) -> None:
+        kernels.rk4_integrate_batch(X0[sl], 0.0, dt, n_steps, t_out, prm[sl], ix, sig[sl], sz,
+                                    X[sl], info[sl])
+
+    if len(parts) == 1:
+        run(parts[0])
+    else:
+        with ThreadPoolExecutor(len(parts)) as pool:
+            for f in [pool.submit(run, sl) for sl in parts]:
+                f.result()
+    tau = np.stack([s(t_out, side=1) for s in sigs])
+    for b in range(count):
+        tau[b, info[b, 0]:] = np.nan
+    return BatchResult(t_out, X, tau, info[:, 0].copy(), info[:, 1].copy(), info[:, 2].copy(),
+                       dt, time.perf_counter() - start)
+
+
+def _cores() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
