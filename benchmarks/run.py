@@ -64,10 +64,10 @@ def header(title: str) -> None:
 AMPLITUDE = {"I": 2.0, "II": 2.0, "III": 0.2, "IV": 0.2}
 
 
-def rhs_and_runs(sb, repeats: int) -> None:
+def rhs_and_runs(sb, repeats: int) -> dict:
+    """The per-model table; returns the sympy models by name."""
     header("Right-hand side and RK4 runs (medians; baseline = sympy lambdify, same RK4)")
-    for name in ("I", "II", "III", "IV"):
-        model_figures(sb, name, repeats)
+    return {name: model_figures(sb, name, repeats) for name in ("I", "II", "III", "IV")}
 
 
 def model_figures(sb, name: str, repeats: int) -> None:
@@ -107,11 +107,12 @@ def model_figures(sb, name: str, repeats: int) -> None:
         f"{t_b1 / 4000 * 1e6:.1f}", "")
     print(f"|   (sympy derivation {derive:.1f} s; agreement {worst:.1e})"
           f"{'':<14}|{'':>16}|{'':>18}|{'':>11}|")
+    return model
 
 
 
 
-def cold_start(repeats: int) -> None:
+def cold_start(repeats: int, sympy_cold: bool) -> None:
     header("Cold start (fresh process; medians)")
     with tempfile.TemporaryDirectory() as store:
         cmd = [sys.executable, "-m", "flexrun", "simulate",
@@ -129,9 +130,52 @@ def cold_start(repeats: int) -> None:
     row("flexrun simulate model4_bangbang (5 s) [s]", f"{t_sim:.2f}", f"{t_py:.2f} (python)",
         "")
     row("  of which: import flexrun.cli [s]", f"{t_imp:.2f}", "", "")
+    # 10 s Model IV at RK4 1 ms in a fresh process: imports, cached code (or compilation)
+    t_cached = statistics.median(_fresh(COLD_FLEXRUN) for _ in range(repeats))
+    with tempfile.TemporaryDirectory() as cache:
+        t_compile = _fresh(COLD_FLEXRUN, {"NUMBA_CACHE_DIR": cache})
+    if sympy_cold:
+        t_base = _fresh(COLD_SYMPY)
+        base, ratio = f"{t_base:.1f} (sympy)", f"{t_base / t_cached:.0f}x"
+    else:
+        base, ratio = "(--quick: not run)", ""
+    row("Model IV 10 s RK4 1 ms, fresh process [s]", f"{t_cached:.2f}", base, ratio)
+    row("  the same with an empty numba cache [s]", f"{t_compile:.1f}", "", "")
 
 
-def adaptive(repeats: int) -> None:
+# a fresh process: import, build Model IV, 10 s of RK4 at 1 ms (paper bang-bang)
+COLD_FLEXRUN = f"""
+import sys; sys.path.insert(0, {str(ROOT)!r})
+from flexrun.chain import Chain
+from flexrun.inputs import bang_bang
+from flexrun.integrators import integrate
+from flexrun.models.chain_model import params_from_data
+from flexrun.models.presets import preset_data
+chain = Chain(params_from_data(preset_data("IV")))
+assert integrate(chain, chain.pack(), 10.0, dt=1e-3, signal=bang_bang(2, 0.2, 0.5)).success
+"""
+# the same for the sympy baseline: import sympy, derive, lambdify, 10 s of the same RK4
+COLD_SYMPY = f"""
+import sys; sys.path.insert(0, {str(ROOT / "benchmarks")!r}); sys.path.insert(0, {str(ROOT)!r})
+import sympy_baseline as sb
+from flexrun.chain import Chain
+params = sb.preset_params("IV")
+model = sb.build(params)
+model.simulate_rk4(Chain(params).pack(), 10.0, 1e-3, sb.bang_bang_signal("IV", 2))
+"""
+
+
+def _fresh(code: str, env: dict | None = None) -> float:
+    """Wall time of ``python -c code`` in a new process [s]."""
+    import os
+
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
+                   env={**os.environ, **(env or {})})
+    return time.perf_counter() - t0
+
+
+def adaptive(repeats: int, model=None) -> None:
     header("Model IV, 10 s, adaptive solvers (rtol 1e-8, atol 1e-10; medians)")
     chain = Chain(_sb.preset_params("IV"))
     sig = bang_bang(2, 0.2, 0.5)
@@ -144,7 +188,15 @@ def adaptive(repeats: int) -> None:
             res["r"] = integrate(chain, chain.pack(), 10.0, method=method, rtol=1e-8,
                                  atol=1e-10, signal=sig)
         t = _sb.median_time(run, max(1, repeats // 2) if method == "Radau" else repeats)
-        row(f"{method} [s] (nfev {res['r'].nfev})", f"{t:.3f}", "", f"{t / t_rk4:.1f}x RK4")
+        base, ratio = "", f"{t / t_rk4:.1f}x RK4"
+        if method == "Radau" and model is not None:
+            out = {}
+
+            def run_base(out=out):
+                out["r"] = model.simulate_adaptive(chain.pack(), 10.0, sig, "Radau", 1e-8, 1e-10)
+            tb = _sb.median_time(run_base, 1)
+            base, ratio = f"{tb:.1f} (nfev {out['r'][2]})", f"{tb / t:.0f}x"
+        row(f"{method} [s] (nfev {res['r'].nfev})", f"{t:.3f}", base, ratio)
 
 
 def scaling(repeats: int) -> None:
@@ -198,6 +250,45 @@ def sweep(n: int = 256) -> None:
     row("runs per second", f"{n / wall:.1f}", f"{1 / single:.2f}", f"{single * n / wall:.0f}x")
 
 
+def batch_sweep(repeats: int, n: int = 256) -> None:
+    """256 Model III variants through flexrun.batch, against the same runs one by one."""
+    from flexrun.batch import integrate_batch
+    from flexrun.models.chain_model import params_from_data
+    from flexrun.models.presets import preset_data
+
+    header(f"Sweep of {n} Model III variants (payload 0-0.5 kg), 5 s each, RK4 1 ms; medians")
+    masses = np.linspace(0.0, 0.5, n)
+    sig = bang_bang(2, 0.2, 0.5)
+
+    def chains():
+        out = []
+        for m in masses:
+            d = preset_data("III")
+            d["payload"]["mass"] = float(m)
+            out.append(Chain(params_from_data(d)))
+        return out
+
+    def batched(threads):
+        cs = chains()
+        res = integrate_batch(cs, None, 5.0, dt=1e-3, signals=sig, n_threads=threads)
+        for b, c in enumerate(cs):
+            c.sample(res.x[b])
+        assert res.success.all()
+
+    def one_by_one():
+        for c in chains():
+            c.sample(integrate(c, c.pack(), 5.0, dt=1e-3, signal=sig).x)
+
+    batched(2)
+    t1 = _sb.median_time(one_by_one, max(1, repeats // 2))
+    for threads in (1, 2):
+        t = _sb.median_time(lambda threads=threads: batched(threads), max(1, repeats // 2))
+        row(f"flexrun.batch, {threads} thread(s): {n} runs [s]", f"{t:.2f}",
+            f"{t1:.2f} (1 by 1)", f"{t1 / t:.1f}x")
+        row("  runs per second", f"{n / t:.0f}", f"{n / t1:.0f}", "")
+    print("|   (model build, integration, sampled outputs; no files: the next table has them)")
+
+
 _sb = None
 
 
@@ -210,10 +301,11 @@ def main() -> int:
     _sb = _load_sympy_baseline()
     print(f"flexrun benchmarks: python {sys.version.split()[0]}, numpy {np.__version__}; "
           f"medians of {repeats} repeats")
-    rhs_and_runs(_sb, repeats)
-    cold_start(repeats)
-    adaptive(repeats)
+    models = rhs_and_runs(_sb, repeats)
+    cold_start(repeats, not args.quick)
+    adaptive(repeats, None if args.quick else models["IV"])
     scaling(repeats)
+    batch_sweep(repeats)
     if not args.quick:
         sweep()
     return 0

@@ -175,6 +175,31 @@ class SympyModel:
             X[k + 1] = x
         return X
 
+    def simulate_adaptive(self, x0: np.ndarray, t_end: float, signal: InputSignal,
+                          method: str = "Radau", rtol: float = 1e-8, atol: float = 1e-10):
+        """:func:`scipy.integrate.solve_ivp` piecewise between the input's switch times.
+
+        Returns ``(t, X, nfev)`` with the solver's own output points.
+        """
+        from scipy.integrate import solve_ivp
+
+        bps = signal.breakpoints()
+        edges = np.unique(np.concatenate([[0.0], bps[(bps > 0) & (bps < t_end)], [t_end]]))
+        x = np.asarray(x0, dtype=float).copy()
+        ts, xs, nfev = [], [], 0
+        for a, b in zip(edges[:-1], edges[1:], strict=True):
+            mid = 0.5 * (a + b)
+
+            def f(t, xx, mid=mid):
+                return self.rhs(xx, signal(np.array([t]), side=1 if t <= mid else -1)[0])
+
+            sol = solve_ivp(f, (a, b), x, method=method, rtol=rtol, atol=atol)
+            nfev += sol.nfev
+            ts.append(sol.t)
+            xs.append(sol.y.T)
+            x = sol.y[:, -1]
+        return np.concatenate(ts), np.concatenate(xs), nfev
+
 
 def build(params: ChainParams) -> SympyModel:
     """Derive, simplify (cse) and lambdify the equations of motion of ``params``.

@@ -208,7 +208,8 @@ def integrate_batch(chains: Sequence[Chain], x0: np.ndarray | None, t_end: float
     if check_step:
         for b, c in enumerate(chains):
             lam = np.linalg.eigvals(c.linearize(X0[b, :c.n_dof]))
-            dt_max, worst = rk4_max_stable_step(lam)
+            # conjugates have the same RK4 amplification: check one of each pair
+            dt_max, worst = rk4_max_stable_step(lam[lam.imag >= 0])
             if dt > dt_max:
                 raise BatchStepTooLarge(b, dt, dt_max, worst)
     packed = [s.packed() for s in sigs]
