@@ -1,23 +1,28 @@
 """flexrun's performance figures (issue 6), each next to a baseline measured in the same run.
 
-Prints a table of medians over repeated runs:
+Prints tables of medians over repeated runs:
 
-- one right-hand-side evaluation, Models I-IV: flexrun's compiled kernel against the sympy
-  baseline (Lagrange's equations derived with sympy, cse, lambdify; benchmarks/
-  sympy_baseline.py), after checking that the two agree to 1e-9;
-- a 10 s Model IV run at RK4 1 ms, warm, against the sympy baseline stepped by the same RK4
-  (the baseline runs 1 s and is scaled by 10: it takes about 0.5 ms per evaluation);
-- cold ``flexrun simulate experiments/paper/model4_bangbang.toml`` (a fresh process, imports
-  and cached compiled code included) against a bare ``python -c pass`` start-up;
-- the same 10 s Model IV with adaptive solvers (rtol 1e-8), with nfev;
-- scaling of the cost per step with 1-6 modes per link and 1-5 links, and its log-log slope
-  against the number of degrees of freedom (the target: no faster than dof^3);
-- a sweep of 256 Model III variants (5 s each) with ``-j 2``, runs per second.
+- one right-hand-side evaluation and a 10 s RK4 run at 1 ms, Models I-IV, warm: flexrun's
+  compiled kernels against the sympy baseline (Lagrange's equations derived with sympy, cse,
+  lambdify, the same RK4; benchmarks/sympy_baseline.py), after checking that the two agree
+  to 1e-9 (M and h at random states). The baseline's 10 s figure is its 1 s run times 10,
+  except for Model IV without ``--quick``, which runs the 10 s;
+- cold start: ``flexrun simulate experiments/paper/model4_bangbang.toml`` in a fresh process
+  (against ``python -c pass``), and the 10 s Model IV run in a fresh process with the numba
+  cache, with an empty cache (compilation included), and (without ``--quick``) the sympy
+  baseline's fresh process (import, derivation, lambdify, the run);
+- the same 10 s Model IV with adaptive solvers (rtol 1e-8), with nfev; Radau also with the
+  sympy model (without ``--quick``);
+- scaling: cost per step with 1-6 modes per link and 1-5 links, against the smallest case
+  grown as dof^3, the log-log slope, and the wall time per simulated second at a stable step;
+- 256 Model III variants (5 s each): the batched path (``flexrun.batch``, 1 and 2 threads)
+  against the same runs one by one in one process, and (without ``--quick``) ``flexrun
+  sweep -j 2`` with its result files, against one cold ``flexrun simulate``.
 
 Usage::
 
-    python benchmarks/run.py            # everything (about two minutes plus the sympy build)
-    python benchmarks/run.py --quick    # fewer repeats, no sweep
+    python benchmarks/run.py            # everything (about five minutes on 2 cores)
+    python benchmarks/run.py --quick    # fewer repeats; no sympy cold run, no CLI sweep
 """
 
 from __future__ import annotations
@@ -64,13 +69,15 @@ def header(title: str) -> None:
 AMPLITUDE = {"I": 2.0, "II": 2.0, "III": 0.2, "IV": 0.2}
 
 
-def rhs_and_runs(sb, repeats: int) -> dict:
+def rhs_and_runs(sb, repeats: int, full: bool) -> dict:
     """The per-model table; returns the sympy models by name."""
     header("Right-hand side and RK4 runs (medians; baseline = sympy lambdify, same RK4)")
-    return {name: model_figures(sb, name, repeats) for name in ("I", "II", "III", "IV")}
+    return {name: model_figures(sb, name, repeats, full and name == "IV")
+            for name in ("I", "II", "III", "IV")}
 
 
-def model_figures(sb, name: str, repeats: int) -> None:
+def model_figures(sb, name: str, repeats: int, full: bool = False):
+    """Rows of one model; returns its sympy model. ``full``: the 10 s baseline run itself."""
     params = sb.preset_params(name)
     chain = Chain(params)
     t0 = time.perf_counter()
@@ -100,9 +107,14 @@ def model_figures(sb, name: str, repeats: int) -> None:
     run()
     t_run = _sb.median_time(run, repeats)
     t_b1 = _sb.median_time(lambda: model.simulate_rk4(chain.pack(), 1.0, 1e-3, sig),
-                       max(1, repeats // 2))
-    row(f"Model {name}: 10 s RK4 1 ms warm [s]", f"{t_run:.4f}", f"{10 * t_b1:.2f} (1 s x10)",
-        f"{10 * t_b1 / t_run:.0f}x")
+                           max(1, repeats // 2))
+    if full:    # the baseline's own 10 s run (once: it takes about half a minute)
+        t_b10 = _sb.median_time(lambda: model.simulate_rk4(chain.pack(), t_end, 1e-3, sig), 1)
+        base = f"{t_b10:.2f}"
+    else:
+        t_b10 = 10 * t_b1
+        base = f"{t_b10:.2f} (1 s x10)"
+    row(f"Model {name}: 10 s RK4 1 ms warm [s]", f"{t_run:.4f}", base, f"{t_b10 / t_run:.0f}x")
     row(f"Model {name}: per rhs inside the run [us]", f"{t_run / 40000 * 1e6:.2f}",
         f"{t_b1 / 4000 * 1e6:.1f}", "")
     print(f"|   (sympy derivation {derive:.1f} s; agreement {worst:.1e})"
@@ -200,16 +212,22 @@ def adaptive(repeats: int, model=None) -> None:
 
 
 def scaling(repeats: int) -> None:
-    header("Cost per RK4 step against size (tiny dt so every size is stable; medians)")
+    """Cost per RK4 step from 1 to 6 modes and 1 to 5 links, against dof^3 growth."""
+    from flexrun.integrators import rk4_max_stable_step
+
+    header("Cost per RK4 step against size (tiny dt so every size is stable; medians; "
+           "baseline = the smallest case grown as dof^3)")
     steps = 2000
-    dofs, costs = [], []
+    dofs, costs, per_sim = [], [], []
 
     def chain_of(n, nm):
         links = tuple(Link(0.5, 0.2, 1.0, (0.015, 0.02)) for _ in range(n))
         joints = tuple(Joint(True, 0.02, 10.0, 100.0) for _ in range(n))
         return Chain(ChainParams(links, joints, Payload(0.1, 0.005), n_modes=nm))
 
-    for n, nm in [(2, m) for m in range(1, 7)] + [(k, 2) for k in range(1, 6)]:
+    cases = [(2, m) for m in range(1, 7)] + [(k, 2) for k in range(1, 6)]
+    first = None
+    for n, nm in cases:
         chain = chain_of(n, nm)
         sig = bang_bang(n, 0.01, 0.5)
         t_end = steps * 1e-6
@@ -221,9 +239,17 @@ def scaling(repeats: int) -> None:
         t = _sb.median_time(run, repeats) / steps
         dofs.append(chain.n_dof)
         costs.append(t)
-        row(f"{n} links x {nm} modes (dof {chain.n_dof}) [us/step]", f"{t * 1e6:.2f}", "", "")
+        first = first or (chain.n_dof, t)
+        cubic = first[1] * (chain.n_dof / first[0]) ** 3
+        row(f"{n} links x {nm} modes (dof {chain.n_dof}) [us/step]", f"{t * 1e6:.2f}",
+            f"{cubic * 1e6:.2f}", f"{t / cubic:.2f}")
+        dt = min(1e-3, 0.9 * rk4_max_stable_step(np.linalg.eigvals(chain.linearize()))[0])
+        per_sim.append((n, nm, dt, t / dt))
     slope = np.polyfit(np.log(dofs), np.log(costs), 1)[0]
     row("log-log slope of cost against dof", f"{slope:.2f}", "3 (target max)", "")
+    print("\nWall time per simulated second at RK4 dt = min(1 ms, 0.9 x the stable step):\n")
+    for n, nm, dt, w in per_sim:
+        print(f"  {n} links x {nm} modes: dt = {dt * 1e6:7.1f} us -> {w:8.3f} s per simulated s")
 
 
 def sweep(n: int = 256) -> None:
@@ -252,7 +278,7 @@ def sweep(n: int = 256) -> None:
 
 def batch_sweep(repeats: int, n: int = 256) -> None:
     """256 Model III variants through flexrun.batch, against the same runs one by one."""
-    from flexrun.batch import integrate_batch
+    from flexrun.batch import integrate_batch, sample_batch
     from flexrun.models.chain_model import params_from_data
     from flexrun.models.presets import preset_data
 
@@ -271,8 +297,7 @@ def batch_sweep(repeats: int, n: int = 256) -> None:
     def batched(threads):
         cs = chains()
         res = integrate_batch(cs, None, 5.0, dt=1e-3, signals=sig, n_threads=threads)
-        for b, c in enumerate(cs):
-            c.sample(res.x[b])
+        sample_batch(cs, res, n_threads=threads)
         assert res.success.all()
 
     def one_by_one():
@@ -301,7 +326,7 @@ def main() -> int:
     _sb = _load_sympy_baseline()
     print(f"flexrun benchmarks: python {sys.version.split()[0]}, numpy {np.__version__}; "
           f"medians of {repeats} repeats")
-    models = rhs_and_runs(_sb, repeats)
+    models = rhs_and_runs(_sb, repeats, not args.quick)
     cold_start(repeats, not args.quick)
     adaptive(repeats, None if args.quick else models["IV"])
     scaling(repeats)

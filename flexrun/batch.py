@@ -20,6 +20,7 @@ Example::
     res = integrate_batch(chains, None, 5.0, dt=1e-3, signals=signals, n_threads=2)
     res.x.shape                 # (len(chains), 5001, n_state)
     res.member(3)               # an IntegrationResult, as integrate() returns it
+    outs = sample_batch(chains, res)    # Chain.sample of each member, in threads
 """
 
 from __future__ import annotations
@@ -38,7 +39,8 @@ from flexrun.errors import ModelError
 from flexrun.inputs import InputSignal, constant
 from flexrun.integrators import IntegrationResult, StepTooLarge, rk4_max_stable_step
 
-__all__ = ["BatchResult", "integrate_batch", "structure_key", "BatchStepTooLarge"]
+__all__ = ["BatchResult", "integrate_batch", "sample_batch", "structure_key",
+           "BatchStepTooLarge"]
 
 
 class BatchStepTooLarge(StepTooLarge):
@@ -235,6 +237,27 @@ def integrate_batch(chains: Sequence[Chain], x0: np.ndarray | None, t_end: float
         tau[b, info[b, 0]:] = np.nan
     return BatchResult(t_out, X, tau, info[:, 0].copy(), info[:, 1].copy(), info[:, 2].copy(),
                        dt, time.perf_counter() - start)
+
+
+def sample_batch(chains: Sequence[Chain], result: BatchResult,
+                 n_threads: int | None = None) -> list[dict[str, np.ndarray]]:
+    """:meth:`Chain.sample` of each member's states, members spread over threads.
+
+    Returns one dict per member, for the output rows it reached (``result.n_filled``).
+    The compiled part of the sampling (kinetic energy, end effector) releases the GIL.
+    """
+    chains = list(chains)
+    if len(chains) != len(result):
+        raise ModelError(f"{len(chains)} chains for a batch of {len(result)}")
+
+    def one(b: int) -> dict[str, np.ndarray]:
+        return chains[b].sample(result.x[b, :int(result.n_filled[b])])
+
+    threads = max(1, min(n_threads or _cores(), len(chains)))
+    if threads == 1:
+        return [one(b) for b in range(len(chains))]
+    with ThreadPoolExecutor(threads) as pool:
+        return list(pool.map(one, range(len(chains))))
 
 
 def _cores() -> int:

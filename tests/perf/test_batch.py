@@ -93,3 +93,16 @@ def test_batch_refuses_mixed_structures_and_unstable_steps():
     assert err.value.member == 1 and err.value.dt_max < 1e-3
     with pytest.raises(ModelError, match="whole number"):
         integrate_batch([chains[0]], None, 0.0105, dt=1e-3)
+
+
+def test_sample_batch_equals_chain_sample(model4_variants):
+    from flexrun.batch import sample_batch
+
+    chains, signals, x0 = model4_variants
+    batch = integrate_batch(chains, x0, 0.2, dt=5e-4, signals=signals)
+    outs = sample_batch(chains, batch, n_threads=2)
+    for b, c in enumerate(chains):
+        ref = c.sample(batch.x[b])
+        assert outs[b].keys() == ref.keys()
+        for key in ref:
+            np.testing.assert_array_equal(outs[b][key], ref[key])
