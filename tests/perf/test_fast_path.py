@@ -25,7 +25,7 @@ CASES = {
     "II": (lambda: preset_chain("II"), 2.0, 1e-3),
     "III": (lambda: preset_chain("III"), 0.2, 1e-3),
     "IV": (lambda: preset_chain("IV"), 0.2, 1e-3),
-    "three-link": (lambda: three_link_mixed(2), 0.1, 2.5e-4),
+    "three-link": (lambda: three_link_mixed(2), 0.1, 1e-3),   # stable below 1.7 ms
 }
 
 
@@ -35,7 +35,7 @@ def test_compiled_rk4_equals_reference_over_1s(name):
     make, amp, dt = CASES[name]
     chain = make()
     sig = bang_bang(chain.n, amp, 0.5).packed()
-    t_end = 1.0 if name != "three-link" else 0.25
+    t_end = 1.0
     n_steps = int(round(t_end / dt))
     t_out = np.linspace(0.0, t_end, 11)
     x0 = chain.pack()
