@@ -41,13 +41,14 @@ Performance layout (see ``docs/performance.md``):
 - *Flat arrays.* Every array a compiled function receives costs reference counting per call,
   which at these sizes outweighs the arithmetic, so a kernel gets few arrays: ``prm``
   (float64: link data, Gram matrices, M0, D, B, the values of K), ``ix`` (int64: the
-  coordinate permutation, the envelope of M, K in compressed rows), the work array ``wf``,
-  and the state. :func:`_layout` gives every block's offset; a matrix of width w at offset o
+  coordinate permutation, K in compressed rows), the work array ``wf``, and the state.
+  :func:`_layout` gives every block's offset; a matrix of width w at offset o
   is ``A[r, c] = arr[o + r * w + c]``.
 - *Internal order.* The rotor angles alpha never enter the kinematics, so the kernels order
   the coordinates as ``(theta_1, q_11..q_1nm, theta_2, q_21, ..., alphas)``: the Jacobian of
   link i is then non-zero only in its first ``(i + 1)(1 + n_m)`` columns and every loop stops
-  there; the alpha rows of M are those of M0 (the envelope Cholesky skips their zeros).
+  there. The alpha rows of M are ``diag(J)`` (the rotor energy is ``1/2 J alpha_dot^2``),
+  so M is solved as blockdiag(kinematic block by Cholesky, one division per rotor).
   RK4 runs entirely in internal order; states are permuted only on the way in and out.
 - *Structured products.* Per link the product ``Re(C^H G C)`` reduces to a 2x2 core acting
   on the position and frame Jacobians plus the link's own modal columns
