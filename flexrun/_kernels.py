@@ -60,6 +60,7 @@ Performance layout (see ``docs/performance.md``):
 from __future__ import annotations
 
 import math
+import threading
 
 import numpy as np
 
@@ -68,6 +69,7 @@ _S_HEADER = 2
 #: Models whose flat arrays are kept by :func:`prepare` (keyed by the identity of P).
 _PREPARED_MAX = 64
 _prepared: dict[int, tuple] = {}
+_prepared_lock = threading.Lock()
 
 
 # ---------------------------------------------------------------- layout
@@ -214,9 +216,10 @@ def prepare(P):
     prm, ix = compact(P)
     nd = P[10].shape[0]
     out = (prm, ix, sizes(P[0], P[1], nd - P[0] * (1 + P[1])))
-    if len(_prepared) >= _PREPARED_MAX:
-        _prepared.pop(next(iter(_prepared)))
-    _prepared[id(P)] = (P, out)
+    with _prepared_lock:            # threads (flexrun.batch.sample_batch) share the cache
+        while len(_prepared) >= _PREPARED_MAX:
+            _prepared.pop(next(iter(_prepared)))
+        _prepared[id(P)] = (P, out)
     return out
 
 
