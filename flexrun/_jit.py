@@ -22,7 +22,7 @@ import types
 
 from flexrun import _kernels
 
-__all__ = ["kernels", "JIT_ENABLED", "KERNEL_NAMES", "INTERFACE_NAMES"]
+__all__ = ["kernels", "JIT_ENABLED", "KERNEL_NAMES", "INTERFACE_NAMES", "numba_or_none"]
 
 #: Functions of :mod:`flexrun._kernels` that numba compiles.
 KERNEL_NAMES = ("_layout", "compact", "work", "mass_bias_into", "chol_solve_into",
@@ -42,12 +42,24 @@ def _clone(fn, g):
     return clone
 
 
-def _compile() -> types.SimpleNamespace | None:
+def numba_or_none():
+    """The numba module, or None when ``FLEXRUN_JIT=0`` or numba is not installed.
+
+    Every compiled part of flexrun (these kernels, the controllers' per-step kernels)
+    decides through this one function whether to compile.
+    """
     if os.environ.get("FLEXRUN_JIT", "1") == "0":
         return None
     try:
         import numba
     except ImportError:  # pragma: no cover - numba is a declared dependency
+        return None
+    return numba
+
+
+def _compile() -> types.SimpleNamespace | None:
+    numba = numba_or_none()
+    if numba is None:
         return None
     # Clones of the Python functions whose globals resolve to the compiled kernels.
     g = dict(vars(_kernels))

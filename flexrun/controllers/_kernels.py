@@ -12,7 +12,6 @@ Shapes: n links, ``n_dof`` coordinates, ``n_e`` elastic coordinates, x the augme
 
 from __future__ import annotations
 
-import os
 import types
 
 import numpy as np
@@ -97,11 +96,10 @@ def slow_control(x, M, h, pos, vel, acc, jerk, Kps, Kvs, J_flex, S_def, th0, nd,
 
 
 def _compile() -> types.SimpleNamespace | None:
-    if os.environ.get("FLEXRUN_JIT", "1") == "0":
-        return None
-    try:
-        import numba
-    except ImportError:  # pragma: no cover - numba is a declared dependency
+    from flexrun._jit import numba_or_none
+
+    numba = numba_or_none()
+    if numba is None:
         return None
     return types.SimpleNamespace(
         rest_state=numba.njit(cache=True, nogil=True)(rest_state),
