@@ -28,10 +28,12 @@ __all__ = ["kernels", "JIT_ENABLED", "KERNEL_NAMES", "INTERFACE_NAMES", "numba_o
 KERNEL_NAMES = ("_layout", "compact", "work", "mass_bias_into", "chol_solve_into",
                 "_solve_blocks", "rhs_into", "to_internal", "from_internal", "kinetic_into",
                 "compact_input", "input_value", "input_into", "rk4_step_into",
-                "rk4_integrate_into", "rk4_integrate_batch", "tip_position", "sample_into")
+                "rk4_integrate_into", "rk4_integrate_batch", "tip_position", "sample_into",
+                "path_accel_into", "path_motion_into")
 #: Python functions of :mod:`flexrun._kernels` that call the kernels.
 INTERFACE_NAMES = ("sizes", "prepare", "mass_bias", "chol_solve", "rhs", "input_vector",
-                   "_step", "rk4_step", "rk4_step_held", "rk4_integrate", "sample_outputs")
+                   "_step", "rk4_step", "rk4_step_held", "rk4_integrate", "sample_outputs",
+                   "path_motion")
 
 
 def _clone(fn, g):

@@ -729,6 +729,101 @@ def tip_position(Q, P):
     return p
 
 
+def path_accel_into(th, thd, thdd, q, qd, prm, ix, wf, sz, pidx, Kw, Dq, Qi, Qdi, S, out):
+    """Modal accelerations with the link angles prescribed (planning.py's modal rows):
+    ``M_qq q_dd = -(M_q,theta theta_dd + h_q + K_w q + D q_dot)``, the rotors turning with
+    their links.
+
+    ``pidx`` holds the internal indices of theta (n), of the modal coordinates (nq) and of
+    the flexible joints' rotors (nf), then the joint index of each flexible joint (nf).
+    ``Qi``, ``Qdi`` (nd) and ``S`` (nq^2 + 2 nq) are scratch; the result goes to ``out``.
+    """
+    n, nq = th.shape[0], q.shape[0]
+    nf = (pidx.shape[0] - n - nq) // 2
+    for i in range(n):
+        Qi[pidx[i]] = th[i]
+        Qdi[pidx[i]] = thd[i]
+    for k in range(nq):
+        Qi[pidx[n + k]] = q[k]
+        Qdi[pidx[n + k]] = qd[k]
+    for k in range(nf):
+        j = pidx[n + nq + nf + k]
+        Qi[pidx[n + nq + k]] = th[j]
+        Qdi[pidx[n + nq + k]] = thd[j]
+    mass_bias_into(Qi, Qdi, prm, ix, wf, sz)
+    L = _layout(len(sz[0]), len(sz[1]), len(sz[2]))
+    nd, oM, oh = L[1], L[17], L[18]
+    ob = nq * nq
+    for r in range(nq):
+        a = pidx[n + r]
+        acc = -(wf[oh + a] + Kw[r] * q[r] + Dq[r] * qd[r])
+        for j in range(n):
+            b = pidx[j]
+            acc -= (wf[oM + a * nd + b] if b <= a else wf[oM + b * nd + a]) * thdd[j]
+        S[ob + r] = acc
+        for c in range(r + 1):
+            b = pidx[n + c]
+            S[r * nq + c] = wf[oM + a * nd + b] if b <= a else wf[oM + b * nd + a]
+    chol_solve_into(S, 0, nq, nq, ob + nq, ob, out)
+
+
+def path_motion_into(TH, THD, THDD, h, prm, ix, wf, sz, pidx, Kw, Dq, q, qd, qdd):
+    """RK4 of the modal rows along a prescribed path, from rest.
+
+    TH, THD, THDD (2 N + 1, n): the path at half steps of h; q, qd, qdd (N + 1, nq) get
+    the motion at the full steps.
+    """
+    nq = q.shape[1]
+    nd = _layout(len(sz[0]), len(sz[1]), len(sz[2]))[1]
+    Qi = np.zeros(nd)
+    Qdi = np.zeros(nd)
+    S = np.zeros(nq * nq + 2 * nq)
+    y = np.zeros(nq)
+    yd = np.zeros(nq)
+    yt = np.empty(nq)
+    ydt = np.empty(nq)
+    l1 = np.empty(nq)
+    l2 = np.empty(nq)
+    l3 = np.empty(nq)
+    l4 = np.empty(nq)
+    k2 = np.empty(nq)
+    k3 = np.empty(nq)
+    k4 = np.empty(nq)
+    path_accel_into(TH[0], THD[0], THDD[0], y, yd, prm, ix, wf, sz, pidx, Kw, Dq, Qi, Qdi,
+                    S, l1)
+    for r in range(nq):
+        qdd[0, r] = l1[r]
+    N = q.shape[0] - 1
+    for k in range(N):
+        j = 2 * k
+        for r in range(nq):
+            k2[r] = yd[r] + 0.5 * h * l1[r]
+            yt[r] = y[r] + 0.5 * h * yd[r]
+        path_accel_into(TH[j + 1], THD[j + 1], THDD[j + 1], yt, k2, prm, ix, wf, sz, pidx,
+                        Kw, Dq, Qi, Qdi, S, l2)
+        for r in range(nq):
+            k3[r] = yd[r] + 0.5 * h * l2[r]
+            yt[r] = y[r] + 0.5 * h * k2[r]
+        path_accel_into(TH[j + 1], THD[j + 1], THDD[j + 1], yt, k3, prm, ix, wf, sz, pidx,
+                        Kw, Dq, Qi, Qdi, S, l3)
+        for r in range(nq):
+            k4[r] = yd[r] + h * l3[r]
+            yt[r] = y[r] + h * k3[r]
+        path_accel_into(TH[j + 2], THD[j + 2], THDD[j + 2], yt, k4, prm, ix, wf, sz, pidx,
+                        Kw, Dq, Qi, Qdi, S, l4)
+        for r in range(nq):
+            y[r] += h / 6.0 * (yd[r] + 2.0 * k2[r] + 2.0 * k3[r] + k4[r])
+            ydt[r] = yd[r] + h / 6.0 * (l1[r] + 2.0 * l2[r] + 2.0 * l3[r] + l4[r])
+        for r in range(nq):
+            yd[r] = ydt[r]
+        path_accel_into(TH[j + 2], THD[j + 2], THDD[j + 2], y, yd, prm, ix, wf, sz, pidx,
+                        Kw, Dq, Qi, Qdi, S, l1)
+        for r in range(nq):
+            q[k + 1, r] = y[r]
+            qd[k + 1, r] = yd[r]
+            qdd[k + 1, r] = l1[r]
+
+
 # ---------------------------------------------------------------- interface (Q order, P)
 def mass_bias(Q, Qd, P):
     """Mass matrix ``M(Q)`` (n_dof, n_dof) and velocity terms ``h(Q, Q_dot)`` (n_dof,)."""
@@ -870,3 +965,30 @@ def sample_outputs(X, P):
     ee = np.empty((X.shape[0], 2))
     sample_into(X, prm, ix, work(sz), sz, P, kin, ee)
     return kin, ee
+
+
+def path_motion(P, TH, THD, THDD, h, Kw, Dq, Q_idx):
+    """Modal motion along a prescribed link path (RK4 from rest, see
+    :func:`path_motion_into`): ``(q, q_dot, q_dd)``, each (N + 1, nq).
+
+    ``Q_idx`` holds the Q-order indices of theta (n), of the modal coordinates (nq), of the
+    flexible joints' rotors (nf), then the joint index of each flexible joint (nf).
+    """
+    prm, ix, sz = prepare(P)
+    nd = P[10].shape[0]
+    wf = work(sz)
+    where = np.empty(nd, dtype=np.int64)      # internal index of each Q index
+    where[ix[:nd]] = np.arange(nd)
+    n, nq = TH.shape[1], Kw.shape[0]
+    Q_idx = np.asarray(Q_idx, dtype=np.int64)
+    nf = (Q_idx.shape[0] - n - nq) // 2
+    pidx = Q_idx.copy()
+    pidx[:n + nq + nf] = where[Q_idx[:n + nq + nf]]
+    N = (TH.shape[0] - 1) // 2
+    q = np.zeros((N + 1, nq))
+    qd = np.zeros((N + 1, nq))
+    qdd = np.zeros((N + 1, nq))
+    path_motion_into(np.ascontiguousarray(TH), np.ascontiguousarray(THD),
+                     np.ascontiguousarray(THDD), float(h), prm, ix, wf, sz, pidx,
+                     np.asarray(Kw, float), np.asarray(Dq, float), q, qd, qdd)
+    return q, qd, qdd

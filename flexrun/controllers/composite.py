@@ -24,6 +24,19 @@ The quasi-steady state (option ``quasi_static``):
   ``quasi_static_rates`` using the reference's ``e_bar_dot``;
 - ``"none"``: ``e_bar = 0``.
 
+The path (option ``path``):
+
+- ``"reference"`` (default): the slow part tracks the run's reference, as in eq 106.
+- ``"rest-to-rest"``: the slow part tracks a planned path ``theta*`` instead
+  (:func:`~flexrun.controllers.planning.plan_rest_to_rest`): from the same start to the
+  same end, ``path_extend`` seconds longer (default 0.5), the closest to the reference that
+  leaves the ``path_modes`` slowest clamped-hub modes at rest at its end (default one per
+  link), built from ``path_basis`` functions per link (default 8). The fast part then
+  acts about the planned elastic motion ``e*`` (plus, with ``"commanded"``, the
+  quasi-steady response to the slow part's corrections), and the planned torque is fed
+  forward: ``tau = tau_s + (tau* - M_r theta*_dd [- f1]) + tau_f``. This is what meets
+  the 1 mrad and 5x targets of the paper's case (docs/controllers.md).
+
 Diagnostics (in ``/metrics``): the spectrum of the designed fast loop, and of the
 linearised *composite* loop (slow and fast parts together, about the final configuration),
 which is what the weak time-scale separation of the
@@ -45,7 +58,17 @@ from flexrun.controllers.linear import (
     max_real,
     rest_configuration,
 )
-from flexrun.controllers.options import as_bool, as_choice, as_positive_int, as_weight
+from flexrun.controllers.options import (
+    as_bool,
+    as_choice,
+    as_nonnegative,
+    as_positive_int,
+    as_weight,
+    field,
+)
+from flexrun.controllers.planning import PlannedPath, plan_rest_to_rest
+from flexrun.controllers.reference import PlannedReference
+from flexrun.errors import ConfigError
 from flexrun.registry import controller_registry
 
 __all__ = ["CompositeSP", "default_fast_weights"]
@@ -64,13 +87,15 @@ class CompositeSP(ComputedTorque):
     Options (besides those of ``computed-torque``): ``Q``, ``R`` (LQR weights; a number,
     the diagonal, or a matrix), ``schedule`` (``"final"`` or ``"trajectory"``),
     ``schedule_points`` (default 11), ``quasi_static`` (``"commanded"``, ``"reference"``
-    or ``"none"``), ``quasi_static_rates`` (default true).
+    or ``"none"``), ``quasi_static_rates`` (default true), ``path`` (``"reference"`` or
+    ``"rest-to-rest"``), ``path_extend`` [s], ``path_basis``, ``path_modes``.
     """
 
     name = "composite-sp"
     OPTIONS: ClassVar[dict[str, Any]] = {
         **ComputedTorque.OPTIONS, "Q": None, "R": 4.0, "schedule": "final",
-        "schedule_points": 11, "quasi_static": "commanded", "quasi_static_rates": True}
+        "schedule_points": 11, "quasi_static": "commanded", "quasi_static_rates": True,
+        "path": "reference", "path_extend": 0.5, "path_basis": 8, "path_modes": None}
 
     def __init__(self, model, reference=None, **options: Any):
         super().__init__(model, reference, **options)
@@ -83,6 +108,11 @@ class CompositeSP(ComputedTorque):
                                   "schedule")
         self.schedule_points = as_positive_int(self.opts.get("schedule_points", 11),
                                                "schedule_points", minimum=2)
+        self.path = as_choice(self.opts["path"], ("reference", "rest-to-rest"), "path")
+        self.plan = None
+        if self.path == "rest-to-rest":
+            self.plan = self._plan(model, reference)
+            self.ref = PlannedReference(self.plan, self.slow)
         if self.schedule == "final":
             times = np.array([self.ref.t_d])
         else:
@@ -111,6 +141,28 @@ class CompositeSP(ComputedTorque):
         self.Q = as_weight(Q, self.n_z, "Q", definite=False)
         self.R = as_weight(self.opts["R"], self.n, "R", definite=True)
         return np.array([self.fast_gain(self._design_configuration(t))[0] for t in times])
+
+    def _plan(self, model, reference) -> PlannedPath:
+        """The rest-to-rest path of ``path = "rest-to-rest"`` (flexrun.controllers.planning)."""
+        extend = as_nonnegative(self.opts["path_extend"], "path_extend")
+        m = as_positive_int(self.opts["path_basis"], "path_basis")
+        nq = self.coords.n_q
+        modes = self.opts["path_modes"]
+        modes = min(self.n, nq) if modes is None else as_positive_int(modes, "path_modes")
+        if modes > nq:
+            raise ConfigError(f"the chain has {nq} modes", field=field("path_modes"))
+        if self.n * m < 2 * modes:
+            raise ConfigError(f"{m} functions per link cannot bring {modes} modes to rest "
+                              f"with {self.n} links; use at least {-(-2 * modes // self.n)}",
+                              field=field("path_basis"))
+        plan = plan_rest_to_rest(model, reference, extend=extend, n_basis=m, rest_modes=modes)
+        if not plan.converged:
+            raise ConfigError(
+                f"the rest-to-rest plan did not converge (energy left {plan.residual:.2g} of "
+                f"the unplanned path's after {plan.iterations} iterations); bring fewer modes "
+                f"to rest, or give the plan more time (path_extend)",
+                field=field("path_modes"))
+        return plan
 
     def _design_configuration(self, t: float) -> np.ndarray:
         return rest_configuration(self.model, self.ref.theta(t)[0])
@@ -146,6 +198,8 @@ class CompositeSP(ComputedTorque):
 
     def feedback(self, t: float, x: np.ndarray) -> np.ndarray:
         tau_s, e_bar, e_bar_dot = self.slow_parts(t, x)
+        if self.plan is not None:
+            return self._planned_feedback(t, x, tau_s, e_bar, e_bar_dot)
         if self.qss == "reference":
             ne = self.coords.n_e
             e = self.ref.elastic(t)
@@ -154,6 +208,22 @@ class CompositeSP(ComputedTorque):
             e_bar = e_bar_dot = None
         return tau_s + self.fast_torque(t, x, e_bar,
                                         e_bar_dot if self.use_qss_rates else None)
+
+    def _planned_feedback(self, t, x, tau_s, e_bar, e_bar_dot):
+        """With a planned path: the fast part about the planned elastic motion (plus, with
+        ``quasi_static = "commanded"``, the quasi-steady response to the slow part's
+        corrections), and the planned torque as feedforward."""
+        ref = self.ref
+        ne = self.coords.n_e
+        e = ref.elastic(t)
+        target, target_dot = e[:ne], e[ne:2 * ne]
+        if self.qss == "commanded":
+            qs, qs_dot = ref.quasi_static(t)
+            target = target + (e_bar - qs)
+            if self.use_qss_rates:
+                target_dot = target_dot + (e_bar_dot - qs_dot)
+        return (tau_s + ref.feedforward(t, self.velocity_terms)
+                + self.fast_torque(t, x, target, target_dot))
 
     # ----------------------------------------------------------------- diagnostics
     def closed_loop_matrix(self) -> np.ndarray:
@@ -179,9 +249,15 @@ class CompositeSP(ComputedTorque):
         return A - B @ K
 
     def metrics(self, outputs: dict[str, np.ndarray]) -> dict[str, Any]:
-        return {
+        out = {
             "fast_loop_max_real_eig": max_real(self.fast_eigs.ravel()),
             "closed_loop_max_real_eig": max_real(np.linalg.eigvals(self.closed_loop_matrix())),
             "k_c": self.k_c,
             "mu": 1.0 / self.k_c,
         }
+        if self.plan is not None:
+            out.update({"path_end_time": float(self.plan.t[-1]),
+                        "path_max_deviation": self.plan.max_deviation,
+                        "path_residual_energy": self.plan.residual,
+                        "path_iterations": self.plan.iterations})
+        return out

@@ -15,7 +15,7 @@ import numpy as np
 from flexrun.errors import ConfigError
 
 __all__ = ["field", "check_keys", "as_vector", "as_matrix", "as_weight", "as_choice",
-           "as_bool", "as_positive_int"]
+           "as_bool", "as_nonnegative", "as_positive_int"]
 
 
 def field(key: str) -> str:
@@ -109,6 +109,14 @@ def as_bool(value: Any, key: str) -> bool:
     if not isinstance(value, bool):
         raise ConfigError(f"expected true or false, got {value!r}", field=field(key))
     return value
+
+
+def as_nonnegative(value: Any, key: str) -> float:
+    """A finite number >= 0."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or not (
+            np.isfinite(value) and value >= 0):
+        raise ConfigError(f"expected a number >= 0, got {value!r}", field=field(key))
+    return float(value)
 
 
 def as_positive_int(value: Any, key: str, minimum: int = 1) -> int:

@@ -107,3 +107,85 @@ class Reference:
         i = min(int(x), self._n_grid - 1)
         f = x - i
         return (1.0 - f) * table[i] + f * table[i + 1]
+
+
+class PlannedReference(Reference):
+    """A planned path (:func:`~flexrun.controllers.planning.plan_rest_to_rest`) seen as a
+    reference: link angles from the plan instead of the run's reference, and ``elastic``
+    the planned elastic motion itself (not its quasi-steady part).
+
+    Parameters
+    ----------
+    plan : PlannedPath
+    slow : SlowModel
+
+    Attributes
+    ----------
+    t_d : float
+        End of the plan [s] (the run's t_d plus the plan's extension).
+    """
+
+    def __init__(self, plan, slow: SlowModel):
+        t = plan.t
+        self.source = plan
+        self.plan = plan
+        self.t_d = float(t[-1])
+        self._quintic = False
+        self.h = float(t[1] - t[0])
+        self._n_grid = len(t) - 1
+        self.t_grid = t
+        self.theta_final = np.array(plan.theta[-1])
+        self._theta = np.hstack([plan.theta, plan.theta_dot, plan.theta_dd, plan.theta_ddd])
+        self.n = plan.theta.shape[1]
+        self.e_bar = plan.e
+        self.e_bar_dot = plan.e_dot
+        self.e_bar_ddot = np.gradient(self.e_bar_dot, self.h, axis=0, edge_order=2)
+        self._packed = np.hstack([self.e_bar, self.e_bar_dot, self.e_bar_ddot])
+        self.n_e = self.e_bar.shape[1]
+        self._zero = np.zeros(3 * self.n_e)
+        # quasi-steady state along the plan, its rate as the slow control computes it
+        # (S_def M[:, theta] theta_ddd), and the rigid-arm part of the planned torque
+        qs = np.zeros((len(t), 2 * self.n_e))
+        rigid = np.zeros((len(t), 2 * self.n))
+        th = slow.theta_slice
+        for k in range(len(t)):
+            M, h = slow.mass_bias(plan.theta[k], plan.theta_dot[k])
+            qs[k, :self.n_e] = slow.deflection(M, h, plan.theta_dd[k])
+            qs[k, self.n_e:] = slow.S_def @ (M[:, th] @ plan.theta_ddd[k])
+            Mr, f1 = slow.rigid_part(M, h)
+            rigid[k, :self.n] = Mr @ plan.theta_dd[k]
+            rigid[k, self.n:] = f1
+        self._qs = qs
+        self._rigid = rigid
+        self._tau = np.array(plan.tau)
+        self._zn = np.zeros(self.n)
+
+    def theta(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if t >= self.t_d:
+            return self.theta_final, self._zn, self._zn
+        r = self.interpolate(self._theta, max(t, 0.0))
+        n = self.n
+        return r[:n], r[n:2 * n], r[2 * n:3 * n]
+
+    def jerk(self, t: float) -> np.ndarray:
+        if not 0.0 <= t < self.t_d:
+            return self._zn
+        return self.interpolate(self._theta, t)[3 * self.n:]
+
+    def quasi_static(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Quasi-steady ``e_bar`` along the plan and the rate the slow control uses for
+        it (each (n_e,)); zero after the plan."""
+        if not 0.0 <= t < self.t_d:
+            return self._zero[:self.n_e], self._zero[:self.n_e]
+        r = self.interpolate(self._qs, t)
+        return r[:self.n_e], r[self.n_e:]
+
+    def feedforward(self, t: float, velocity_terms: bool) -> np.ndarray:
+        """Planned torque minus what eq 106 already gives on the plan (``M_r theta*_dd``,
+        plus f1 with ``velocity_terms``), shape (n,) [N m]; zero after the plan."""
+        if not 0.0 <= t < self.t_d:
+            return self._zn
+        tau = self.interpolate(self._tau, t)
+        rigid = self.interpolate(self._rigid, t)
+        out = tau - rigid[:self.n]
+        return out - rigid[self.n:] if velocity_terms else out

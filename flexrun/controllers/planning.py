@@ -1,0 +1,379 @@
+"""Rest-to-rest path planning: a link path that leaves the elastic motion at rest.
+
+A flexible chain whose link angles follow a point-to-point reference ``theta_d(t)``
+exactly is left ringing when the reference stops at ``t_d``: the hubs are then held, so
+only the modal damping removes that energy, and any feedback that removes it faster moves
+the hubs away from the reference, from which a slow loop recovers slowly.
+:func:`plan_rest_to_rest` shapes the path instead (feedforward, like input shaping):
+
+    theta*(t) = B(t) + sum_k a_k phi_k(t / T),        T = t_d + extend
+    B(t)      = theta_0 + (theta_f - theta_0) S(t / T),
+    S(s)      = 126 s^5 - 420 s^6 + 540 s^7 - 315 s^8 + 70 s^9
+    phi_k(s)  = s^5 (1 - s)^5 P_k(2 s - 1)             (P_k Legendre, k < m, per link)
+
+so ``theta*`` goes from ``theta_0`` to ``theta_f`` in ``T`` with its first four
+derivatives zero at both ends (so the planned torque, which involves the fourth, starts
+and ends at zero and is continuous), with the
+coefficients ``a`` chosen so that the slowest elastic modes it drives are at rest at ``T``,
+and among those paths the one of least deviation ``int |theta* - theta_d|^2 dt`` from the
+reference. ``extend`` gives the plan time beyond ``t_d``: as with input shaping, arriving
+without vibration takes about half a period of the softest mode more, and without it the
+path has to deviate much further (measured in docs/controllers.md).
+
+Elastic motion along a prescribed path (the rotor inertia sits on the rotor angles alone,
+so they enter neither row below):
+
+    M_qq q_dd = -(M_q,theta theta_dd + h_q + K_w q + D q_dot)      modal rows
+    k_s,j delta_j = (M Q_dd + h)_theta_j                           link row, flexible joint j
+    tau = (M Q_dd + h + K Q + D Q_dot)_actuated                     the torque that does it
+
+with ``M``, ``h`` the chain's mass matrix and velocity terms at the planned state. The modal
+rows are integrated with RK4 (compiled: :func:`flexrun._kernels.path_motion`); "at rest"
+means zero energy in the ``rest_modes`` slowest normal modes of the modal rows with the
+hubs clamped at ``theta_f``. The conditions are met by a minimum-norm Newton iteration that
+starts from the Jacobian of that linearisation (exact for its linear part) and improves it
+by Broyden updates, with backtracking.
+
+Pure functions on a :class:`~flexrun.chain.Chain`; no I/O.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.polynomial import Polynomial
+from numpy.polynomial.legendre import Legendre
+
+from flexrun._jit import kernels
+
+__all__ = ["PlannedPath", "plan_rest_to_rest", "path_basis", "elastic_motion"]
+
+
+@dataclass(frozen=True)
+class PlannedPath:
+    """A planned path and the motion along it, on a uniform grid over ``[0, T]``.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N + 1,)
+        Grid times [s].
+    theta, theta_dot, theta_dd, theta_ddd : ndarray, shape (N + 1, n)
+        Planned link angles and their first three derivatives [rad, /s, /s^2, /s^3].
+    q, q_dot, q_dd : ndarray, shape (N + 1, n * n_m)
+        Modal coordinates along the path and their rates.
+    delta, delta_dot : ndarray, shape (N + 1, n_flex)
+        Joint deflections of the flexible joints [rad] and their rates.
+    tau : ndarray, shape (N + 1, n)
+        Joint torques that drive the chain along the path [N m].
+    coefficients : ndarray, shape (n, m)
+        ``a`` of the correction ``c`` [rad].
+    iterations : int
+        Newton iterations taken.
+    residual : float
+        Elastic energy left at ``t_d`` relative to that of the unplanned reference.
+    converged : bool
+        ``residual`` below the requested tolerance.
+    max_deviation : ndarray, shape (n,)
+        ``max_t |theta* - theta_d|`` per link [rad].
+    rest_frequencies : ndarray, shape (rest_modes,)
+        Clamped-hub frequencies of the modes brought to rest [rad/s].
+    """
+
+    t: np.ndarray
+    theta: np.ndarray
+    theta_dot: np.ndarray
+    theta_dd: np.ndarray
+    theta_ddd: np.ndarray
+    q: np.ndarray
+    q_dot: np.ndarray
+    q_dd: np.ndarray
+    delta: np.ndarray
+    delta_dot: np.ndarray
+    tau: np.ndarray
+    coefficients: np.ndarray
+    iterations: int
+    residual: float
+    converged: bool
+    max_deviation: np.ndarray
+    rest_frequencies: np.ndarray
+
+    @property
+    def e(self) -> np.ndarray:
+        """Elastic coordinates ``(q, delta)`` along the path, shape (N + 1, n_e)."""
+        return np.hstack([self.q, self.delta])
+
+    @property
+    def e_dot(self) -> np.ndarray:
+        """Their rates, shape (N + 1, n_e)."""
+        return np.hstack([self.q_dot, self.delta_dot])
+
+
+def path_basis(m: int) -> list[list[Polynomial]]:
+    """The correction basis on ``s in [0, 1]``: for each of the ``m`` functions
+    ``phi_k = s^5 (1 - s)^5 P_k(2 s - 1)`` (scaled to a maximum of 1), the polynomial and
+    its first four derivatives in s."""
+    window = Polynomial([0, 0, 0, 0, 0, 1]) * Polynomial([1, -1]) ** 5
+    s = np.linspace(0.0, 1.0, 2001)
+    out = []
+    for k in range(m):
+        p = window * Legendre.basis(k).convert(kind=Polynomial)(Polynomial([-1.0, 2.0]))
+        p = p / np.max(np.abs(p(s)))
+        out.append([p.deriv(d) if d else p for d in range(5)])
+    return out
+
+
+class _Layout:
+    """Index arrays of the chain's coordinates used by the planner."""
+
+    def __init__(self, chain):
+        n, nd = chain.n, chain.n_dof
+        self.n, self.nd = n, nd
+        self.i_theta = np.asarray(chain.i_theta)
+        self.i_q = np.arange(chain.n_flex + n, nd)
+        self.flex = np.nonzero(chain.flexible)[0]
+        self.i_alpha_flex = np.asarray(chain.i_alpha)[self.flex]
+        self.i_act = np.asarray(chain.i_actuated)
+        self.K_w = np.asarray(chain.K_w, float)
+        self.D_q = np.asarray(chain.D, float)[self.i_q]
+        self.ks = np.array([chain.params.joints[j].ks for j in self.flex])
+        self.P = chain.kernel_params
+
+    def state(self, theta, theta_dot, q, q_dot):
+        """``(Q, Q_dot)`` with the rotors turning with their links."""
+        Q = np.zeros(self.nd)
+        Qd = np.zeros(self.nd)
+        Q[self.i_theta] = theta
+        Qd[self.i_theta] = theta_dot
+        Q[self.i_alpha_flex] = theta[self.flex]
+        Qd[self.i_alpha_flex] = theta_dot[self.flex]
+        Q[self.i_q] = q
+        Qd[self.i_q] = q_dot
+        return Q, Qd
+
+
+def elastic_motion(chain, t_half: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray,
+                   theta_dd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Modal motion driven by a prescribed link path, from rest (RK4).
+
+    Parameters
+    ----------
+    chain : Chain
+    t_half : ndarray, shape (2 N + 1,)
+        Uniform grid at half the integration step (the RK4 midpoints).
+    theta, theta_dot, theta_dd : ndarray, shape (2 N + 1, n)
+        The path on that grid.
+
+    Returns
+    -------
+    q, q_dot, q_dd : ndarray, shape (N + 1, n * n_m)
+        At the full steps (every other point of ``t_half``).
+    """
+    lay = _Layout(chain)
+    idx = np.concatenate([lay.i_theta, lay.i_q, lay.i_alpha_flex, lay.flex])
+    return kernels.path_motion(lay.P, theta, theta_dot, theta_dd, 2.0 * (t_half[1] - t_half[0]),
+                               lay.K_w, lay.D_q, idx)
+
+
+def _simpson_weights(t: np.ndarray) -> np.ndarray:
+    """Simpson quadrature weights on a uniform grid with an odd number of points."""
+    w = np.ones(len(t))
+    w[1:-1:2], w[2:-1:2] = 4.0, 2.0
+    return w * (t[1] - t[0]) / 3.0
+
+
+def _final_sensitivity(chain, lay: _Layout, theta_f: np.ndarray, t_half: np.ndarray,
+                       inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The modal rows linearised with the hubs clamped at ``theta_f``: final states for
+    given link-acceleration histories, and the map to normal-mode energy coordinates.
+
+    Parameters
+    ----------
+    inputs : ndarray, shape (2 N + 1, n, k)
+        k histories of the link accelerations on ``t_half`` [rad/s^2].
+
+    Returns
+    -------
+    X : ndarray, shape (2 n_q, k)
+        ``(q, q_dot)`` at the end of ``t_half`` for each history, from rest.
+    L : ndarray, shape (2 n_q, 2 n_q)
+        Rows ``(omega_k eta_k, eta_dot_k)`` of the normal modes, slowest first, so that
+        ``|L x|^2 / 2`` is the elastic energy of the state x.
+    omega : ndarray, shape (n_q,)
+        Their frequencies [rad/s], ascending.
+    """
+    zero = np.zeros(lay.n)
+    Q0, _ = lay.state(theta_f, zero, np.zeros(len(lay.i_q)), np.zeros(len(lay.i_q)))
+    M0 = np.asarray(chain.mass_matrix(Q0))
+    iq = lay.i_q
+    Mqq = M0[np.ix_(iq, iq)]
+    nq = len(iq)
+    A = np.zeros((2 * nq, 2 * nq))
+    A[:nq, nq:] = np.eye(nq)
+    A[nq:, :nq] = -np.linalg.solve(Mqq, np.diag(lay.K_w))
+    A[nq:, nq:] = -np.linalg.solve(Mqq, np.diag(lay.D_q))
+    Bu = np.zeros((2 * nq, lay.n))
+    Bu[nq:] = -np.linalg.solve(Mqq, M0[np.ix_(iq, lay.i_theta)])
+    # x(T) = int_0^T V exp(lam (T - s)) V^-1 B u(s) ds  (Simpson on the half grid)
+    lam, V = np.linalg.eig(A)
+    Vi_B = np.linalg.solve(V, Bu.astype(complex))
+    kern = np.exp(np.outer(t_half[-1] - t_half, lam)) * _simpson_weights(t_half)[:, None]
+    X = np.real(V @ np.einsum("sm,mn,snk->mk", kern, Vi_B, inputs))
+    # normal modes: K_w phi = omega^2 Mqq phi, Phi^T Mqq Phi = I, eta = Phi^T Mqq q
+    Lc = np.linalg.cholesky(Mqq)
+    w2, Y = np.linalg.eigh(np.linalg.solve(Lc, np.linalg.solve(Lc, np.diag(lay.K_w)).T))
+    om = np.sqrt(w2)
+    to_eta = np.linalg.solve(Lc.T, Y).T @ Mqq
+    L = np.zeros((2 * nq, 2 * nq))
+    L[0::2, :nq] = om[:, None] * to_eta
+    L[1::2, nq:] = to_eta
+    return X, L, om
+
+
+def plan_rest_to_rest(chain, reference, *, extend: float = 0.5, n_basis: int = 8,
+                      rest_modes: int | None = None, dt: float = 1e-3, tol: float = 1e-8,
+                      max_iter: int = 30, rcond: float = 1e-6) -> PlannedPath:
+    """Plan the least-deviation link path that leaves the slowest modes at rest.
+
+    Parameters
+    ----------
+    chain : Chain
+    reference : Quintic or compatible
+        ``t_d`` [s] and ``__call__(t) -> (theta_d, theta_dot_d, theta_dd_d)`` (arrays of
+        shape ``t.shape + (n,)``), at rest at 0 and after ``t_d``.
+    extend : float
+        Time the plan may take beyond ``t_d`` [s] (>= 0).
+    n_basis : int
+        Correction functions per link (m); ``n m >= 2 rest_modes``.
+    rest_modes : int, optional
+        Number of the slowest clamped-hub normal modes brought to rest (default n, one per
+        link; the faster ones are left to feedback).
+    dt : float
+        Grid step [s].
+    tol : float
+        Converged when the energy left in those modes at the end is below ``tol`` times
+        that left by the base path B.
+    max_iter : int
+    rcond : float
+        Directions of the Jacobian below ``rcond`` of its largest singular value are not
+        corrected (they would need huge paths).
+
+    Returns
+    -------
+    PlannedPath
+        On the grid ``0, dt, ..., t_d + extend`` (``dt`` rounded to fit).
+
+    Raises
+    ------
+    ValueError
+        For too few basis functions, or more rest modes than the chain has.
+    """
+    lay = _Layout(chain)
+    n, nq = lay.n, len(lay.i_q)
+    n_rest = n if rest_modes is None else int(rest_modes)
+    if not 1 <= n_rest <= nq:
+        raise ValueError(f"rest_modes must be between 1 and {nq}, got {n_rest}")
+    if n * n_basis < 2 * n_rest:
+        raise ValueError(f"{n_basis} basis functions per link cannot bring {n_rest} modes "
+                         f"to rest with {n} links; use at least {-(-2 * n_rest // n)}")
+    if extend < 0:
+        raise ValueError(f"extend must be >= 0, got {extend}")
+    T = float(reference.t_d) + float(extend)
+    N = max(2, int(np.ceil(T / dt - 1e-9)))
+    t_half = np.linspace(0.0, T, 2 * N + 1)          # RK4 midpoints included
+    s = t_half / T
+    theta_d = np.asarray(reference(t_half)[0], float)
+    start, span = theta_d[0], theta_d[-1] - theta_d[0]
+    basis = path_basis(n_basis)
+    phi = [np.column_stack([b[d](s) for b in basis]) / T**d for d in range(4)]  # (2N+1, m)
+    nonic = Polynomial([0, 0, 0, 0, 0, 126, -420, 540, -315, 70])
+    base = [start * (d == 0) + np.outer(nonic.deriv(d)(s), span) / T**d for d in range(4)]
+    c0 = base[0] - theta_d                           # the base path's deviation
+
+    inputs = np.zeros((len(t_half), n, n * n_basis))  # column i m + k: a[i, k]
+    for i in range(n):
+        inputs[:, i, i * n_basis:(i + 1) * n_basis] = phi[2]
+    X, L, om = _final_sensitivity(chain, lay, theta_d[-1], t_half, inputs)
+    L = L[:2 * n_rest]
+    G = L @ X                                        # Jacobian of the residual g in a
+    w = _simpson_weights(t_half)
+    Wb = phi[0].T @ (w[:, None] * phi[0])            # Gram matrix: int phi_k phi_l dt
+    W = np.kron(np.eye(n), Wb)
+    Lw = np.linalg.cholesky(W)
+
+    def min_norm_step(G):
+        """``T`` such that ``-T g`` is the least-W-norm step zeroing the linearised g."""
+        U, sv, Vt = np.linalg.svd(np.linalg.solve(Lw, G.T).T, full_matrices=False)
+        keep = sv > rcond * sv[0]
+        return np.linalg.solve(Lw.T, Vt[keep].T @ ((U[:, keep] / sv[keep]).T))
+
+    def residual(a):
+        th, thd, thdd = (base[d] + phi[d] @ a.T for d in range(3))
+        q, qd, qdd = elastic_motion(chain, t_half, th, thd, thdd)
+        return L @ np.concatenate([q[-1], qd[-1]]), (th, thd, thdd, q, qd, qdd)
+
+    # start from the basis' best fit of -c0: from there, steps of least W-norm give the
+    # least deviation |c0 + phi a| (c0 + phi a0 is orthogonal to the basis)
+    a = -np.linalg.solve(Wb, phi[0].T @ (w[:, None] * c0)).T    # (n, m)
+    g, sim = residual(a)
+    e0 = max(float(g @ g), 1e-300)
+    it, rel = 0, 1.0
+    for it in range(1, max_iter + 1):   # noqa: B007
+        step = -(min_norm_step(G) @ g)
+        for _ in range(8):              # backtrack while the residual grows
+            g_new, sim_new = residual(a + step.reshape(n, n_basis))
+            if g_new @ g_new < g @ g:   # False for NaN too
+                break
+            step = 0.5 * step
+        else:
+            break                       # no descent: keep the best path so far
+        Ws = W @ step                   # Broyden update (secant in the W inner product)
+        G = G + np.outer(g_new - g - G @ step, Ws) / float(step @ Ws)
+        a = a + step.reshape(n, n_basis)
+        g, sim = g_new, sim_new
+        rel = float(g @ g) / e0
+        if rel < tol:
+            break
+    th, thd, thdd = (x[::2] for x in sim[:3])
+    thddd = (base[3] + phi[3] @ a.T)[::2]
+    q, qd, qdd = sim[3:]
+    t = t_half[::2]
+    delta, delta_dot, tau = _joint_motion(chain, lay, t, th, thd, thdd, q, qd, qdd)
+    return PlannedPath(t=t, theta=th, theta_dot=thd, theta_dd=thdd, theta_ddd=thddd, q=q,
+                       q_dot=qd, q_dd=qdd, delta=delta, delta_dot=delta_dot, tau=tau,
+                       coefficients=a, iterations=it, residual=rel, converged=rel < tol,
+                       max_deviation=np.max(np.abs(c0 + phi[0] @ a.T), axis=0),
+                       rest_frequencies=om[:n_rest])
+
+
+def _joint_motion(chain, lay: _Layout, t, th, thd, thdd, q, qd, qdd):
+    """Joint deflections, their rates and the torques along a planned path (module
+    docstring); ``delta_ddot`` by finite differences on the grid."""
+    N1, nf = len(t), len(lay.flex)
+    rows = lay.i_theta[lay.flex]
+    delta = np.zeros((N1, nf))
+    gen = np.zeros((N1, lay.nd))             # M Q_dd + h without the rotor accelerations
+    Mal = np.zeros((N1, lay.nd, nf))          # M[:, alpha_flex]
+    for k in range(N1):
+        Q, Qd = lay.state(th[k], thd[k], q[k], qd[k])
+        M, h = kernels.mass_bias(Q, Qd, lay.P)
+        Qdd = np.zeros(lay.nd)
+        Qdd[lay.i_theta], Qdd[lay.i_q] = thdd[k], qdd[k]
+        gen[k] = M @ Qdd + h
+        Mal[k] = M[:, lay.i_alpha_flex]
+        if nf:
+            delta[k] = gen[k, rows] / lay.ks
+    delta_dot = np.gradient(delta, t, axis=0, edge_order=2)
+    delta_dd = np.gradient(delta_dot, t, axis=0, edge_order=2)
+    # the full equations of motion with the rotors at theta + delta: M Q_dd + h + K Q +
+    # D Q_dot, of which the actuated rows are the torques (the others vanish by construction)
+    Q = np.zeros((N1, lay.nd))
+    Qd = np.zeros((N1, lay.nd))
+    Q[:, lay.i_theta], Qd[:, lay.i_theta] = th, thd
+    Q[:, lay.i_q], Qd[:, lay.i_q] = q, qd
+    Q[:, lay.i_alpha_flex] = th[:, lay.flex] + delta
+    Qd[:, lay.i_alpha_flex] = thd[:, lay.flex] + delta_dot
+    alpha_dd = thdd[:, lay.flex] + delta_dd
+    full = (gen + np.einsum("kan,kn->ka", Mal, alpha_dd) + Q @ np.asarray(chain.K, float).T
+            + np.asarray(chain.D, float) * Qd)
+    return delta, delta_dot, full[:, lay.i_act]
