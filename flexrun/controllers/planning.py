@@ -39,6 +39,7 @@ Pure functions on a :class:`~flexrun.chain.Chain`; no I/O.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -109,17 +110,29 @@ class PlannedPath:
         return np.hstack([self.q_dot, self.delta_dot])
 
 
-def path_basis(m: int) -> list[list[Polynomial]]:
-    """The correction basis on ``s in [0, 1]``: for each of the ``m`` functions
-    ``phi_k = s^5 (1 - s)^5 P_k(2 s - 1)`` (scaled to a maximum of 1), the polynomial and
-    its first four derivatives in s."""
+def path_basis(m: int, s: np.ndarray, order: int = 3) -> np.ndarray:
+    """The correction basis ``phi_k(s) = s^5 (1 - s)^5 P_k(2 s - 1)``, k < m, and its
+    derivatives in s up to ``order``, at the points s in [0, 1].
+
+    Evaluated as the product of the window and the Legendre polynomial (Leibniz rule): the
+    expanded monomials have coefficients of 1e7 at m = 8 and lose digits to cancellation.
+    Each function is scaled to a maximum of about 1 on [0, 1].
+
+    Returns
+    -------
+    ndarray, shape (order + 1, len(s), m)
+    """
+    s = np.asarray(s, float)
     window = Polynomial([0, 0, 0, 0, 0, 1]) * Polynomial([1, -1]) ** 5
-    s = np.linspace(0.0, 1.0, 2001)
-    out = []
+    w = [window.deriv(j)(s) if j else window(s) for j in range(order + 1)]
+    out = np.zeros((order + 1, len(s), m))
+    grid = np.linspace(0.0, 1.0, 201)
     for k in range(m):
-        p = window * Legendre.basis(k).convert(kind=Polynomial)(Polynomial([-1.0, 2.0]))
-        p = p / np.max(np.abs(p(s)))
-        out.append([p.deriv(d) if d else p for d in range(5)])
+        leg = Legendre.basis(k, domain=[0, 1])
+        scale = 1.0 / np.max(np.abs(window(grid) * leg(grid)))
+        p = [leg.deriv(j)(s) if j else leg(s) for j in range(order + 1)]
+        for d in range(order + 1):
+            out[d, :, k] = scale * sum(math.comb(d, j) * w[j] * p[d - j] for j in range(d + 1))
     return out
 
 
@@ -182,6 +195,27 @@ def _simpson_weights(t: np.ndarray) -> np.ndarray:
     return w * (t[1] - t[0]) / 3.0
 
 
+def _clamped_modes(chain, lay: _Layout, theta_f: np.ndarray):
+    """The modal rows linearised with the hubs clamped at rest at ``theta_f``.
+
+    Returns ``M0`` (the chain's mass matrix there), ``A`` (the state matrix of
+    ``(q, q_dot)``), and the normal modes ``K_w phi = omega^2 M_qq phi``,
+    ``Phi^T M_qq Phi = I``: ``omega`` ascending and ``Phi``.
+    """
+    zero = np.zeros(lay.n)
+    Q0, _ = lay.state(theta_f, zero, np.zeros(len(lay.i_q)), np.zeros(len(lay.i_q)))
+    M0 = np.asarray(chain.mass_matrix(Q0))
+    Mqq = M0[np.ix_(lay.i_q, lay.i_q)]
+    nq = len(lay.i_q)
+    A = np.zeros((2 * nq, 2 * nq))
+    A[:nq, nq:] = np.eye(nq)
+    A[nq:, :nq] = -np.linalg.solve(Mqq, np.diag(lay.K_w))
+    A[nq:, nq:] = -np.linalg.solve(Mqq, np.diag(lay.D_q))
+    Lc = np.linalg.cholesky(Mqq)
+    w2, Y = np.linalg.eigh(np.linalg.solve(Lc, np.linalg.solve(Lc, np.diag(lay.K_w)).T))
+    return M0, A, np.sqrt(np.maximum(w2, 0.0)), np.linalg.solve(Lc.T, Y)
+
+
 def _final_sensitivity(chain, lay: _Layout, theta_f: np.ndarray, t_half: np.ndarray,
                        inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The modal rows linearised with the hubs clamped at ``theta_f``: final states for
@@ -202,16 +236,10 @@ def _final_sensitivity(chain, lay: _Layout, theta_f: np.ndarray, t_half: np.ndar
     omega : ndarray, shape (n_q,)
         Their frequencies [rad/s], ascending.
     """
-    zero = np.zeros(lay.n)
-    Q0, _ = lay.state(theta_f, zero, np.zeros(len(lay.i_q)), np.zeros(len(lay.i_q)))
-    M0 = np.asarray(chain.mass_matrix(Q0))
+    M0, A, om, Phi = _clamped_modes(chain, lay, theta_f)
     iq = lay.i_q
     Mqq = M0[np.ix_(iq, iq)]
     nq = len(iq)
-    A = np.zeros((2 * nq, 2 * nq))
-    A[:nq, nq:] = np.eye(nq)
-    A[nq:, :nq] = -np.linalg.solve(Mqq, np.diag(lay.K_w))
-    A[nq:, nq:] = -np.linalg.solve(Mqq, np.diag(lay.D_q))
     Bu = np.zeros((2 * nq, lay.n))
     Bu[nq:] = -np.linalg.solve(Mqq, M0[np.ix_(iq, lay.i_theta)])
     # x(T) = int_0^T V exp(lam (T - s)) V^-1 B u(s) ds  (Simpson on the half grid)
@@ -219,11 +247,7 @@ def _final_sensitivity(chain, lay: _Layout, theta_f: np.ndarray, t_half: np.ndar
     Vi_B = np.linalg.solve(V, Bu.astype(complex))
     kern = np.exp(np.outer(t_half[-1] - t_half, lam)) * _simpson_weights(t_half)[:, None]
     X = np.real(V @ np.einsum("sm,mn,snk->mk", kern, Vi_B, inputs))
-    # normal modes: K_w phi = omega^2 Mqq phi, Phi^T Mqq Phi = I, eta = Phi^T Mqq q
-    Lc = np.linalg.cholesky(Mqq)
-    w2, Y = np.linalg.eigh(np.linalg.solve(Lc, np.linalg.solve(Lc, np.diag(lay.K_w)).T))
-    om = np.sqrt(w2)
-    to_eta = np.linalg.solve(Lc.T, Y).T @ Mqq
+    to_eta = Phi.T @ Mqq                             # eta = Phi^T M_qq q
     L = np.zeros((2 * nq, 2 * nq))
     L[0::2, :nq] = om[:, None] * to_eta
     L[1::2, nq:] = to_eta
@@ -280,12 +304,17 @@ def plan_rest_to_rest(chain, reference, *, extend: float = 0.5, n_basis: int = 8
         raise ValueError(f"extend must be >= 0, got {extend}")
     T = float(reference.t_d) + float(extend)
     N = max(2, int(np.ceil(T / dt - 1e-9)))
-    t_half = np.linspace(0.0, T, 2 * N + 1)          # RK4 midpoints included
+    theta_f = np.asarray(reference(np.array([T]))[0][0], float)
+    # RK4 substeps: the clamped modal rows are stiffer than the free chain (and modal
+    # damping of light modes gives large real eigenvalues); |lambda| h <= 2 keeps them in
+    # RK4's stability region (2.78 on the real axis, 2.83 on the imaginary) with a margin
+    lam_max = float(np.max(np.abs(np.linalg.eigvals(_clamped_modes(chain, lay, theta_f)[1]))))
+    sub = max(1, int(np.ceil(T / N * lam_max / 2.0 - 1e-9)))
+    t_half = np.linspace(0.0, T, 2 * N * sub + 1)    # RK4 midpoints included
     s = t_half / T
     theta_d = np.asarray(reference(t_half)[0], float)
     start, span = theta_d[0], theta_d[-1] - theta_d[0]
-    basis = path_basis(n_basis)
-    phi = [np.column_stack([b[d](s) for b in basis]) / T**d for d in range(4)]  # (2N+1, m)
+    phi = [b / T**d for d, b in enumerate(path_basis(n_basis, s))]   # d-th derivative in t
     nonic = Polynomial([0, 0, 0, 0, 0, 126, -420, 540, -315, 70])
     base = [start * (d == 0) + np.outer(nonic.deriv(d)(s), span) / T**d for d in range(4)]
     c0 = base[0] - theta_d                           # the base path's deviation
@@ -334,10 +363,11 @@ def plan_rest_to_rest(chain, reference, *, extend: float = 0.5, n_basis: int = 8
         rel = float(g @ g) / e0
         if rel < tol:
             break
-    th, thd, thdd = (x[::2] for x in sim[:3])
-    thddd = (base[3] + phi[3] @ a.T)[::2]
-    q, qd, qdd = sim[3:]
-    t = t_half[::2]
+    out = slice(None, None, 2 * sub)                  # the grid of spacing T / N
+    th, thd, thdd = (x[out] for x in sim[:3])
+    thddd = (base[3] + phi[3] @ a.T)[out]
+    q, qd, qdd = (x[::sub] for x in sim[3:])
+    t = t_half[out]
     delta, delta_dot, tau = _joint_motion(chain, lay, t, th, thd, thdd, q, qd, qdd)
     return PlannedPath(t=t, theta=th, theta_dot=thd, theta_dd=thdd, theta_ddd=thddd, q=q,
                        q_dot=qd, q_dd=qdd, delta=delta, delta_dot=delta_dot, tau=tau,

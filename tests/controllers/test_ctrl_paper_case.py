@@ -14,6 +14,12 @@ from flexrun.runner import build_controller, build_model, build_reference, simul
 PAPER = Path(__file__).resolve().parents[2] / "experiments" / "paper"
 
 
+@pytest.fixture(scope="module")
+def model4_plain_composite():
+    return simulate(load_config(PAPER / "model4_composite.toml",
+                                ['controller.path="reference"']))
+
+
 def _late(res, key, t0):
     return np.max(np.abs(res.data[key][res.time >= t0]), axis=0)
 
@@ -55,18 +61,36 @@ def test_composite_suppresses_residual_vibration_5x(paper_run):
     _assert_settles(comp)
     ratio = ct.metrics["residual_tip_vibration"] / comp.metrics["residual_tip_vibration"]
     assert np.all(ratio >= 5), ratio
-    # joint deflection and the peak torque are not paid for it
+
+
+def test_composite_final_tracking_error_below_1_mrad(paper_run):
+    comp = paper_run("composite")
+    assert np.all(comp.metrics["final_tracking_error"] < 1e-3)
+    assert np.all(_late_error(comp) < 1e-3)             # settled, not a lucky zero crossing
+
+
+def test_composite_follows_its_plan_not_the_quintic(paper_run):
+    """The shipped case tracks a planned path: it deviates from the quintic on the way
+    (that is the price, reported as the max tracking error) and is at theta_f, at rest,
+    from t_d + 0.5 s on."""
+    comp = paper_run("composite")
+    m = comp.metrics
+    assert m["path_end_time"] == pytest.approx(2.5)
+    np.testing.assert_allclose(m["max_tracking_error"], m["path_max_deviation"], rtol=0.05)
+    assert np.all(_late_error(comp, t0=2.5) < 1e-3)
+
+
+def test_composite_on_the_quintic_trades_tracking_for_vibration(model4_plain_composite,
+                                                                 paper_run):
+    """Without the plan (path = "reference"), the composite loop still meets 5x, without
+    paying in joint deflection or peak torque, but settles only to a few mrad by 5 s."""
+    comp, ct = model4_plain_composite, paper_run("computed_torque")
+    _assert_settles(comp)
+    ratio = ct.metrics["residual_tip_vibration"] / comp.metrics["residual_tip_vibration"]
+    assert np.all(ratio >= 5), ratio
     assert np.all(comp.metrics["max_joint_deflection"] < ct.metrics["max_joint_deflection"])
     assert np.all(comp.metrics["peak_torque"] < ct.metrics["peak_torque"])
-    # the tracking error settles (a guard, looser than the issue's target below)
     assert np.all(_late_error(comp) < 5e-3)
-
-
-@pytest.mark.xfail(strict=True, reason="measured 2.4 / 1.1 mrad at 5 s: with Kps = 5, Kvs = 2 "
-                   "the slow loop cannot recover in 3 s from the hub excursion that damping "
-                   "the 4.6 rad/s mode needs (docs/controllers.md)")
-def test_composite_final_tracking_error_below_1_mrad(paper_run):
-    assert np.all(paper_run("composite").metrics["final_tracking_error"] < 1e-3)
 
 
 def test_lqr_tracking_meets_both_targets(paper_run):
