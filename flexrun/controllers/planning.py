@@ -341,13 +341,27 @@ def plan_rest_to_rest(chain, reference, *, extend: float = 0.5, n_basis: int = 8
         q, qd, qdd = elastic_motion(chain, t_half, th, thd, thdd)
         return L @ np.concatenate([q[-1], qd[-1]]), (th, thd, thdd, q, qd, qdd)
 
+    def fd_jacobian(a, g):
+        """Forward-difference Jacobian of the residual (one modal run per coefficient)."""
+        eps = 1e-6 * max(1.0, float(np.max(np.abs(a))))
+        cols = []
+        for j in range(a.size):
+            da = np.zeros(a.size)
+            da[j] = eps
+            cols.append((residual(a + da.reshape(a.shape))[0] - g) / eps)
+        return np.column_stack(cols)
+
     # start from the basis' best fit of -c0: from there, steps of least W-norm give the
     # least deviation |c0 + phi a| (c0 + phi a0 is orthogonal to the basis)
     a = -np.linalg.solve(Wb, phi[0].T @ (w[:, None] * c0)).T    # (n, m)
     g, sim = residual(a)
     e0 = max(float(g @ g), 1e-300)
-    it, rel = 0, 1.0
-    for it in range(1, max_iter + 1):   # noqa: B007
+    rel = 1.0
+
+    fresh = False                       # is G the Jacobian at the current a?
+    it = 0
+    while it < max_iter and rel >= tol:
+        it += 1
         step = -(min_norm_step(G) @ g)
         for _ in range(8):              # backtrack while the residual grows
             g_new, sim_new = residual(a + step.reshape(n, n_basis))
@@ -355,14 +369,16 @@ def plan_rest_to_rest(chain, reference, *, extend: float = 0.5, n_basis: int = 8
                 break
             step = 0.5 * step
         else:
-            break                       # no descent: keep the best path so far
+            if fresh:
+                break                   # no descent even along Newton's step: stop
+            G, fresh = fd_jacobian(a, g), True
+            continue
         Ws = W @ step                   # Broyden update (secant in the W inner product)
         G = G + np.outer(g_new - g - G @ step, Ws) / float(step @ Ws)
+        fresh = False
         a = a + step.reshape(n, n_basis)
         g, sim = g_new, sim_new
         rel = float(g @ g) / e0
-        if rel < tol:
-            break
     out = slice(None, None, 2 * sub)                  # the grid of spacing T / N
     th, thd, thdd = (x[out] for x in sim[:3])
     thddd = (base[3] + phi[3] @ a.T)[out]

@@ -114,6 +114,9 @@ class PlannedReference(Reference):
     reference: link angles from the plan instead of the run's reference, and ``elastic``
     the planned elastic motion itself (not its quasi-steady part).
 
+    Every table is packed in one array and interpolated once per time (the controller asks
+    for several of them at the same t).
+
     Parameters
     ----------
     plan : PlannedPath
@@ -135,57 +138,60 @@ class PlannedReference(Reference):
         self._n_grid = len(t) - 1
         self.t_grid = t
         self.theta_final = np.array(plan.theta[-1])
-        self._theta = np.hstack([plan.theta, plan.theta_dot, plan.theta_dd, plan.theta_ddd])
-        self.n = plan.theta.shape[1]
+        n = self.n = plan.theta.shape[1]
+        ne = self.n_e = plan.e.shape[1]
         self.e_bar = plan.e
         self.e_bar_dot = plan.e_dot
         self.e_bar_ddot = np.gradient(self.e_bar_dot, self.h, axis=0, edge_order=2)
-        self._packed = np.hstack([self.e_bar, self.e_bar_dot, self.e_bar_ddot])
-        self.n_e = self.e_bar.shape[1]
-        self._zero = np.zeros(3 * self.n_e)
-        # quasi-steady state along the plan, its rate as the slow control computes it
-        # (S_def M[:, theta] theta_ddd), and the rigid-arm part of the planned torque
-        qs = np.zeros((len(t), 2 * self.n_e))
-        rigid = np.zeros((len(t), 2 * self.n))
+        # quasi-steady state along the plan and its rate as the slow control computes it
+        # (S_def M[:, theta] theta_ddd); the rigid-arm part M_r theta*_dd and f1
+        qs = np.zeros((len(t), 2 * ne))
+        rigid = np.zeros((len(t), 2 * n))
         th = slow.theta_slice
         for k in range(len(t)):
             M, h = slow.mass_bias(plan.theta[k], plan.theta_dot[k])
-            qs[k, :self.n_e] = slow.deflection(M, h, plan.theta_dd[k])
-            qs[k, self.n_e:] = slow.S_def @ (M[:, th] @ plan.theta_ddd[k])
+            qs[k, :ne] = slow.deflection(M, h, plan.theta_dd[k])
+            qs[k, ne:] = slow.S_def @ (M[:, th] @ plan.theta_ddd[k])
             Mr, f1 = slow.rigid_part(M, h)
-            rigid[k, :self.n] = Mr @ plan.theta_dd[k]
-            rigid[k, self.n:] = f1
-        self._qs = qs
-        self._rigid = rigid
-        self._tau = np.array(plan.tau)
-        self._zn = np.zeros(self.n)
+            rigid[k, :n] = Mr @ plan.theta_dd[k]
+            rigid[k, n:] = f1
+        # columns: theta, theta_dot, theta_dd, theta_ddd | e, e_dot, e_ddot | qs, qs_dot |
+        # tau* - M_r theta*_dd | f1
+        self._table = np.hstack([plan.theta, plan.theta_dot, plan.theta_dd, plan.theta_ddd,
+                                 self.e_bar, self.e_bar_dot, self.e_bar_ddot, qs,
+                                 plan.tau - rigid[:, :n], rigid[:, n:]])
+        self._cols = np.cumsum([0, 4 * n, 3 * ne, 2 * ne, n, n])
+        self._after = np.zeros(self._table.shape[1])
+        self._after[:n] = self.theta_final
+        self._t_last, self._row = None, self._after
+
+    def _at(self, t: float) -> np.ndarray:
+        if t != self._t_last:
+            self._row = (self._after if t >= self.t_d
+                         else self.interpolate(self._table, max(t, 0.0)))
+            self._t_last = t
+        return self._row
 
     def theta(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        if t >= self.t_d:
-            return self.theta_final, self._zn, self._zn
-        r = self.interpolate(self._theta, max(t, 0.0))
-        n = self.n
+        r, n = self._at(t), self.n
         return r[:n], r[n:2 * n], r[2 * n:3 * n]
 
     def jerk(self, t: float) -> np.ndarray:
-        if not 0.0 <= t < self.t_d:
-            return self._zn
-        return self.interpolate(self._theta, t)[3 * self.n:]
+        return self._at(t)[3 * self.n:4 * self.n]
+
+    def elastic(self, t: float) -> np.ndarray:
+        c = self._cols
+        return self._at(t)[c[1]:c[2]]
 
     def quasi_static(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Quasi-steady ``e_bar`` along the plan and the rate the slow control uses for
         it (each (n_e,)); zero after the plan."""
-        if not 0.0 <= t < self.t_d:
-            return self._zero[:self.n_e], self._zero[:self.n_e]
-        r = self.interpolate(self._qs, t)
-        return r[:self.n_e], r[self.n_e:]
+        r, c, ne = self._at(t), self._cols, self.n_e
+        return r[c[2]:c[2] + ne], r[c[2] + ne:c[3]]
 
     def feedforward(self, t: float, velocity_terms: bool) -> np.ndarray:
         """Planned torque minus what eq 106 already gives on the plan (``M_r theta*_dd``,
         plus f1 with ``velocity_terms``), shape (n,) [N m]; zero after the plan."""
-        if not 0.0 <= t < self.t_d:
-            return self._zn
-        tau = self.interpolate(self._tau, t)
-        rigid = self.interpolate(self._rigid, t)
-        out = tau - rigid[:self.n]
-        return out - rigid[self.n:] if velocity_terms else out
+        r, c = self._at(t), self._cols
+        out = r[c[3]:c[4]]
+        return out - r[c[4]:c[5]] if velocity_terms else out

@@ -173,9 +173,10 @@ def test_composite_on_the_plan_tracks_it_and_feeds_its_torque_forward(model4, qu
     ({"path": "rest-to-rest", "path_basis": 1}, "controller.path_basis"),
     ({"path": "rest-to-rest", "path_extend": -1.0}, "controller.path_extend"),
     ({"path": "rest-to-rest", "path_extend": "long"}, "controller.path_extend"),
-    # all four modes of Model IV cannot be stopped by a smooth path (the fastest is at
-    # 197 rad/s): the plan does not converge, and the error says what to change
-    ({"path": "rest-to-rest", "path_modes": 4}, "controller.path_modes"),
+    # all four modes (the fastest at 197 rad/s) by t_d with 4 functions per link: the plan
+    # does not converge, and the error says what to change
+    ({"path": "rest-to-rest", "path_modes": 4, "path_basis": 4, "path_extend": 0.0},
+     "controller.path_modes"),
 ])
 def test_path_option_errors(model4, quintic, options, field):
     with pytest.raises(ConfigError) as err:
@@ -198,3 +199,17 @@ def test_rigid_joint_chain_on_a_plan(model3):
     assert np.all(out["rest-to-rest"][0] < 1e-3)
     assert np.all(out["rest-to-rest"][0] < 0.1 * out["reference"][0])
     assert out["rest-to-rest"][1] < 0.1 * out["reference"][1]
+
+
+def test_fast_part_damps_what_the_plan_does_not_predict(model4, quintic):
+    """The plan is feedforward from the nominal model: on a plant with 20 % more payload
+    the modes are not at rest when it ends, and the fast LQR is what removes that."""
+    plant = build_model(parse_config({"preset": "IV", "payload": {"mass": 0.12}}))
+    residual = {}
+    for tag, options in (("fast", {}), ("no fast", {"R": 1e6})):
+        ctl = CompositeSP(model4, quintic, path="rest-to-rest", **options)
+        res = integrate(plant, np.zeros(plant.n_state), 5.0, dt=1e-3, feedback=ctl.feedback)
+        assert res.success
+        q = res.x[res.t >= 2.5, plant.n_flex + plant.n:plant.n_dof]
+        residual[tag] = np.max(np.abs(q), axis=0)
+    assert np.all(residual["fast"][[0, 2]] < 0.5 * residual["no fast"][[0, 2]])
