@@ -205,6 +205,7 @@ def simulate(config: Config | str | Path, overrides=()) -> RunResult:
     else:
         t = integ.t
         data = _series(model, integ, reference)
+        data.update(controller.series(t))
         info = {"nfev": integ.nfev, "n_steps": integ.n_steps, "message": integ.message}
     t_settle = reference.t_d + 0.5 if reference is not None else None
     metrics = run_metrics(t, data, t_settle) if len(t) else {}

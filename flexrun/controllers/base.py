@@ -53,6 +53,11 @@ class Controller:
         """Extra scalar summaries for ``/metrics`` (default none)."""
         return {}
 
+    def series(self, t: np.ndarray) -> dict[str, np.ndarray]:
+        """Extra time series for the result file on the output times ``t`` (N,), keyed by
+        result-file path, each of shape (N, ...) (default none)."""
+        return {}
+
 
 @controller_registry.register("open-loop")
 class OpenLoop(Controller):

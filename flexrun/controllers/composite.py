@@ -248,6 +248,18 @@ class CompositeSP(ComputedTorque):
         K = np.hstack([Kp + self.K_f[:, :ne] @ c.S, Kv + self.K_f[:, ne:] @ c.S])
         return A - B @ K
 
+    def series(self, t: np.ndarray) -> dict[str, np.ndarray]:
+        """With a planned path: the path itself, ``reference/theta_plan`` [rad] and
+        ``reference/theta_dot_plan`` [rad/s], each (N, n), at rest at theta_f after it."""
+        if self.plan is None:
+            return {}
+        p = self.plan
+        t = np.asarray(t, float)
+        pos = np.column_stack([np.interp(t, p.t, p.theta[:, i]) for i in range(self.n)])
+        vel = np.column_stack([np.interp(t, p.t, p.theta_dot[:, i], right=0.0)
+                               for i in range(self.n)])
+        return {"reference/theta_plan": pos, "reference/theta_dot_plan": vel}
+
     def metrics(self, outputs: dict[str, np.ndarray]) -> dict[str, Any]:
         out = {
             "fast_loop_max_real_eig": max_real(self.fast_eigs.ravel()),

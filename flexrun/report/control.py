@@ -1,6 +1,7 @@
 """Closed-loop tracking performance (paper Figs 10, 11), for runs with a reference.
 
-Page 1: (a) reference theta_d,i (dashed) against the link angles theta_i; (b) joint
+Page 1: (a) reference theta_d,i (dashed) against the link angles theta_i, and the planned
+path theta*_i (dotted) of runs that track one (composite-sp, path = "rest-to-rest"); (b) joint
 deflections alpha_i - theta_i; (c) tip deflections w_i; (d) control torques tau_i.
 Page 2: the modal coordinates, one row per link: first mode, second (and higher) modes.
 """
@@ -46,7 +47,9 @@ def _tracking_figure(runs: Sequence[Run]) -> ReportFigure:
     for i in range(n):
         tracking += [Signal(f"θ{i + 1}", column("states/theta", i), colour=i),
                      Signal(f"θd{i + 1} (reference)", column("reference/theta_d", i),
-                            colour=i, style="--")]
+                            colour=i, style="--"),
+                     Signal(f"θ*{i + 1} (planned path)", column("reference/theta_plan", i),
+                            colour=i, style=":")]
     panels = [
         ("reference vs actual link angles", "angle", "states/theta", tracking),
         ("joint deflections", "α − θ", "outputs/joint_deflection",

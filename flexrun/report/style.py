@@ -30,7 +30,7 @@ __all__ = ["PAGE_SIZE", "Signal", "ReportFigure", "new_figure", "draw_signals", 
 #: Page size [in] (A4 landscape).
 PAGE_SIZE = (11.69, 8.27)
 #: Line styles of the signals in a panel when colours mark runs.
-STYLES = ("-", "--", "-.", ":")
+STYLES = ("-", "--", "-.", ":", (0, (8, 2, 1, 2, 1, 2)), (0, (1, 4)))
 LETTERS = "abcdefghijklmnopqrstuvwxyz"
 
 

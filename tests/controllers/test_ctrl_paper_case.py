@@ -78,6 +78,12 @@ def test_composite_follows_its_plan_not_the_quintic(paper_run):
     assert m["path_end_time"] == pytest.approx(2.5)
     np.testing.assert_allclose(m["max_tracking_error"], m["path_max_deviation"], rtol=0.05)
     assert np.all(_late_error(comp, t0=2.5) < 1e-3)
+    # the result file carries the plan, and the links follow it to a fraction of a mrad
+    plan = comp.data["reference/theta_plan"]
+    np.testing.assert_allclose(np.max(np.abs(plan - comp.data["reference/theta_d"]), axis=0),
+                               m["path_max_deviation"], rtol=1e-3)
+    assert np.max(np.abs(comp.data["states/theta"] - plan)) < 1e-3
+    assert "reference/theta_plan" not in paper_run("computed_torque").data
 
 
 def test_composite_on_the_quintic_trades_tracking_for_vibration(model4_plain_composite,
