@@ -106,6 +106,39 @@ def pool_start(method: str, repeat: int = 3) -> float:
     return statistics.median(times)
 
 
+_CEILING = """
+import sys, time
+from flexrun.config import parse_config
+from flexrun.runner import simulate
+cfg = parse_config({"preset": "III", "solver": {"t_end": float(sys.argv[1])},
+                    "input": {"type": "bang-bang", "amplitude": 0.2, "duration": 0.5}})
+simulate(cfg)
+sys.stdout.write("ready\\n"); sys.stdout.flush(); sys.stdin.readline()
+t0 = time.perf_counter()
+for _ in range(int(sys.argv[2])):
+    simulate(cfg)
+print(time.perf_counter() - t0)
+"""
+
+
+def parallel_ceiling(t_end: float, n: int, repeat: int = 3) -> float:
+    """Speed-up of 2 independent processes, each simulating the same n runs (no store, no
+    scheduler), over 1: what this machine's two cores give this job at best (median of
+    ``repeat``)."""
+    def batch(k: int) -> float:
+        procs = [subprocess.Popen([sys.executable, "-c", _CEILING, str(t_end), str(n)],
+                                  stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                                  cwd=ROOT) for _ in range(k)]
+        for p in procs:                       # start the timed loops together
+            p.stdout.readline()
+        for p in procs:
+            p.stdin.write("go\n")
+            p.stdin.flush()
+        return max(float(p.communicate()[0]) for p in procs)
+
+    return statistics.median(2 * batch(1) / batch(2) for _ in range(repeat))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=200, help="runs per sweep (default 200)")
@@ -156,6 +189,9 @@ def main() -> None:
     j1, j2 = rows["local -j 1"], rows["local -j 2"]
     print(f"\nspeed-up -j 2 / -j 1: {j1['wall'] / j2['wall']:.2f} (whole sweep), "
           f"{j1['busy'] / j2['busy']:.2f} (after start-up)")
+    ceiling = parallel_ceiling(args.t_end, max(20, args.n // 4))
+    print(f"ceiling: 2 independent processes simulating alone (no store, no scheduler) run "
+          f"{ceiling:.2f}x as fast as 1 on this machine, measured now")
     if "dask 2 workers" in rows:
         d = rows["dask 2 workers"]
         print(f"dask / local -j 2 wall: {d['wall'] / j2['wall']:.2f}; LocalCluster start "
