@@ -31,7 +31,9 @@ The path (option ``path``):
   (:func:`~flexrun.controllers.planning.plan_rest_to_rest`): from the same start to the
   same end, ``path_extend`` seconds longer (default 0.5), the closest to the reference that
   leaves the ``path_modes`` slowest clamped-hub modes at rest at its end (default one per
-  link), built from ``path_basis`` functions per link (default 8). The fast part then
+  link), built from ``path_basis`` functions per link (default 8); ``path_accel_weight``
+  [s^4] (default 0) adds the accelerations to the deviation measure, which lowers the
+  torques for a larger angle deviation. The fast part then
   acts about the planned elastic motion ``e*`` (plus, with ``"commanded"``, the
   quasi-steady response to the slow part's corrections), and the planned torque is fed
   forward: ``tau = tau_s + (tau* - M_r theta*_dd [- f1]) + tau_f``. This is what meets
@@ -88,14 +90,16 @@ class CompositeSP(ComputedTorque):
     the diagonal, or a matrix), ``schedule`` (``"final"`` or ``"trajectory"``),
     ``schedule_points`` (default 11), ``quasi_static`` (``"commanded"``, ``"reference"``
     or ``"none"``), ``quasi_static_rates`` (default true), ``path`` (``"reference"`` or
-    ``"rest-to-rest"``), ``path_extend`` [s], ``path_basis``, ``path_modes``.
+    ``"rest-to-rest"``), ``path_extend`` [s], ``path_basis``, ``path_modes``,
+    ``path_accel_weight`` [s^4].
     """
 
     name = "composite-sp"
     OPTIONS: ClassVar[dict[str, Any]] = {
         **ComputedTorque.OPTIONS, "Q": None, "R": 4.0, "schedule": "final",
         "schedule_points": 11, "quasi_static": "commanded", "quasi_static_rates": True,
-        "path": "reference", "path_extend": 0.5, "path_basis": 8, "path_modes": None}
+        "path": "reference", "path_extend": 0.5, "path_basis": 8, "path_modes": None,
+        "path_accel_weight": 0.0}
 
     def __init__(self, model, reference=None, **options: Any):
         super().__init__(model, reference, **options)
@@ -155,7 +159,9 @@ class CompositeSP(ComputedTorque):
             raise ConfigError(f"{m} functions per link cannot bring {modes} modes to rest "
                               f"with {self.n} links; use at least {-(-2 * modes // self.n)}",
                               field=field("path_basis"))
-        plan = plan_rest_to_rest(model, reference, extend=extend, n_basis=m, rest_modes=modes)
+        weight = as_nonnegative(self.opts["path_accel_weight"], "path_accel_weight")
+        plan = plan_rest_to_rest(model, reference, extend=extend, n_basis=m, rest_modes=modes,
+                                 accel_weight=weight)
         if not plan.converged:
             raise ConfigError(
                 f"the rest-to-rest plan did not converge (energy left {plan.residual:.2g} of "

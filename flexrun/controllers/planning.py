@@ -13,12 +13,16 @@ the hubs away from the reference, from which a slow loop recovers slowly.
 
 so ``theta*`` goes from ``theta_0`` to ``theta_f`` in ``T`` with its first four
 derivatives zero at both ends (so the planned torque, which involves the fourth, starts
-and ends at zero and is continuous), with the
-coefficients ``a`` chosen so that the slowest elastic modes it drives are at rest at ``T``,
-and among those paths the one of least deviation ``int |theta* - theta_d|^2 dt`` from the
-reference. ``extend`` gives the plan time beyond ``t_d``: as with input shaping, arriving
-without vibration takes about half a period of the softest mode more, and without it the
-path has to deviate much further (measured in docs/controllers.md).
+and ends at zero and is continuous), with the coefficients ``a`` chosen so that the
+slowest elastic modes it drives are at rest at ``T``, and among those paths the one of
+least deviation from the reference,
+
+    int |theta* - theta_d|^2 + w_a |theta*_dd - theta_d_dd|^2 dt
+
+(``w_a`` [s^4], default 0, trades deviation for smaller accelerations, and so torques).
+``extend`` gives the plan time beyond ``t_d``: as with input shaping, arriving without
+vibration takes about half a period of the softest mode more, and without it the path has
+to deviate much further (measured in docs/controllers.md).
 
 Elastic motion along a prescribed path (the rotor inertia sits on the rotor angles alone,
 so they enter neither row below):
@@ -256,7 +260,8 @@ def _final_sensitivity(chain, lay: _Layout, theta_f: np.ndarray, t_half: np.ndar
 
 def plan_rest_to_rest(chain, reference, *, extend: float = 0.5, n_basis: int = 8,
                       rest_modes: int | None = None, dt: float = 1e-3, tol: float = 1e-8,
-                      max_iter: int = 30, rcond: float = 1e-6) -> PlannedPath:
+                      max_iter: int = 30, rcond: float = 1e-6,
+                      accel_weight: float = 0.0) -> PlannedPath:
     """Plan the least-deviation link path that leaves the slowest modes at rest.
 
     Parameters
@@ -281,6 +286,9 @@ def plan_rest_to_rest(chain, reference, *, extend: float = 0.5, n_basis: int = 8
     rcond : float
         Directions of the Jacobian below ``rcond`` of its largest singular value are not
         corrected (they would need huge paths).
+    accel_weight : float
+        ``w_a`` [s^4] of the deviation measure (module docstring); 0: deviation of the
+        angles alone.
 
     Returns
     -------
@@ -312,12 +320,13 @@ def plan_rest_to_rest(chain, reference, *, extend: float = 0.5, n_basis: int = 8
     sub = max(1, int(np.ceil(T / N * lam_max / 2.0 - 1e-9)))
     t_half = np.linspace(0.0, T, 2 * N * sub + 1)    # RK4 midpoints included
     s = t_half / T
-    theta_d = np.asarray(reference(t_half)[0], float)
+    theta_d, _, acc_d = (np.asarray(a, float) for a in reference(t_half))
     start, span = theta_d[0], theta_d[-1] - theta_d[0]
     phi = [b / T**d for d, b in enumerate(path_basis(n_basis, s))]   # d-th derivative in t
     nonic = Polynomial([0, 0, 0, 0, 0, 126, -420, 540, -315, 70])
     base = [start * (d == 0) + np.outer(nonic.deriv(d)(s), span) / T**d for d in range(4)]
     c0 = base[0] - theta_d                           # the base path's deviation
+    c0_dd = base[2] - acc_d
 
     inputs = np.zeros((len(t_half), n, n * n_basis))  # column i m + k: a[i, k]
     for i in range(n):
@@ -326,7 +335,10 @@ def plan_rest_to_rest(chain, reference, *, extend: float = 0.5, n_basis: int = 8
     L = L[:2 * n_rest]
     G = L @ X                                        # Jacobian of the residual g in a
     w = _simpson_weights(t_half)
-    Wb = phi[0].T @ (w[:, None] * phi[0])            # Gram matrix: int phi_k phi_l dt
+    def inner(f, g):                                 # int f g + w_a f'' g'' dt, per column
+        return f[0].T @ (w[:, None] * g[0]) + accel_weight * f[1].T @ (w[:, None] * g[1])
+
+    Wb = inner((phi[0], phi[2]), (phi[0], phi[2]))   # Gram matrix of the basis
     W = np.kron(np.eye(n), Wb)
     Lw = np.linalg.cholesky(W)
 
@@ -352,8 +364,8 @@ def plan_rest_to_rest(chain, reference, *, extend: float = 0.5, n_basis: int = 8
         return np.column_stack(cols)
 
     # start from the basis' best fit of -c0: from there, steps of least W-norm give the
-    # least deviation |c0 + phi a| (c0 + phi a0 is orthogonal to the basis)
-    a = -np.linalg.solve(Wb, phi[0].T @ (w[:, None] * c0)).T    # (n, m)
+    # least deviation |c0 + phi a|_W (c0 + phi a0 is W-orthogonal to the basis)
+    a = -np.linalg.solve(Wb, inner((phi[0], phi[2]), (c0, c0_dd))).T   # (n, m)
     g, sim = residual(a)
     e0 = max(float(g @ g), 1e-300)
     rel = 1.0

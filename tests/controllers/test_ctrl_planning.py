@@ -173,6 +173,7 @@ def test_composite_on_the_plan_tracks_it_and_feeds_its_torque_forward(model4, qu
     ({"path": "rest-to-rest", "path_basis": 1}, "controller.path_basis"),
     ({"path": "rest-to-rest", "path_extend": -1.0}, "controller.path_extend"),
     ({"path": "rest-to-rest", "path_extend": "long"}, "controller.path_extend"),
+    ({"path": "rest-to-rest", "path_accel_weight": -1e-3}, "controller.path_accel_weight"),
     # all four modes (the fastest at 197 rad/s) by t_d with 4 functions per link: the plan
     # does not converge, and the error says what to change
     ({"path": "rest-to-rest", "path_modes": 4, "path_basis": 4, "path_extend": 0.0},
@@ -213,3 +214,15 @@ def test_fast_part_damps_what_the_plan_does_not_predict(model4, quintic):
         q = res.x[res.t >= 2.5, plant.n_flex + plant.n:plant.n_dof]
         residual[tag] = np.max(np.abs(q), axis=0)
     assert np.all(residual["fast"][[0, 2]] < 0.5 * residual["no fast"][[0, 2]])
+
+
+def test_acceleration_weight_trades_deviation_for_acceleration(model4, quintic):
+    """Weighted least squares: a larger weight on the accelerations can only lower their
+    share and raise the angles' (the trade-off curve of the two terms is monotone)."""
+    def terms(p):
+        pos, _, acc = quintic(p.t)
+        h = p.t[1] - p.t[0]
+        return float(np.sum((p.theta - pos) ** 2) * h), float(np.sum((p.theta_dd - acc) ** 2) * h)
+    dev = [terms(plan_rest_to_rest(model4, quintic, accel_weight=w)) for w in (0.0, 1e-3, 1e-2)]
+    for (c0, a0), (c1, a1) in zip(dev[:-1], dev[1:], strict=True):
+        assert c1 > c0 and a1 < a0
