@@ -12,16 +12,19 @@ with ``e = (q, delta)`` the elastic coordinates (``q`` alone for rigid joints) a
 final configuration (``schedule = "final"``) or at ``schedule_points`` configurations
 along the reference and interpolated linearly in time (``schedule = "trajectory"``).
 
-The quasi-steady state (option ``quasi_static``):
+The quasi-steady state (option ``quasi_static``; the defaults are spec section 7's form,
+``quasi_static = "reference"`` without rates, the shipped paper case uses
+``"commanded"`` with rates):
 
-- ``"commanded"`` (default): eq 101 read with the slow control itself, i.e. for the
+- ``"reference"`` (default): along the reference (the reference acceleration,
+  precomputed), with ``quasi_static_rates`` (default false) the reference's
+  ``e_bar_dot`` subtracted from the rates too;
+- ``"commanded"``: eq 101 read with the slow control itself, i.e. for the
   acceleration ``v = theta_dd_d + Kps (theta_d - theta) + Kvs (theta_dot_d - theta_dot)``
   that tau_s commands, at the measured (theta, theta_dot). This is the slow manifold of the
   closed slow loop, so the fast part does not resist the slow part's corrections.
-  With ``quasi_static_rates`` (default true) its rate ``e_bar_dot`` is subtracted too,
-  from ``v_dot`` on the slow manifold (where theta_dd = v).
-- ``"reference"``: along the reference (the reference acceleration, precomputed), with
-  ``quasi_static_rates`` using the reference's ``e_bar_dot``;
+  With ``quasi_static_rates`` its rate ``e_bar_dot`` is subtracted too, from ``v_dot``
+  on the slow manifold (where theta_dd = v);
 - ``"none"``: ``e_bar = 0``.
 
 The path (option ``path``):
@@ -88,8 +91,9 @@ class CompositeSP(ComputedTorque):
 
     Options (besides those of ``computed-torque``): ``Q``, ``R`` (LQR weights; a number,
     the diagonal, or a matrix), ``schedule`` (``"final"`` or ``"trajectory"``),
-    ``schedule_points`` (default 11), ``quasi_static`` (``"commanded"``, ``"reference"``
-    or ``"none"``), ``quasi_static_rates`` (default true), ``path`` (``"reference"`` or
+    ``schedule_points`` (default 11), ``quasi_static`` (``"reference"``, default,
+    ``"commanded"`` or ``"none"``), ``quasi_static_rates`` (default false), ``path``
+    (``"reference"`` or
     ``"rest-to-rest"``), ``path_extend`` [s], ``path_basis``, ``path_modes``,
     ``path_accel_weight`` [s^4].
     """
@@ -97,7 +101,7 @@ class CompositeSP(ComputedTorque):
     name = "composite-sp"
     OPTIONS: ClassVar[dict[str, Any]] = {
         **ComputedTorque.OPTIONS, "Q": None, "R": 4.0, "schedule": "final",
-        "schedule_points": 11, "quasi_static": "commanded", "quasi_static_rates": True,
+        "schedule_points": 11, "quasi_static": "reference", "quasi_static_rates": False,
         "path": "reference", "path_extend": 0.5, "path_basis": 8, "path_modes": None,
         "path_accel_weight": 0.0}
 

@@ -117,3 +117,22 @@ def test_lqr_that_cannot_stabilise_is_a_config_error():
     K, eigs = lqr_gain(A, B, np.eye(2), np.eye(1))
     np.testing.assert_allclose(K, [[1.0, np.sqrt(3.0)]], rtol=1e-8)  # textbook result
     assert np.all(eigs.real < 0)
+
+
+def test_composite_defaults_are_spec_section_7(model4, quintic):
+    """With no options, tau = tau_s (eq 106) - K_f [q - q_bar, delta - delta_bar, q_dot,
+    delta_dot], q_bar and delta_bar the quasi-steady state of the reference acceleration."""
+    ctl = CompositeSP(model4, quintic)
+    rng = np.random.default_rng(3)
+    for t in (0.3, 1.1, 1.9, 3.0):
+        x = np.zeros(model4.n_state)
+        x[:2 * model4.n_dof] = 0.05 * rng.standard_normal(2 * model4.n_dof)
+        pos, vel, acc = quintic(np.array([t]))
+        e_bar = ctl.slow.quasi_static(pos[0], vel[0], acc[0]) if t < 2.0 else 0.0
+        Q, Qd = x[:model4.n_dof], x[model4.n_dof:2 * model4.n_dof]
+        th, thd = Q[model4.i_theta], Qd[model4.i_theta]
+        Mr, _ = ctl.slow.inertia(th)
+        tau_s = Mr @ (acc[0] + 5.0 * (pos[0] - th) + 2.0 * (vel[0] - thd))
+        z = np.concatenate([ctl.coords.S @ Q - e_bar, ctl.coords.S @ Qd])
+        np.testing.assert_allclose(ctl.feedback(t, x), tau_s - ctl.K_f @ z, rtol=1e-6,
+                                   atol=1e-9)

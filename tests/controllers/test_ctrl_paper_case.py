@@ -141,7 +141,8 @@ def test_rigid_joint_chain_composite_acts_on_q_alone(quintic):
     cfg = parse_config({"preset": "III",
                         "reference": {"theta0": [0.0, 0.0], "thetaf": list(quintic.thetaf),
                                       "t_d": 2.0},
-                        "controller": {"name": "composite-sp"},
+                        "controller": {"name": "composite-sp", "quasi_static": "commanded",
+                                       "quasi_static_rates": True},
                         "solver": {"t_end": 5.0}})
     model = build_model(cfg)
     ctl = build_controller(cfg, model, build_reference(cfg))
