@@ -72,11 +72,11 @@ class PlannedPath:
     tau : ndarray, shape (N + 1, n)
         Joint torques that drive the chain along the path [N m].
     coefficients : ndarray, shape (n, m)
-        ``a`` of the correction ``c`` [rad].
+        ``a`` of the correction to the base path B [rad].
     iterations : int
         Newton iterations taken.
     residual : float
-        Elastic energy left at ``t_d`` relative to that of the unplanned reference.
+        Energy left in the planned modes at T, relative to what the base path B leaves.
     converged : bool
         ``residual`` below the requested tolerance.
     max_deviation : ndarray, shape (n,)
@@ -298,7 +298,8 @@ def plan_rest_to_rest(chain, reference, *, extend: float = 0.5, n_basis: int = 8
     Raises
     ------
     ValueError
-        For too few basis functions, or more rest modes than the chain has.
+        For too few basis functions, more rest modes than the chain has, or a negative
+        extension or weight.
     """
     lay = _Layout(chain)
     n, nq = lay.n, len(lay.i_q)
@@ -310,6 +311,8 @@ def plan_rest_to_rest(chain, reference, *, extend: float = 0.5, n_basis: int = 8
                          f"to rest with {n} links; use at least {-(-2 * n_rest // n)}")
     if extend < 0:
         raise ValueError(f"extend must be >= 0, got {extend}")
+    if accel_weight < 0:
+        raise ValueError(f"accel_weight must be >= 0, got {accel_weight}")
     T = float(reference.t_d) + float(extend)
     N = max(2, int(np.ceil(T / dt - 1e-9)))
     theta_f = np.asarray(reference(np.array([T]))[0][0], float)

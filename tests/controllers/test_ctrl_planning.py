@@ -138,6 +138,8 @@ def test_plan_argument_errors(model4, quintic):
         plan_rest_to_rest(model4, quintic, n_basis=1, rest_modes=2)
     with pytest.raises(ValueError, match="extend"):
         plan_rest_to_rest(model4, quintic, extend=-0.1)
+    with pytest.raises(ValueError, match="accel_weight"):
+        plan_rest_to_rest(model4, quintic, accel_weight=-1.0)
 
 
 @pytest.mark.skipif(not JIT_ENABLED, reason="compares the compiled kernel with Python")
