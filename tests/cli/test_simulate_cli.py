@@ -130,8 +130,8 @@ def test_python_dash_m_and_no_traceback(tmp_path, case):
     assert Path(ok.stdout.strip()).exists()
 
 
-@pytest.mark.parametrize("name", ["model1_bangbang", "model2_bangbang", "model3_bangbang",
-                                  "model4_bangbang"])
-def test_shipped_paper_cases_validate(name):
-    r = run("validate", ROOT / "experiments" / "paper" / f"{name}.toml")
+@pytest.mark.parametrize("path", sorted((ROOT / "experiments").glob("*/*.toml")),
+                         ids=lambda p: f"{p.parent.name}/{p.stem}")
+def test_every_shipped_config_validates(path):
+    r = run("validate", path)
     assert r.exit_code == 0, r.output
