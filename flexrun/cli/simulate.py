@@ -39,20 +39,21 @@ def simulate(config: Path, store: Path, overrides: tuple[str, ...], quiet: bool)
         click.echo(str(path))
     else:
         m = result.metrics
-        click.echo(f"run id:            {result.run_id}")
-        click.echo(f"result:            {path}")
-        click.echo(f"status:            {result.status}")
-        click.echo(f"wall time:         {result.info.get('wall_time_s', 0):.3f} s "
-                   f"({result.info.get('nfev', 0)} rhs evaluations)")
+        rows = [("run id", result.run_id), ("result", path), ("status", result.status),
+                ("wall time", f"{result.info.get('wall_time_s', 0):.3f} s "
+                              f"({result.info.get('nfev', 0)} rhs evaluations)")]
         if m:
-            click.echo(f"max |tip defl.|:   {_fmt(m['max_tip_deflection'])} m")
-            click.echo(f"energy residual:   {m['energy_residual']:.3g}")
+            rows += [("max |tip defl.|", f"{_fmt(m['max_tip_deflection'])} m"),
+                     ("energy residual", f"{m['energy_residual']:.3g}")]
             for key, unit in (("rms_tracking_error", "rad"), ("max_tracking_error", "rad"),
                               ("final_tracking_error", "rad"), ("residual_tip_vibration", "m"),
                               ("max_joint_deflection", "rad"), ("peak_torque", "N m"),
                               ("rms_torque", "N m")):
                 if key in m and cfg.reference is not None:
-                    click.echo(f"{key + ':':<19}{_fmt(m[key])} {unit}")
+                    rows.append((key, f"{_fmt(m[key])} {unit}"))
+        width = max(19, *(len(label) + 2 for label, _ in rows))
+        for label, value in rows:
+            click.echo(f"{label + ':':<{width}}{value}")
     if not result.ok:
         click.echo(f"error: run failed: {result.error.splitlines()[0]}", err=True)
         sys.exit(EXIT_FAILED)
@@ -92,8 +93,9 @@ def info(result: Path) -> None:
         click.echo(f"  {'time':<16}{t[0]:g} .. {t[-1]:g} s, {len(t)} samples")
     if "modes/omega" in r:
         click.echo(f"  {'omega [rad/s]':<16}{_fmt(r['modes/omega'].ravel())}")
+    width = max((len(k) for k in r.metrics), default=0) + 2
     for k, v in sorted(r.metrics.items()):
-        click.echo(f"  {k:<24}{_fmt(v) if not isinstance(v, str) else v}")
+        click.echo(f"  {k:<{width}}{_fmt(v) if not isinstance(v, str) else v}")
 
 
 @main.command()
