@@ -370,8 +370,8 @@ def plan_rest_to_rest(chain, reference, *, extend: float = 0.5, n_basis: int = 8
     # least deviation |c0 + phi a|_W (c0 + phi a0 is W-orthogonal to the basis)
     a = -np.linalg.solve(Wb, inner((phi[0], phi[2]), (c0, c0_dd))).T   # (n, m)
     g, sim = residual(a)
-    e0 = max(float(g @ g), 1e-300)
-    rel = 1.0
+    e0 = float(g @ g)
+    rel = 1.0 if e0 > 0 else 0.0                     # a path that excites nothing is done
 
     fresh = False                       # is G the Jacobian at the current a?
     it = 0

@@ -228,3 +228,19 @@ def test_acceleration_weight_trades_deviation_for_acceleration(model4, quintic):
     dev = [terms(plan_rest_to_rest(model4, quintic, accel_weight=w)) for w in (0.0, 1e-3, 1e-2)]
     for (c0, a0), (c1, a1) in zip(dev[:-1], dev[1:], strict=True):
         assert c1 > c0 and a1 < a0
+
+
+def test_a_move_of_nothing_plans_rest(model4):
+    """No move: nothing to stop, the plan is the reference itself at rest."""
+    still = Quintic([0.3, -0.2], [0.3, -0.2], 2.0)
+    p = plan_rest_to_rest(model4, still)
+    assert p.converged and p.iterations == 0
+    np.testing.assert_allclose(p.theta, np.broadcast_to([0.3, -0.2], p.theta.shape))
+    assert np.max(np.abs(p.tau)) < 1e-12 and np.max(np.abs(p.max_deviation)) < 1e-12
+
+
+def test_one_link_still_the_other_moving(model4):
+    ref = Quintic([0.0, 0.0], [0.0, 0.8], 1.5)
+    p = plan_rest_to_rest(model4, ref)
+    assert p.converged
+    assert p.max_deviation[1] > 0.0 and np.all(p.max_deviation < 0.2)
