@@ -41,10 +41,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from flexrun._jit import kernels  # noqa: E402
-from flexrun.chain import Chain, ChainParams, Joint, Link, Payload  # noqa: E402
 from flexrun.inputs import bang_bang  # noqa: E402
 from flexrun.integrators import integrate  # noqa: E402
+from flexrun.models._jit import kernels  # noqa: E402
+from flexrun.models.chain import Chain, ChainParams, Joint, Link, Payload  # noqa: E402
 
 
 def _load_sympy_baseline():
@@ -158,7 +158,7 @@ def cold_start(repeats: int, sympy_cold: bool) -> None:
 # a fresh process: import, build Model IV, 10 s of RK4 at 1 ms (paper bang-bang)
 COLD_FLEXRUN = f"""
 import sys; sys.path.insert(0, {str(ROOT)!r})
-from flexrun.chain import Chain
+from flexrun.models.chain import Chain
 from flexrun.inputs import bang_bang
 from flexrun.integrators import integrate
 from flexrun.models.chain_model import params_from_data
@@ -170,7 +170,7 @@ assert integrate(chain, chain.pack(), 10.0, dt=1e-3, signal=bang_bang(2, 0.2, 0.
 COLD_SYMPY = f"""
 import sys; sys.path.insert(0, {str(ROOT / "benchmarks")!r}); sys.path.insert(0, {str(ROOT)!r})
 import sympy_baseline as sb
-from flexrun.chain import Chain
+from flexrun.models.chain import Chain
 params = sb.preset_params("IV")
 model = sb.build(params)
 model.simulate_rk4(Chain(params).pack(), 10.0, 1e-3, sb.bang_bang_signal("IV", 2))

@@ -9,7 +9,7 @@ independently of flexrun's kernels (which use complex frames and Kane's form):
 - kinetic energy: ``r_i(x) = sum_a c_a B_a(x)`` with the basis ``B = (1, x, phi_1..phi_nm)``
   and coefficients ``c = (p_i, T_i e_1, T_i e_2 q_i1, ...)``, so that
   ``1/2 int rho |r_dot|^2 dx = 1/2 sum_ab G_ab c_dot_a . c_dot_b`` with the modal integrals
-  ``G_ab = int rho B_a B_b dx`` (Gauss-Legendre, ``flexrun.modes.N_QUADRATURE`` points, from
+  ``G_ab = int rho B_a B_b dx`` (Gauss-Legendre, ``flexrun.models.modes.N_QUADRATURE`` points, from
   the mode parameters beta, gamma, N); rotors ``1/2 J_i alpha_dot_i^2``; hub masses and the
   payload point mass at ``p_i``, ``p_{n+1}``; payload inertia ``1/2 I_P w_P^2``;
 - potential ``U`` (modal stiffness ``omega^2 m`` on q, joint springs), Rayleigh damping on q;
@@ -19,7 +19,7 @@ independently of flexrun's kernels (which use complex frames and Kane's form):
   stepped by classical RK4 with one-sided input sampling (spec section 6).
 
 Only the mode shapes (beta, gamma, norm) are shared input, taken from a
-:class:`flexrun.chain.Chain` built from the same :class:`~flexrun.chain.ChainParams`.
+:class:`flexrun.models.chain.Chain` built from the same :class:`~flexrun.models.chain.ChainParams`.
 
 Run ``python benchmarks/sympy_baseline.py`` to derive Models I-IV, check them against
 flexrun (mass matrix, velocity terms, a 1 s bang-bang RK4 run) and time both.
@@ -39,9 +39,9 @@ import sympy as sp
 if __package__ in (None, ""):  # run as a script from a checkout
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from flexrun.chain import Chain, ChainParams  # noqa: E402
 from flexrun.inputs import InputSignal  # noqa: E402
-from flexrun.modes import N_QUADRATURE  # noqa: E402
+from flexrun.models.chain import Chain, ChainParams  # noqa: E402
+from flexrun.models.modes import N_QUADRATURE  # noqa: E402
 
 __all__ = ["SympyModel", "build", "preset_params", "modal_data", "agreement", "measure", "main"]
 

@@ -7,20 +7,20 @@ The public API, for notebooks and scripts::
     res = flexrun.simulate(cfg)
     res.data["outputs/tip_deflection"]
 
-Physics core (pure, no I/O): :mod:`flexrun.modes`, :mod:`flexrun.chain`,
+Physics core (pure, no I/O): :mod:`flexrun.models.modes`, :mod:`flexrun.models.chain`,
 :mod:`flexrun.inputs`, :mod:`flexrun.integrators`. Runner: :mod:`flexrun.config`,
 :mod:`flexrun.runner`, :mod:`flexrun.io`. Plugins: :mod:`flexrun.registry`.
 """
 
-from flexrun.chain import Chain, ChainParams, Joint, Link, Payload
 from flexrun.config import Config, load_config, parse_config
 from flexrun.controllers import Controller, OpenLoop
 from flexrun.errors import ConfigError, FlexrunError, ModelError, SimulationError, StoreError
 from flexrun.inputs import InputSignal, PiecewiseLinear, Quintic, bang_bang, constant, step, table
 from flexrun.integrators import IntegrationResult, integrate, rk4_max_stable_step
 from flexrun.io.hdf5 import ResultFile, read_result, write_result
+from flexrun.models.chain import Chain, ChainParams, Joint, Link, Payload
 from flexrun.models.chain_model import ChainModel
-from flexrun.modes import LinkModes, TipBody, link_modes
+from flexrun.models.modes import LinkModes, TipBody, link_modes
 from flexrun.registry import controller_registry, input_registry, model_registry
 from flexrun.runner import RunResult, run_to_store, simulate
 from flexrun.version import MODEL_VERSION, __version__

@@ -3,7 +3,8 @@
 A sweep that varies only parameters (link data, joint stiffness and gear, payload, torque
 amplitudes, initial states) runs the same equations with other numbers. :func:`integrate_batch`
 integrates all such variants in one call: the states form an array of shape
-``(batch, n_state)``, the model data one row per member (``flexrun._kernels.compact``), and the
+``(batch, n_state)``, the model data one row per member
+(``flexrun.models._kernels.compact``), and the
 compiled RK4 loop runs over the members in a few threads (the kernels release the GIL), with
 no Python in between. Each member executes exactly the arithmetic of a single
 :func:`flexrun.integrators.integrate` call, so a batched run equals the same points run one by
@@ -33,11 +34,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flexrun._jit import kernels
-from flexrun.chain import Chain
 from flexrun.errors import ModelError
 from flexrun.inputs import InputSignal, constant
 from flexrun.integrators import IntegrationResult, StepTooLarge, rk4_max_stable_step
+from flexrun.models._jit import kernels
+from flexrun.models.chain import Chain
 
 __all__ = ["BatchResult", "integrate_batch", "sample_batch", "structure_key",
            "BatchStepTooLarge"]

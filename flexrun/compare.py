@@ -674,7 +674,7 @@ def manifest_files(path: str | Path) -> list[Path]:
     StoreError
         The manifest cannot be read.
     """
-    from flexrun.store import Manifest
+    from flexrun.io.store import Manifest
 
     _, files = Manifest.read(path)
     return [f for f in files if f.exists()]

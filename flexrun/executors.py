@@ -126,8 +126,8 @@ def _simulate_safely(config):
     """:func:`flexrun.runner.simulate`, turning any exception into a failed result."""
     import numpy as np
 
+    from flexrun.io.store import failed_result
     from flexrun.runner import simulate
-    from flexrun.store import failed_result
 
     start = time.perf_counter()
     try:
@@ -152,7 +152,7 @@ def run_job(job: Job) -> Outcome:
     Holds the run's file lock while computing, so two sweeps sharing a point compute it once:
     the second finds the result done (``computed=False``) unless ``job.force``.
     """
-    from flexrun.store import Store, plain
+    from flexrun.io.store import Store, plain
 
     store = Store(job.store)
     t0, c0 = time.perf_counter(), time.thread_time()
@@ -365,7 +365,7 @@ class LocalPool:
         self.ctx = mp.get_context(start_method)
         if start_method == "forkserver":
             self.ctx.set_forkserver_preload(["flexrun.executors", "flexrun.runner",
-                                             "flexrun.io.hdf5", "flexrun.store"])
+                                             "flexrun.io.hdf5", "flexrun.io.store"])
         self.start_method = start_method
         self.warm, self.warm_config = warm, warm_config
         self.workers: list[_Worker] = []
@@ -687,7 +687,7 @@ def _record_failure(job: Job, message: str) -> Outcome:
     from filelock import Timeout
 
     from flexrun.errors import StoreError
-    from flexrun.store import Store
+    from flexrun.io.store import Store
 
     store = Store(job.store)
     store.clean_tmp([job.run_id])
@@ -790,7 +790,7 @@ def execute(jobs: list[Job], backend, *, timeout: float | None = None, fail_fast
         except KeyboardInterrupt:
             interrupted = True
         if left:
-            from flexrun.store import Store
+            from flexrun.io.store import Store
 
             with contextlib.suppress(Exception):
                 Store(left[0].store).clean_tmp([j.run_id for j in left])

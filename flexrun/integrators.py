@@ -1,4 +1,4 @@
-"""Time integration of a :class:`~flexrun.chain.Chain` (spec section 6).
+"""Time integration of a :class:`~flexrun.models.chain.Chain` (spec section 6).
 
 Two families behind one function, :func:`integrate`:
 
@@ -22,10 +22,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from flexrun._jit import kernels
-from flexrun.chain import Chain
 from flexrun.errors import ModelError
 from flexrun.inputs import InputSignal
+from flexrun.models._jit import kernels
+from flexrun.models.chain import Chain
 
 __all__ = ["IntegrationResult", "integrate", "rk4_max_stable_step", "ADAPTIVE_METHODS",
            "METHODS", "StepTooLarge"]

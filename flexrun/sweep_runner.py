@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from flexrun.errors import ConfigError, StoreError
-from flexrun.store import Manifest, RunState, Store, plain
+from flexrun.io.store import Manifest, RunState, Store, plain
 from flexrun.sweep import (
     Point,
     Sweep,

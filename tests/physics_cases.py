@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from flexrun.chain import Chain, ChainParams, Joint, Link, Payload
+from flexrun.models.chain import Chain, ChainParams, Joint, Link, Payload
 from flexrun.models.chain_model import params_from_data
 from flexrun.models.presets import preset_data
 

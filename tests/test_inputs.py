@@ -32,7 +32,7 @@ def test_step_constant_table():
 
 
 def test_compiled_input_matches_python():
-    from flexrun._jit import kernels
+    from flexrun.models._jit import kernels
 
     sig = table([0.0, 0.3, 1.0], [[0.0], [2.0], [-1.0]])
     packed = sig.packed()

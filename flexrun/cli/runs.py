@@ -76,7 +76,7 @@ def runs() -> None:
 @handle_errors
 def ls(store: Path, sweep_id, where, columns) -> None:
     """One line per run (or per point of a sweep)."""
-    from flexrun.store import Store
+    from flexrun.io.store import Store
 
     st = Store(store)
     df = st.runs(sweep=sweep_id, where=where)
@@ -128,7 +128,7 @@ def _show_sweep(st, m) -> None:
 
 
 def _show_run(path: Path) -> None:
-    from flexrun.store import read_attrs
+    from flexrun.io.store import read_attrs
 
     attrs, metrics = read_attrs(path)
     click.echo(f"run {attrs.get('run_id')}  ({path})")
@@ -159,7 +159,7 @@ def _show_run(path: Path) -> None:
 @handle_errors
 def show(ident: str, store: Path) -> None:
     """Details of a run (run id or a unique prefix) or of a sweep (sweep id)."""
-    from flexrun.store import Store
+    from flexrun.io.store import Store
 
     st = Store(store)
     m = st.load_manifest(ident) if ident in st.sweep_ids() else None
@@ -185,7 +185,7 @@ def export(fmt: str, output: Path | None, store: Path, sweep_id, where) -> None:
     import tempfile
 
     from flexrun.errors import StoreError
-    from flexrun.store import Store
+    from flexrun.io.store import Store
 
     st = Store(store)
     df = st.runs(sweep=sweep_id, where=where)

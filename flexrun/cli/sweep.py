@@ -198,7 +198,7 @@ def sweep(config: Path, params, overrides, jobs, executor, scheduler, store: Pat
     where it stopped. Exit code 0 when every point is ok, 1 when any failed, 2 for a bad
     config or point (nothing is run then), 130 when interrupted.
     """
-    from flexrun.store import Store
+    from flexrun.io.store import Store
     from flexrun.sweep import load_sweep
     from flexrun.sweep_runner import parse_points, run_sweep
 

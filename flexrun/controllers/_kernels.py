@@ -3,9 +3,9 @@
 A controller is called from Python at every 1 ms step; with numpy each of its dozens of
 operations on 2-vectors costs about a microsecond. These plain-Python functions do the
 same work in one call; :data:`kernels` holds their numba-compiled versions (``cache=True``,
-like :mod:`flexrun._jit`) or, with ``FLEXRUN_JIT=0`` or without numba, the functions
+like :mod:`flexrun.models._jit`) or, with ``FLEXRUN_JIT=0`` or without numba, the functions
 themselves. They call no other compiled function, so their on-disk cache cannot go stale
-when :mod:`flexrun._kernels` changes.
+when :mod:`flexrun.models._kernels` changes.
 
 Shapes: n links, ``n_dof`` coordinates, ``n_e`` elastic coordinates, x the augmented state.
 """
@@ -96,7 +96,7 @@ def slow_control(x, M, h, pos, vel, acc, jerk, Kps, Kvs, J_flex, S_def, th0, nd,
 
 
 def _compile() -> types.SimpleNamespace | None:
-    from flexrun._jit import numba_or_none
+    from flexrun.models._jit import numba_or_none
 
     numba = numba_or_none()
     if numba is None:

@@ -15,10 +15,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from flexrun._jit import kernels
 from flexrun.controllers._kernels import kernels as ck
 from flexrun.controllers.options import as_bool, as_matrix
 from flexrun.controllers.tracking import TrackingController
+from flexrun.models._jit import kernels
 from flexrun.registry import controller_registry
 
 __all__ = ["ComputedTorque", "PAPER_KPS", "PAPER_KVS"]

@@ -32,13 +32,13 @@ so they enter neither row below):
     tau = (M Q_dd + h + K Q + D Q_dot)_actuated                     the torque that does it
 
 with ``M``, ``h`` the chain's mass matrix and velocity terms at the planned state. The modal
-rows are integrated with RK4 (compiled: :func:`flexrun._kernels.path_motion`); "at rest"
+rows are integrated with RK4 (compiled: :func:`flexrun.models._kernels.path_motion`); "at rest"
 means zero energy in the ``rest_modes`` slowest normal modes of the modal rows with the
 hubs clamped at ``theta_f``. The conditions are met by a minimum-norm Newton iteration that
 starts from the Jacobian of that linearisation (exact for its linear part) and improves it
 by Broyden updates, with backtracking.
 
-Pure functions on a :class:`~flexrun.chain.Chain`; no I/O.
+Pure functions on a :class:`~flexrun.models.chain.Chain`; no I/O.
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ import numpy as np
 from numpy.polynomial import Polynomial
 from numpy.polynomial.legendre import Legendre
 
-from flexrun._jit import kernels
+from flexrun.models._jit import kernels
 
 __all__ = ["PlannedPath", "plan_rest_to_rest", "path_basis", "elastic_motion"]
 

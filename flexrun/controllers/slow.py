@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from flexrun._jit import kernels
+from flexrun.models._jit import kernels
 
 __all__ = ["SlowModel"]
 

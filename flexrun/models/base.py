@@ -4,7 +4,7 @@ A model is built from plain config data (a ``dict`` with the validated ``links``
 ``joints``, ``payload``, ``n_modes`` and ``basis`` entries) by :meth:`Model.from_data`, and
 exposes what the integrators, controllers and result writer use. The built-in
 :class:`flexrun.models.chain_model.ChainModel` is the reference implementation; a plugin
-that subclasses :class:`flexrun.chain.Chain` inherits all of it.
+that subclasses :class:`flexrun.models.chain.Chain` inherits all of it.
 
 Attributes an implementation provides
 -------------------------------------
@@ -15,7 +15,7 @@ n_modes : int
 n_dof, n_state : int
     Generalised coordinates and augmented state size ``2 n_dof + 2``.
 kernel_params : tuple
-    Parameters of the compiled kernels in :mod:`flexrun._kernels`.
+    Parameters of the compiled kernels in :mod:`flexrun.models._kernels`.
 beta, omega, phi_tip, phi_tip_slope : ndarray, shape (n, n_modes)
     Mode data written to ``/modes``.
 

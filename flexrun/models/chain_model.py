@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from flexrun.chain import Chain, ChainParams, Joint, Link, Payload
 from flexrun.models.base import Model
+from flexrun.models.chain import Chain, ChainParams, Joint, Link, Payload
 from flexrun.registry import model_registry
 
 __all__ = ["ChainModel", "params_from_data"]

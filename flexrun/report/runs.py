@@ -186,7 +186,7 @@ def resolve_input(item: str | Path, store: str | Path = "results") -> Source:
 
 
 def _sweep_source(path: Path) -> Source:
-    from flexrun.store import Manifest
+    from flexrun.io.store import Manifest
 
     m, files = Manifest.read(path)
     root = path.parent.parent

@@ -121,7 +121,7 @@ def test_directory_compare_reports_missing_run_as_failure(model1, simulate_case,
 
 
 def test_sweep_manifests_compare_run_by_run(model1, simulate_case, tmp_path):
-    from flexrun.store import Manifest, Store
+    from flexrun.io.store import Manifest, Store
 
     other = simulate_case("model2_bangbang", "solver.t_end=1.0")
     stores = []

@@ -12,8 +12,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flexrun import _kernels
-from flexrun._jit import JIT_ENABLED, kernels
 from flexrun.config import load_config, parse_config
 from flexrun.controllers.composite import CompositeSP
 from flexrun.controllers.planning import (
@@ -27,6 +25,8 @@ from flexrun.controllers.planning import (
 from flexrun.errors import ConfigError
 from flexrun.inputs import Quintic, table
 from flexrun.integrators import integrate
+from flexrun.models import _kernels
+from flexrun.models._jit import JIT_ENABLED, kernels
 from flexrun.runner import build_model
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "experiments" / "examples"

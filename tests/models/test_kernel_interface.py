@@ -1,19 +1,13 @@
 """The compiled interface functions (rhs, one RK4 step, held step, outputs, Cholesky) against
 the uncompiled reference, and the layout helpers the kernels rely on."""
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
+from physics_cases import preset_chain, random_state, three_link_mixed
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from physics_cases import preset_chain, random_state, three_link_mixed  # noqa: E402
-
-from flexrun import _kernels  # noqa: E402
-from flexrun._jit import JIT_ENABLED, kernels  # noqa: E402
-from flexrun.inputs import bang_bang  # noqa: E402
+from flexrun.inputs import bang_bang
+from flexrun.models import _kernels
+from flexrun.models._jit import JIT_ENABLED, kernels
 
 needs_jit = pytest.mark.skipif(not JIT_ENABLED, reason="numba not available")
 

@@ -1,7 +1,7 @@
 """Numerical kernels of the chain model: mass matrix, velocity terms, right-hand side, RK4.
 
 These are plain Python functions over numpy arrays and scalars, written so that numba can
-compile them (``flexrun._jit`` does, with an on-disk cache). The uncompiled functions are the
+compile them (``flexrun.models._jit`` does, with an on-disk cache). The uncompiled functions are the
 reference path the tests compare the compiled ones against.
 
 Method (one derivation among several possible, see ``docs/model.md``). In the plane a 2x2
@@ -24,7 +24,7 @@ The equations solved are ``M(Q) Q_dd = B tau - K Q - D Q_dot - h(Q, Q_dot)``.
 Two layers:
 
 - The interface the rest of flexrun calls takes the parameter tuple ``P`` (built by
-  :meth:`flexrun.chain.Chain.kernel_params`: ``(n, nm, i_theta, i_q, length, phi_l, dphi_l,
+  :meth:`flexrun.models.chain.Chain.kernel_params`: ``(n, nm, i_theta, i_q, length, phi_l, dphi_l,
   gram, hub, payload_mass, M0, K, D, B)``) and states in Q order: :func:`mass_bias`,
   :func:`rhs`, :func:`rk4_step`, :func:`rk4_step_held`, :func:`rk4_integrate`,
   :func:`sample_outputs`, :func:`tip_position`, :func:`chol_solve`, :func:`input_vector`.

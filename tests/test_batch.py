@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from flexrun.batch import BatchStepTooLarge, integrate_batch, structure_key
-from flexrun.chain import Chain
 from flexrun.errors import ModelError
 from flexrun.inputs import bang_bang, step, table
 from flexrun.integrators import integrate
+from flexrun.models.chain import Chain
 from flexrun.models.chain_model import params_from_data
 from flexrun.models.presets import preset_data
 

@@ -16,7 +16,7 @@ import pytest
 from flexrun.config import parse_config, run_id
 from flexrun.executors import Job, LocalPool, Outcome, execute, run_job
 from flexrun.io.hdf5 import read_result
-from flexrun.store import Store
+from flexrun.io.store import Store
 
 BASE = {"preset": "III", "input": {"type": "bang-bang", "amplitude": 0.2, "duration": 0.1},
         "solver": {"t_end": 0.05, "output_dt": 0.01}}

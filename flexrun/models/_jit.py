@@ -1,4 +1,4 @@
-"""Compiled versions of :mod:`flexrun._kernels`.
+"""Compiled versions of :mod:`flexrun.models._kernels`.
 
 The kernels are compiled with numba: ``cache=True`` keeps the compiled code on disk next to
 the package, so only the first run of a structure (number of links and modes, which joints
@@ -8,7 +8,7 @@ Python originals, so a whole RK4 run executes without returning to the interpret
 Compilation is lazy (on a kernel's first call), so importing this module costs only the
 numba import.
 
-The interface functions of :mod:`flexrun._kernels` (``mass_bias``, ``rhs``,
+The interface functions of :mod:`flexrun.models._kernels` (``mass_bias``, ``rhs``,
 ``rk4_integrate``, ...) stay Python; here they are bound to the compiled kernels.
 
 ``FLEXRUN_JIT=0`` in the environment, or a missing numba, falls back to the pure-Python
@@ -20,17 +20,17 @@ from __future__ import annotations
 import os
 import types
 
-from flexrun import _kernels
+from flexrun.models import _kernels
 
 __all__ = ["kernels", "JIT_ENABLED", "KERNEL_NAMES", "INTERFACE_NAMES", "numba_or_none"]
 
-#: Functions of :mod:`flexrun._kernels` that numba compiles.
+#: Functions of :mod:`flexrun.models._kernels` that numba compiles.
 KERNEL_NAMES = ("_layout", "compact", "work", "mass_bias_into", "chol_solve_into",
                 "_solve_blocks", "rhs_into", "to_internal", "from_internal", "kinetic_into",
                 "compact_input", "input_value", "input_into", "rk4_step_into",
                 "rk4_integrate_into", "rk4_integrate_batch", "tip_position", "sample_into",
                 "path_accel_into", "path_motion_into")
-#: Python functions of :mod:`flexrun._kernels` that call the kernels.
+#: Python functions of :mod:`flexrun.models._kernels` that call the kernels.
 INTERFACE_NAMES = ("sizes", "prepare", "mass_bias", "chol_solve", "rhs", "input_vector",
                    "_step", "rk4_step", "rk4_step_held", "rk4_integrate", "sample_outputs",
                    "path_motion")

@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 
 from flexrun.errors import ConfigError
-from flexrun.query import where
+from flexrun.io.query import where
 
 
 @pytest.fixture

@@ -14,7 +14,7 @@ that is not a readable flexrun result is reported (:attr:`Store.problems`) and s
 
 Python API::
 
-    from flexrun.store import Store
+    from flexrun.io.store import Store
     df = Store("results").runs(sweep="model3_payload", where="payload.mass > 0.1")
 """
 
@@ -411,7 +411,7 @@ class Store:
         sweep : str, optional
             A sweep id of the store.
         where : str, optional
-            A filter expression (see :mod:`flexrun.query`).
+            A filter expression (see :mod:`flexrun.io.query`).
 
         Raises
         ------
@@ -432,7 +432,7 @@ class Store:
             df = self._sweep_frame(sweep, {r["run_id"]: r for r in records})
         df = df[[c for c in _ordered(df.columns)]]
         if where:
-            from flexrun.query import where as _where
+            from flexrun.io.query import where as _where
 
             df = df[_where(df, where).to_numpy()].reset_index(drop=True)
         return df

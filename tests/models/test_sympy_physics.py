@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flexrun.chain import Chain
+from flexrun.models.chain import Chain
 
 _PATH = Path(__file__).resolve().parents[2] / "benchmarks" / "sympy_baseline.py"
 SLOW = os.environ.get("FLEXRUN_SLOW_TESTS", "0") == "1"

@@ -11,8 +11,8 @@ import pytest
 
 from flexrun.config import parse_config
 from flexrun.errors import StoreError
+from flexrun.io.store import Manifest, Store, failed_result
 from flexrun.runner import run_to_store
-from flexrun.store import Manifest, Store, failed_result
 
 BASE = {"preset": "III", "input": {"type": "bang-bang", "amplitude": 0.2, "duration": 0.1},
         "solver": {"t_end": 0.05, "output_dt": 0.01}}

@@ -8,7 +8,7 @@ distributed = pytest.importorskip("distributed")
 
 from flexrun.executors import DaskPool  # noqa: E402
 from flexrun.io.hdf5 import read_result  # noqa: E402
-from flexrun.store import Store  # noqa: E402
+from flexrun.io.store import Store  # noqa: E402
 from flexrun.sweep import build_sweep  # noqa: E402
 from flexrun.sweep_runner import run_sweep  # noqa: E402
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from flexrun.errors import ModelError
-from flexrun.modes import TipBody, link_modes
+from flexrun.models.modes import TipBody, link_modes
 
 # clamped-free beam: cos(l) cosh(l) = -1
 CLAMPED_FREE = [1.8751040687, 4.6940911330, 7.8547574382, 10.9955407349, 14.1371683910,

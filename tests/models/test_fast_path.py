@@ -6,19 +6,13 @@ checks the compilation (types, integer division, aliasing), not the physics (whi
 invariants and the sympy derivation check).
 """
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
+from physics_cases import preset_chain, three_link_mixed
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from physics_cases import preset_chain, three_link_mixed  # noqa: E402
-
-from flexrun import _kernels  # noqa: E402
-from flexrun._jit import JIT_ENABLED, kernels  # noqa: E402
-from flexrun.inputs import bang_bang  # noqa: E402
+from flexrun.inputs import bang_bang
+from flexrun.models import _kernels
+from flexrun.models._jit import JIT_ENABLED, kernels
 
 CASES = {
     "I": (lambda: preset_chain("I"), 2.0, 1e-3),

@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 from flexrun.io.hdf5 import read_result
-from flexrun.store import Store
+from flexrun.io.store import Store
 
 
 def results(store: Path) -> list[Path]:

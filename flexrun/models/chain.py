@@ -1,0 +1,355 @@
+"""The general planar chain with flexible links and flexible or rigid joints (spec sections 1-4).
+
+:class:`ChainParams` is the physical description (links, joints, payload, basis, modes);
+:class:`Chain` is the assembled model: mode shapes, the constant matrices and the kernel
+parameters, with the equations of motion as methods. No I/O here.
+
+Coordinates, in this order (spec section 1)::
+
+    Q = (alpha of the flexible joints, theta_1..theta_n, q_11..q_1nm, q_21.., ...)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from flexrun.errors import ModelError
+from flexrun.models import _kernels
+from flexrun.models._jit import kernels
+from flexrun.models.modes import LinkModes, TipBody, link_modes
+
+__all__ = ["Link", "Joint", "Payload", "ChainParams", "Chain", "BASES"]
+
+BASES = ("paper", "clamped-mass", "clamped-free")
+
+
+@dataclass(frozen=True)
+class Link:
+    """One uniform Euler-Bernoulli link.
+
+    Attributes
+    ----------
+    length : float
+        [m]
+    rho : float
+        Linear mass density [kg/m].
+    EI : float
+        Flexural rigidity [N m^2].
+    damping : tuple of float
+        Modal damping ``d_ij`` [N m s] per mode; the last value repeats for further modes.
+    """
+
+    length: float
+    rho: float
+    EI: float
+    damping: tuple[float, ...] = (0.0,)
+
+    @property
+    def mass(self) -> float:
+        return self.rho * self.length
+
+    def damping_for(self, n_modes: int) -> np.ndarray:
+        d = list(self.damping) or [0.0]
+        return np.array([d[min(j, len(d) - 1)] for j in range(n_modes)], dtype=float)
+
+
+@dataclass(frozen=True)
+class Joint:
+    """One joint with its rotor.
+
+    Attributes
+    ----------
+    flexible : bool
+        Flexible (torsional spring ``ks`` between rotor and link) or rigid.
+    Ir : float
+        Rotor inertia [kg m^2] on the motor side.
+    G : float
+        Gear ratio; the link-side rotor inertia is ``J = G^2 Ir``.
+    ks : float
+        Joint stiffness [N m/rad] (flexible joints only).
+    hub_mass : float
+        Point mass at the joint [kg] (ignored for joint 1, which does not move).
+    """
+
+    flexible: bool = False
+    Ir: float = 0.0
+    G: float = 1.0
+    ks: float = 0.0
+    hub_mass: float = 0.0
+
+    @property
+    def J(self) -> float:
+        return self.G**2 * self.Ir
+
+
+@dataclass(frozen=True)
+class Payload:
+    """Tip payload: mass [kg] and rotational inertia about its centre [kg m^2]."""
+
+    mass: float = 0.0
+    inertia: float = 0.0
+
+
+@dataclass(frozen=True)
+class ChainParams:
+    """Physical description of an n-link chain.
+
+    Attributes
+    ----------
+    links : tuple of Link, length n
+    joints : tuple of Joint, length n
+    payload : Payload
+    n_modes : int
+        Modes per link (the same for every link), >= 1.
+    basis : str
+        ``"paper"`` (tip body = distal chain, default), ``"clamped-mass"`` (St = 0) or
+        ``"clamped-free"``.
+    """
+
+    links: tuple[Link, ...]
+    joints: tuple[Joint, ...]
+    payload: Payload = field(default_factory=Payload)
+    n_modes: int = 2
+    basis: str = "paper"
+
+    def __post_init__(self):
+        if len(self.links) < 1:
+            raise ModelError("a chain needs at least one link")
+        if len(self.joints) != len(self.links):
+            raise ModelError(f"{len(self.links)} links but {len(self.joints)} joints")
+        if self.n_modes < 1:
+            raise ModelError("n_modes must be >= 1")
+        if self.basis not in BASES:
+            raise ModelError(f"unknown basis {self.basis!r}; expected one of {BASES}")
+
+    @property
+    def n(self) -> int:
+        return len(self.links)
+
+    def tip_body(self, i: int) -> TipBody:
+        """Tip body of link i (0-based) for the configured basis (spec section 4)."""
+        if self.basis == "clamped-free":
+            return TipBody()
+        P = self.payload
+        if i == self.n - 1:
+            Mt, St, It = P.mass, 0.0, P.inertia
+        else:
+            Mt = St = It = 0.0
+            d = 0.0  # distance from the tip of link i along its axis
+            for k in range(i + 1, self.n):
+                lk, mk, mh = self.links[k].length, self.links[k].mass, self.joints[k].hub_mass
+                Mt += mk + mh
+                St += mk * (d + lk / 2) + mh * d
+                It += mk * lk**2 / 12 + mk * (d + lk / 2) ** 2 + mh * d**2
+                d += lk
+            Mt += P.mass
+            St += P.mass * d
+            It += P.mass * d**2 + P.inertia + self.joints[i + 1].J
+        if self.basis == "clamped-mass":
+            St = 0.0
+        return TipBody(Mt, St, It)
+
+
+class Chain:
+    """Assembled chain model: modes, constant matrices, equations of motion.
+
+    Parameters
+    ----------
+    params : ChainParams
+
+    Notes
+    -----
+    The state used by the integrators is ``x = (Q, Q_dot, W_in, W_d)``, shape
+    ``(2 n_dof + 2,)``, where the last two entries integrate the input power and the
+    dissipated power, so that the energy balance holds to the integrator's accuracy.
+    """
+
+    def __init__(self, params: ChainParams):
+        self.params = params
+        n, nm = params.n, params.n_modes
+        self.n, self.n_modes = n, nm
+        self.modes: tuple[LinkModes, ...] = tuple(
+            link_modes(lk.length, lk.rho, lk.EI, nm, params.tip_body(i))
+            for i, lk in enumerate(params.links))
+        flex = np.array([j.flexible for j in params.joints], dtype=bool)
+        self.flexible = flex
+        self.n_flex = int(flex.sum())
+        self.n_dof = self.n_flex + n + n * nm
+        # coordinate indices
+        ia = -np.ones(n, dtype=np.int64)
+        ia[flex] = np.arange(self.n_flex)
+        self.i_alpha = ia
+        self.i_theta = self.n_flex + np.arange(n, dtype=np.int64)
+        self.i_q = self.n_flex + n + nm * np.arange(n, dtype=np.int64)
+        self.i_actuated = np.where(flex, ia, self.i_theta)
+        tips = [m.tip_values() for m in self.modes]
+        self.phi_tip = np.array([t[0] for t in tips])
+        self.phi_tip_slope = np.array([t[1] for t in tips])
+        self.beta = np.array([m.beta for m in self.modes])
+        self.omega = np.array([m.omega for m in self.modes])
+        self.gram = np.array([m.gram() for m in self.modes])
+        self._build_constant_matrices()
+
+    # ------------------------------------------------------------------ assembly
+    def _build_constant_matrices(self) -> None:
+        p, n, nm, nd = self.params, self.n, self.n_modes, self.n_dof
+        M0 = np.zeros((nd, nd))
+        K = np.zeros((nd, nd))
+        D = np.zeros(nd)
+        B = np.zeros((nd, n))
+        for i, (lk, jt) in enumerate(zip(p.links, p.joints, strict=True)):
+            a = self.i_actuated[i]
+            M0[a, a] += jt.J
+            B[a, i] = 1.0
+            if jt.flexible:
+                ai, ti = self.i_alpha[i], self.i_theta[i]
+                K[ai, ai] += jt.ks
+                K[ti, ti] += jt.ks
+                K[ai, ti] -= jt.ks
+                K[ti, ai] -= jt.ks
+            qs = slice(self.i_q[i], self.i_q[i] + nm)
+            K[qs, qs] += np.diag(self.omega[i] ** 2 * lk.mass)
+            D[qs] = lk.damping_for(nm)
+        # payload rotation: w_P = sum theta_dot + sum phi'_ij(l) q_dot_ij (constant coefficients)
+        a = np.zeros(nd)
+        a[self.i_theta] = 1.0
+        for i in range(n):
+            a[self.i_q[i]:self.i_q[i] + nm] = self.phi_tip_slope[i]
+        M0 += p.payload.inertia * np.outer(a, a)
+        self.M0, self.K, self.D, self.B = M0, K, D, B
+        self.K_w = np.diag(K)[self.n_flex + n:]
+
+    @cached_property
+    def kernel_params(self) -> tuple:
+        """The parameter tuple ``P`` of :mod:`flexrun.models._kernels`."""
+        hub = np.array([j.hub_mass for j in self.params.joints] + [0.0])
+        hub[0] = 0.0
+        length = np.array([lk.length for lk in self.params.links])
+        return (np.int64(self.n), np.int64(self.n_modes), self.i_theta, self.i_q, length,
+                np.ascontiguousarray(self.phi_tip), np.ascontiguousarray(self.phi_tip_slope),
+                np.ascontiguousarray(self.gram), hub, float(self.params.payload.mass),
+                self.M0, self.K, self.D, self.B)
+
+    # ------------------------------------------------------------------ state helpers
+    @property
+    def n_state(self) -> int:
+        return 2 * self.n_dof + 2
+
+    def pack(self, theta=None, alpha=None, q=None, theta_dot=None, alpha_dot=None,
+             q_dot=None) -> np.ndarray:
+        """Build an augmented state from named parts (zeros where omitted).
+
+        ``alpha`` defaults to ``theta`` (no initial joint deflection); it is ignored for
+        rigid joints. ``q`` has shape (n, n_m).
+        """
+        n, nm, nd = self.n, self.n_modes, self.n_dof
+        th = np.zeros(n) if theta is None else np.asarray(theta, float).reshape(n)
+        thd = np.zeros(n) if theta_dot is None else np.asarray(theta_dot, float).reshape(n)
+        al = th if alpha is None else np.asarray(alpha, float).reshape(n)
+        ald = thd if alpha_dot is None else np.asarray(alpha_dot, float).reshape(n)
+        x = np.zeros(2 * nd + 2)
+        x[self.i_theta] = th
+        x[nd + self.i_theta] = thd
+        f = self.flexible
+        x[self.i_alpha[f]] = al[f]
+        x[nd + self.i_alpha[f]] = ald[f]
+        if q is not None:
+            x[self.n_flex + n:nd] = np.asarray(q, float).reshape(n * nm)
+        if q_dot is not None:
+            x[nd + self.n_flex + n:2 * nd] = np.asarray(q_dot, float).reshape(n * nm)
+        return x
+
+    def unpack(self, X: np.ndarray) -> dict[str, np.ndarray]:
+        """Split states of shape (N, n_state) into named arrays (alpha = theta if rigid)."""
+        X = np.atleast_2d(X)
+        n, nm, nd = self.n, self.n_modes, self.n_dof
+        N = X.shape[0]
+        theta = X[:, self.i_theta]
+        theta_dot = X[:, nd + self.i_theta]
+        alpha = theta.copy()
+        alpha_dot = theta_dot.copy()
+        f = self.flexible
+        alpha[:, f] = X[:, self.i_alpha[f]]
+        alpha_dot[:, f] = X[:, nd + self.i_alpha[f]]
+        q = X[:, self.n_flex + n:nd].reshape(N, n, nm)
+        q_dot = X[:, nd + self.n_flex + n:2 * nd].reshape(N, n, nm)
+        return dict(theta=theta, theta_dot=theta_dot, alpha=alpha, alpha_dot=alpha_dot,
+                    q=q, q_dot=q_dot, input_work=X[:, 2 * nd], dissipated=X[:, 2 * nd + 1])
+
+    # ------------------------------------------------------------------ equations
+    def mass_matrix(self, Q: np.ndarray) -> np.ndarray:
+        """``M(Q)``, shape (n_dof, n_dof) [SI]."""
+        Q = np.ascontiguousarray(Q, dtype=float)
+        return kernels.mass_bias(Q, np.zeros_like(Q), self.kernel_params)[0]
+
+    def bias(self, Q: np.ndarray, Qd: np.ndarray) -> np.ndarray:
+        """Velocity terms ``h(Q, Q_dot)`` (Coriolis and centrifugal), shape (n_dof,)."""
+        Q = np.ascontiguousarray(Q, dtype=float)
+        Qd = np.ascontiguousarray(Qd, dtype=float)
+        return kernels.mass_bias(Q, Qd, self.kernel_params)[1]
+
+    def rhs(self, x: np.ndarray, tau: np.ndarray, reference: bool = False) -> np.ndarray:
+        """Derivative of the augmented state for torques ``tau`` (n,).
+
+        ``reference=True`` uses the uncompiled Python kernels.
+        """
+        k = _kernels if reference else kernels
+        x = np.ascontiguousarray(x, dtype=float)
+        return k.rhs(x, np.asarray(tau, float), self.kernel_params)
+
+    def potential_energy(self, Q: np.ndarray) -> np.ndarray:
+        """``U = 1/2 Q^T K Q`` for one (n_dof,) or many (N, n_dof) configurations [J]."""
+        Q = np.atleast_2d(Q)
+        return 0.5 * np.einsum("ni,ij,nj->n", Q, self.K, Q)
+
+    def kinetic_energy(self, Q: np.ndarray, Qd: np.ndarray) -> float:
+        M = self.mass_matrix(Q)
+        return 0.5 * float(Qd @ M @ Qd)
+
+    def tip_deflection(self, q: np.ndarray) -> np.ndarray:
+        """``w_i = v_i(l_i)`` from modal coordinates of shape (N, n, n_m) -> (N, n) [m]."""
+        return np.einsum("Nij,ij->Ni", q, self.phi_tip)
+
+    def sample(self, X: np.ndarray) -> dict[str, np.ndarray]:
+        """Every output of spec section 9 that depends on the state alone.
+
+        Parameters
+        ----------
+        X : ndarray, shape (N, n_state)
+        """
+        X = np.ascontiguousarray(X, dtype=float)
+        out = self.unpack(X)
+        kin, ee = kernels.sample_outputs(X, self.kernel_params)
+        out["kinetic"] = kin
+        out["potential"] = self.potential_energy(X[:, :self.n_dof])
+        out["end_effector"] = ee
+        out["tip_deflection"] = self.tip_deflection(out["q"])
+        out["joint_deflection"] = out["alpha"] - out["theta"]
+        return out
+
+    def linearize(self, Q: np.ndarray | None = None, clamp: np.ndarray | None = None,
+                  ) -> np.ndarray:
+        """State matrix of the linearisation about rest at configuration Q.
+
+        At rest the velocity terms vanish to first order, so ``A = [[0, I], [-M^-1 K, -M^-1 D]]``.
+        ``clamp`` lists coordinate indices held fixed (removed).
+
+        Returns
+        -------
+        ndarray, shape (2 k, 2 k) with k the number of free coordinates.
+        """
+        nd = self.n_dof
+        Q = np.zeros(nd) if Q is None else np.asarray(Q, float)
+        free = np.setdiff1d(np.arange(nd), [] if clamp is None else clamp)
+        M = self.mass_matrix(Q)[np.ix_(free, free)]
+        K = self.K[np.ix_(free, free)]
+        D = np.diag(self.D)[np.ix_(free, free)]
+        k = len(free)
+        A = np.zeros((2 * k, 2 * k))
+        A[:k, k:] = np.eye(k)
+        A[k:, :k] = -np.linalg.solve(M, K)
+        A[k:, k:] = -np.linalg.solve(M, D)
+        return A

@@ -1,0 +1,295 @@
+"""Assumed-mode shapes of a clamped beam carrying a rigid tip body (spec section 4).
+
+Each mode of link i is
+
+    phi(x) = N [cos(b x) - cosh(b x) + gamma (sin(b x) - sinh(b x))]
+
+which is clamped at x = 0. At x = l the beam carries a rigid tip body (mass ``Mt``, first
+moment ``St`` about the tip along the link axis, rotational inertia ``It`` about the tip), so
+that with ``omega^2 = b^4 EI / rho``::
+
+    EI phi'''(l) = -omega^2 (Mt phi(l) + St phi'(l))
+    EI phi''(l)  = +omega^2 (St phi(l) + It phi'(l))
+
+The eigenvalues ``b`` are the positive roots of the 2x2 determinant of these conditions, found
+numerically by bracketing on a fine grid and refining by bisection to the last bit. The shapes are
+normalised so that the mass operator (beam plus tip body) is ``m = rho l`` times the identity,
+and they are signed so that ``phi(l) > 0``.
+
+Everything here is a pure function of the link data: no I/O, no global state.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+from flexrun.errors import ModelError
+
+__all__ = ["TipBody", "LinkModes", "link_modes", "N_QUADRATURE"]
+
+#: Gauss-Legendre points used for every modal integral (exact to round-off for the mode
+#: counts flexrun supports: the integrands are entire functions of modest frequency).
+N_QUADRATURE = 96
+
+
+@dataclass(frozen=True)
+class TipBody:
+    """Rigid body at the tip of a link, as seen by that link's mode shapes.
+
+    Attributes
+    ----------
+    mass : float
+        ``Mt`` [kg].
+    first_moment : float
+        ``St`` [kg m], about the tip, along the link axis (positive outboard).
+    inertia : float
+        ``It`` [kg m^2], about the tip.
+    """
+
+    mass: float = 0.0
+    first_moment: float = 0.0
+    inertia: float = 0.0
+
+
+@dataclass(frozen=True)
+class LinkModes:
+    """Mode data of one link.
+
+    Attributes
+    ----------
+    beta : ndarray, shape (n_m,)
+        Eigenvalues ``b_j`` [1/m], ascending.
+    omega : ndarray, shape (n_m,)
+        Natural frequencies ``omega_j = b_j^2 sqrt(EI / rho)`` [rad/s].
+    gamma : ndarray, shape (n_m,)
+        Shape coefficients.
+    norm : ndarray, shape (n_m,)
+        Normalisation constants ``N_j``.
+    length, rho, EI : float
+        The link data the modes were built for.
+    tip : TipBody
+        The tip body used in the boundary conditions.
+    """
+
+    beta: np.ndarray
+    omega: np.ndarray
+    gamma: np.ndarray
+    norm: np.ndarray
+    length: float
+    rho: float
+    EI: float
+    tip: TipBody
+
+    @property
+    def n_modes(self) -> int:
+        return len(self.beta)
+
+    @property
+    def mass(self) -> float:
+        return self.rho * self.length
+
+    def shapes(self, x: np.ndarray, derivative: int = 0) -> np.ndarray:
+        """Evaluate the mode shapes or one of their derivatives.
+
+        Parameters
+        ----------
+        x : array_like, shape (k,)
+            Positions along the link [m].
+        derivative : int
+            0 to 3.
+
+        Returns
+        -------
+        ndarray, shape (k, n_m)
+        """
+        x = np.atleast_1d(np.asarray(x, dtype=float))
+        return _shape(self.beta, self.gamma, self.norm, x, derivative)
+
+    def tip_values(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(phi_j(l), phi_j'(l))``, each of shape (n_m,)."""
+        xl = np.array([self.length])
+        return self.shapes(xl, 0)[0], self.shapes(xl, 1)[0]
+
+    def gram(self) -> np.ndarray:
+        """rho-weighted Gram matrix of the basis ``(1, x, phi_1, ..., phi_nm)``.
+
+        Returns
+        -------
+        ndarray, shape (2 + n_m, 2 + n_m)
+            ``G[a, b] = int_0^l rho B_a(x) B_b(x) dx`` [kg m^(p)].
+        """
+        x, w = _quadrature(self.length)
+        basis = np.column_stack([np.ones_like(x), x, self.shapes(x, 0)])
+        return self.rho * (basis * w[:, None]).T @ basis
+
+    def stiffness_integrals(self) -> np.ndarray:
+        """``int_0^l EI phi_j'' phi_k'' dx``, shape (n_m, n_m) [N m]."""
+        x, w = _quadrature(self.length)
+        d2 = self.shapes(x, 2)
+        return self.EI * (d2 * w[:, None]).T @ d2
+
+    def mass_integrals(self) -> np.ndarray:
+        """Beam plus tip-body mass operator on the modes, shape (n_m, n_m) [kg]."""
+        x, w = _quadrature(self.length)
+        phi = self.shapes(x, 0)
+        beam = self.rho * (phi * w[:, None]).T @ phi
+        p, s = self.tip_values()
+        tip = self.tip
+        coupling = tip.first_moment * (np.outer(p, s) + np.outer(s, p))
+        return beam + tip.mass * np.outer(p, p) + coupling + tip.inertia * np.outer(s, s)
+
+    def boundary_residuals(self) -> np.ndarray:
+        """Residuals of the two tip conditions, shape (2, n_m), relative to their terms."""
+        xl = np.array([self.length])
+        p, s, d2, d3 = (self.shapes(xl, k)[0] for k in range(4))
+        w2 = self.omega**2
+        t = self.tip
+        shear = self.EI * d3 + w2 * (t.mass * p + t.first_moment * s)
+        moment = self.EI * d2 - w2 * (t.first_moment * p + t.inertia * s)
+        # each condition is a difference of terms of size EI b^k N cosh(b l): measure against it
+        size = np.abs(self.norm) * np.cosh(self.beta * self.length) * self.EI
+        scale1 = size * self.beta**3
+        scale2 = size * self.beta**2
+        return np.vstack([shear / scale1, moment / scale2])
+
+
+@functools.lru_cache(maxsize=4)
+def _gauss_legendre(n: int) -> tuple[np.ndarray, np.ndarray]:
+    # leggauss solves an eigenproblem (about 10 ms for 96 points): compute it once
+    return np.polynomial.legendre.leggauss(n)
+
+
+def _quadrature(length: float) -> tuple[np.ndarray, np.ndarray]:
+    z, w = _gauss_legendre(N_QUADRATURE)
+    return 0.5 * length * (z + 1.0), 0.5 * length * w
+
+
+def _shape(beta, gamma, norm, x, derivative):
+    bx = np.outer(x, beta)
+    c, s, ch, sh = np.cos(bx), np.sin(bx), np.cosh(bx), np.sinh(bx)
+    # derivatives of (cos - cosh) and (sin - sinh) in units of b^k
+    u0, u1 = {
+        0: (c - ch, s - sh),
+        1: (-s - sh, c - ch),
+        2: (-c - ch, -s - sh),
+        3: (s - sh, -c - ch),
+    }[derivative]
+    return norm * beta**derivative * (u0 + gamma * u1)
+
+
+def _rows(lam: float, mu: float, sigma: float, iota: float) -> np.ndarray:
+    """Tip-condition rows at dimensionless ``lam = b l``, divided by cosh(lam).
+
+    Returns a 2x2 array ``R`` with condition k reading ``R[k, 0] + gamma R[k, 1] = 0``.
+    ``mu = Mt/m``, ``sigma = St/(m l)``, ``iota = It/(m l^2)``.
+    """
+    c, s = np.cos(lam), np.sin(lam)
+    ch = np.cosh(lam)
+    th = np.tanh(lam)
+    cs, ss = c / ch, s / ch  # trig scaled by 1/cosh
+    U = (cs - 1.0, ss - th)          # phi(l)
+    V = (-ss - th, cs - 1.0)         # phi'(l) / b
+    W = (-cs - 1.0, -ss - th)        # phi''(l) / b^2
+    X = (ss - th, -cs - 1.0)         # phi'''(l) / b^3
+    R = np.empty((2, 2))
+    for k in range(2):
+        R[0, k] = X[k] + lam * mu * U[k] + lam**2 * sigma * V[k]
+        R[1, k] = W[k] - lam**2 * sigma * U[k] - lam**3 * iota * V[k]
+    return R
+
+
+def _det(lam, mu, sigma, iota):
+    R = _rows(lam, mu, sigma, iota)
+    return R[0, 0] * R[1, 1] - R[0, 1] * R[1, 0]
+
+
+def _bisect(f, a: float, b: float, fa: float, args: tuple) -> float:
+    """Root of f in [a, b] (f(a) = fa and f(b) of opposite signs) to the last bit.
+
+    Plain bisection: 60 halvings of a 0.01-wide bracket reach the spacing of doubles, and
+    it avoids importing scipy.optimize (a third of a cold start).
+    """
+    for _ in range(200):
+        m = 0.5 * (a + b)
+        if m <= a or m >= b:
+            break
+        fm = f(m, *args)
+        if fm == 0.0:
+            return m
+        if np.sign(fm) == np.sign(fa):
+            a, fa = m, fm
+        else:
+            b = m
+    return 0.5 * (a + b)
+
+
+def link_modes(length: float, rho: float, EI: float, n_modes: int, tip: TipBody | None = None,
+               ) -> LinkModes:
+    """Mode shapes of one link with a rigid tip body.
+
+    Parameters
+    ----------
+    length : float
+        Link length ``l`` [m], > 0.
+    rho : float
+        Linear mass density [kg/m], > 0.
+    EI : float
+        Flexural rigidity [N m^2], > 0.
+    n_modes : int
+        Number of modes, >= 1.
+    tip : TipBody, optional
+        Tip body; ``None`` means clamped-free.
+
+    Returns
+    -------
+    LinkModes
+
+    Raises
+    ------
+    ModelError
+        If the parameters are not physical or fewer than ``n_modes`` roots are found.
+    """
+    tip = tip or TipBody()
+    if length <= 0 or rho <= 0 or EI <= 0:
+        raise ModelError("link length, rho and EI must be positive")
+    if n_modes < 1:
+        raise ModelError("n_modes must be >= 1")
+    if tip.mass < 0 or tip.inertia < 0:
+        raise ModelError("tip mass and inertia must be non-negative")
+    m = rho * length
+    mu, sigma, iota = tip.mass / m, tip.first_moment / (m * length), tip.inertia / (m * length**2)
+
+    roots: list[float] = []
+    step = 0.01
+    lam_prev = 1e-3
+    d_prev = _det(lam_prev, mu, sigma, iota)
+    lam_max = np.pi * (n_modes + 2) + 10.0
+    while len(roots) < n_modes and lam_prev < lam_max:
+        lam = lam_prev + step
+        d = _det(lam, mu, sigma, iota)
+        if d == 0.0:
+            roots.append(lam)
+        elif np.sign(d) != np.sign(d_prev):
+            roots.append(_bisect(_det, lam_prev, lam, d_prev, (mu, sigma, iota)))
+        lam_prev, d_prev = lam, d
+    if len(roots) < n_modes:
+        raise ModelError(f"found only {len(roots)} of {n_modes} mode eigenvalues")
+
+    lam = np.array(roots[:n_modes])
+    beta = lam / length
+    gamma = np.empty(n_modes)
+    for j, lj in enumerate(lam):
+        R = _rows(lj, mu, sigma, iota)
+        k = 0 if abs(R[0, 1]) >= abs(R[1, 1]) else 1
+        gamma[j] = -R[k, 0] / R[k, 1]
+    omega = beta**2 * np.sqrt(EI / rho)
+
+    unit = LinkModes(beta, omega, gamma, np.ones(n_modes), length, rho, EI, tip)
+    p_tip, _ = unit.tip_values()
+    modal_mass = np.diag(unit.mass_integrals())
+    norm = np.sqrt(m / modal_mass) * np.sign(p_tip)
+    norm[norm == 0] = np.sqrt(m / modal_mass[norm == 0])
+    return LinkModes(beta, omega, gamma, norm, length, rho, EI, tip)
