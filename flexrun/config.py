@@ -169,6 +169,12 @@ class ReferenceConfig(_Strict):
     t_d: Positive
 
 
+class MetricsConfig(_Strict):
+    """Settings of the run's metrics: ``settle_band`` [rad] of the settling time."""
+
+    settle_band: Positive = 1e-3
+
+
 class ControllerConfig(BaseModel):
     """Controller ``name`` (a registered controller) and its own options.
 
@@ -198,6 +204,7 @@ class Config(_Strict):
     controller: ControllerConfig = Field(default_factory=ControllerConfig)
     solver: SolverConfig = Field(default_factory=SolverConfig)
     initial: InitialConfig = Field(default_factory=InitialConfig)
+    metrics: MetricsConfig | None = None
     sweep: dict[str, Any] | None = None
     _source: str = PrivateAttr(default="config")
 

@@ -23,7 +23,7 @@ from flexrun import inputs as _inputs
 from flexrun.config import Config, config_hash, load_config, run_id
 from flexrun.errors import ConfigError, FlexrunError
 from flexrun.integrators import StepTooLarge, integrate
-from flexrun.metrics import run_metrics
+from flexrun.metrics import DEFAULT_SETTLE_BAND, rigid_end_effector, run_metrics
 from flexrun.registry import UnknownPlugin, controller_registry, model_registry
 
 __all__ = ["RunResult", "build_model", "build_signal", "build_reference", "build_controller",
@@ -133,7 +133,7 @@ def _feedback(controller, signal, saturation, n):
     return saturated
 
 
-def _series(model, integ, reference) -> dict[str, np.ndarray]:
+def _series(model, integ, reference, lengths) -> dict[str, np.ndarray]:
     out = model.sample(integ.x)
     data = {
         "inputs/torque": integ.tau,
@@ -152,6 +152,7 @@ def _series(model, integ, reference) -> dict[str, np.ndarray]:
         pos, vel, _ = reference(integ.t)
         data["reference/theta_d"] = pos
         data["reference/theta_dot_d"] = vel
+        data["reference/end_effector_d"] = rigid_end_effector(pos, lengths)
     return data
 
 
@@ -181,6 +182,7 @@ def simulate(config: Config | str | Path, overrides=()) -> RunResult:
     signal = build_signal(config, model.n)
     reference = build_reference(config)
     controller = build_controller(config, model, reference)
+    lengths = [lk.length for lk in config.links]
     ini = config.initial
     x0 = model.pack(ini.theta, ini.alpha, ini.q, ini.theta_dot, ini.alpha_dot, ini.q_dot)
     s = config.solver
@@ -204,11 +206,12 @@ def simulate(config: Config | str | Path, overrides=()) -> RunResult:
         info: dict[str, Any] = {}
     else:
         t = integ.t
-        data = _series(model, integ, reference)
+        data = _series(model, integ, reference, lengths)
         data.update(controller.series(t))
         info = {"nfev": integ.nfev, "n_steps": integ.n_steps, "message": integ.message}
     t_settle = reference.t_d + 0.5 if reference is not None else None
-    metrics = run_metrics(t, data, t_settle) if len(t) else {}
+    band = config.metrics.settle_band if config.metrics is not None else DEFAULT_SETTLE_BAND
+    metrics = run_metrics(t, data, t_settle, lengths, band) if len(t) else {}
     if len(t):
         metrics.update(controller.metrics(data))
     info["wall_time_s"] = time.perf_counter() - start

@@ -48,10 +48,18 @@ def _default_columns(df, sweep_keys: list[str]) -> list[str]:
     return cols
 
 
+def _header(col: str) -> str:
+    """A metric column's name with its unit from the catalogue (``peak_torque.0 [N m]``)."""
+    from flexrun.catalogue import METRICS
+
+    info = METRICS.get(col.split(".", 1)[0])
+    return f"{col} [{info.unit}]" if info is not None and info.unit else col
+
+
 def _format(df) -> str:
     import pandas as pd
 
-    out = df.copy()
+    out = df.rename(columns=_header)
     for c in out.columns:
         if pd.api.types.is_float_dtype(out[c]):
             out[c] = out[c].map(lambda v: "" if pd.isna(v) else f"{v:.4g}")
@@ -141,13 +149,16 @@ def _show_run(path: Path) -> None:
         for line in str(attrs["error"]).rstrip().splitlines():
             click.echo(f"    {line}")
     if metrics:
+        from flexrun.catalogue import metric_info
+
         click.echo("  metrics:")
         for k, v in sorted(metrics.items()):
             if hasattr(v, "tolist"):
                 v = v.tolist()
             txt = (", ".join(f"{x:.6g}" for x in v) if isinstance(v, list)
                    else f"{v:.6g}" if isinstance(v, float) else str(v))
-            click.echo(f"    {k:<26}{txt}")
+            unit = metric_info(k, v).unit
+            click.echo(f"    {k:<26}{txt}" + (f" {unit}" if unit and unit != "-" else ""))
     click.echo("  config:")
     for line in str(attrs.get("config_toml", "")).rstrip().splitlines():
         click.echo(f"    {line}")

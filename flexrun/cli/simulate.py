@@ -16,9 +16,25 @@ set_option = click.option("--set", "overrides", multiple=True, metavar="KEY=VALU
                                "Repeatable.")
 
 
+#: Metrics ``simulate`` prints for a tracking run.
+_TRACKING_ROWS = ("rms_tracking_error", "max_tracking_error", "final_tracking_error",
+                  "max_end_effector_error", "settling_time", "overshoot",
+                  "residual_tip_vibration", "max_joint_deflection", "peak_torque", "rms_torque")
+
+
 def _fmt(v) -> str:
     a = np.atleast_1d(np.asarray(v, dtype=float))
     return ", ".join(f"{x:.4g}" for x in a)
+
+
+def _with_unit(name: str, value) -> str:
+    """``"0.004, 0.002 rad"``: the value with its unit from the metric catalogue."""
+    from flexrun.catalogue import metric_info
+
+    if isinstance(value, str):
+        return value
+    unit = metric_info(name, value).unit
+    return _fmt(value) + (f" {unit}" if unit and unit != "-" else "")
 
 
 @main.command()
@@ -45,12 +61,8 @@ def simulate(config: Path, store: Path, overrides: tuple[str, ...], quiet: bool)
         if m:
             rows += [("max |tip defl.|", f"{_fmt(m['max_tip_deflection'])} m"),
                      ("energy residual", f"{m['energy_residual']:.3g}")]
-            for key, unit in (("rms_tracking_error", "rad"), ("max_tracking_error", "rad"),
-                              ("final_tracking_error", "rad"), ("residual_tip_vibration", "m"),
-                              ("max_joint_deflection", "rad"), ("peak_torque", "N m"),
-                              ("rms_torque", "N m")):
-                if key in m and cfg.reference is not None:
-                    rows.append((key, f"{_fmt(m[key])} {unit}"))
+            if cfg.reference is not None:
+                rows += [(key, _with_unit(key, m[key])) for key in _TRACKING_ROWS if key in m]
         width = max(19, *(len(label) + 2 for label, _ in rows))
         for label, value in rows:
             click.echo(f"{label + ':':<{width}}{value}")
@@ -95,7 +107,7 @@ def info(result: Path) -> None:
         click.echo(f"  {'omega [rad/s]':<16}{_fmt(r['modes/omega'].ravel())}")
     width = max((len(k) for k in r.metrics), default=0) + 2
     for k, v in sorted(r.metrics.items()):
-        click.echo(f"  {k:<{width}}{_fmt(v) if not isinstance(v, str) else v}")
+        click.echo(f"  {k:<{width}}{_with_unit(k, v)}")
 
 
 @main.command()

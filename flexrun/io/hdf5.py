@@ -33,6 +33,7 @@ UNITS = {
     "outputs/energy/kinetic": "J", "outputs/energy/potential": "J",
     "outputs/energy/input_work": "J", "outputs/energy/dissipated": "J",
     "reference/theta_d": "rad", "reference/theta_dot_d": "rad/s",
+    "reference/end_effector_d": "m",
     "reference/theta_plan": "rad", "reference/theta_dot_plan": "rad/s",
     "modes/beta": "1/m", "modes/omega": "rad/s", "modes/phi_tip": "-",
     "modes/phi_tip_slope": "1/m",

@@ -15,6 +15,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from flexrun.catalogue import BOOKKEEPING, metric_info
 from flexrun.report.runs import Factor, Run, varied_factors
 from flexrun.report.style import (
     LETTERS,
@@ -25,19 +26,8 @@ from flexrun.report.style import (
     run_colour,
 )
 
-__all__ = ["sweep_figures", "metric_table", "METRIC_UNITS", "parameter_unit"]
+__all__ = ["sweep_figures", "metric_table", "parameter_unit"]
 
-#: Units of the standard metrics (flexrun.metrics and the controllers).
-METRIC_UNITS = {
-    "energy_residual": "-", "max_tip_deflection": "m", "final_tip_deflection": "m",
-    "max_joint_deflection": "rad", "final_theta": "rad", "peak_torque": "N m",
-    "rms_torque": "N m", "final_energy": "J", "rms_tracking_error": "rad",
-    "max_tracking_error": "rad", "final_tracking_error": "rad",
-    "residual_tip_vibration": "m", "t_end": "s", "residual_window_start": "s",
-    "settling_time": "s", "wall_time_s": "s",
-}
-#: Bookkeeping entries of /metrics that are not results.
-_SKIP = {"t_end", "residual_window_start"}
 #: Units of config fields, by the last name of the dotted path.
 _PARAM_UNITS = {
     "length": "m", "rho": "kg/m", "EI": "N m²", "damping": "N m s", "Ir": "kg m²", "G": "-",
@@ -62,7 +52,7 @@ def parameter_unit(key: str) -> str:
 def metric_table(runs: Sequence[Run]) -> dict[str, np.ndarray]:
     """Every numeric metric of the runs: name -> array (n_runs, k), NaN where missing."""
     names = list(dict.fromkeys(k for r in runs for k, v in r.result.metrics.items()
-                               if not isinstance(v, str) and k not in _SKIP))
+                               if not isinstance(v, str) and k not in BOOKKEEPING))
     out = {}
     for name in names:
         vals = [np.atleast_1d(np.asarray(r.result.metrics.get(name, np.nan), float)).ravel()
@@ -143,7 +133,7 @@ def _factor_page(runs, factor: Factor, others: Sequence[Factor], names: Sequence
             ax.set_xticks(range(len(ticks)), ticks)
         ax.set_title(f"({LETTERS[n_ax]}) {name}", loc="left", fontsize=9, pad=10)
         ax.set_xlabel(axis_label(factor.key, parameter_unit(factor.key)), fontsize=8)
-        ax.set_ylabel(axis_label(name, METRIC_UNITS.get(name, "-")), fontsize=8)
+        ax.set_ylabel(axis_label(name, metric_info(name).unit), fontsize=8)
         ax.tick_params(labelsize=7)
         ax.grid(True, lw=0.3, alpha=0.6)
     for ax in axes[len(names):]:
