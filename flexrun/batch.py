@@ -34,32 +34,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flexrun.errors import ModelError
+from flexrun.errors import BatchStepTooLarge, ModelError
 from flexrun.inputs import InputSignal, constant
-from flexrun.integrators import IntegrationResult, StepTooLarge, rk4_max_stable_step
+from flexrun.integrators import IntegrationResult, rk4_max_stable_step
 from flexrun.models._jit import kernels
 from flexrun.models.chain import Chain
 
 __all__ = ["BatchResult", "integrate_batch", "sample_batch", "structure_key",
            "BatchStepTooLarge"]
-
-
-class BatchStepTooLarge(StepTooLarge):
-    """The fixed step is outside RK4's stability region for one member of the batch.
-
-    Attributes
-    ----------
-    member : int
-        Index of the first offending member.
-    """
-
-    def __init__(self, member: int, dt: float, dt_max: float, lam: complex):
-        self.member = member
-        super().__init__(dt, dt_max, lam)
-        self.args = (f"batch member {member}: {self.args[0]}",)
-
-    def __str__(self) -> str:
-        return self.args[0]
 
 
 @dataclass

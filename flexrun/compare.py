@@ -33,7 +33,6 @@ Example::
 
 from __future__ import annotations
 
-import datetime as _dt
 import fnmatch
 import json
 import math
@@ -46,11 +45,15 @@ import numpy as np
 
 from flexrun.errors import StoreError
 from flexrun.io.atomic import atomic_path
+from flexrun.util.dotted import flatten
+from flexrun.util.jsonsafe import json_safe
+from flexrun.util.timestamps import utc_timestamp
+from flexrun.util.tomlvalues import parse_stored_config
 
 __all__ = ["Tolerance", "ToleranceTable", "Row", "RunComparison", "Comparison",
            "DEFAULT_RTOL", "DEFAULT_ATOL", "BUILTIN_TOLERANCES", "EXIT_CODES",
            "compare_results", "compare_paths", "parse_window", "parse_tolerance",
-           "result_files", "run_files", "manifest_files", "write_baseline", "flatten_config"]
+           "result_files", "run_files", "manifest_files", "write_baseline"]
 
 #: Default relative tolerance (fraction of each signal's range).
 DEFAULT_RTOL = 1e-6
@@ -304,7 +307,7 @@ class Comparison:
         return EXIT_CODES[self.status]
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain data for ``--json`` (infinities and NaN as strings)."""
+        """Plain data for ``--json`` (NaN and infinities as ``None``, :mod:`~flexrun.util`)."""
         def run_dict(r: RunComparison) -> dict[str, Any]:
             d = {k: v for k, v in asdict(r).items() if k != "rows"}
             d["baseline"] = str(r.baseline) if r.baseline else None
@@ -320,7 +323,7 @@ class Comparison:
                "extra": [str(p) for p in self.extra],
                "n_runs": len(self.runs),
                "n_missing": sum(r.status == "missing" for r in self.runs)}
-        return _json_safe(out)
+        return json_safe(out)
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2)
@@ -336,18 +339,6 @@ class Comparison:
         lines.append(f"{self.status.upper()}: {len(self.runs) - n_bad}/{len(self.runs)} runs "
                      f"pass" + (f", {len(self.extra)} extra" if self.extra else ""))
         return "\n".join(lines)
-
-
-def _json_safe(v: Any) -> Any:
-    if isinstance(v, dict):
-        return {k: _json_safe(x) for k, x in v.items()}
-    if isinstance(v, list | tuple):
-        return [_json_safe(x) for x in v]
-    if isinstance(v, float | np.floating) and not math.isfinite(v):
-        return str(float(v))
-    if isinstance(v, np.generic):
-        return v.item()
-    return v
 
 
 def _fmt(v: float) -> str:
@@ -458,8 +449,8 @@ def _metric_scale(name: str, base_v: np.ndarray, new_v: np.ndarray, base) -> np.
 
 def _config_diff(base, new) -> list[str]:
     try:
-        a, b = flatten_config(base.config_data()), flatten_config(new.config_data())
-    except Exception:  # noqa: BLE001 - config text is informative only
+        a, b = flatten(base.config_data()), flatten(new.config_data())
+    except StoreError:  # config text is informative only
         return []
     keys = sorted(set(a) | set(b))
     diffs = [f"{k}: {a.get(k, '-')} -> {b.get(k, '-')}" for k in keys
@@ -467,20 +458,6 @@ def _config_diff(base, new) -> list[str]:
     if len(diffs) > 8:
         diffs = diffs[:8] + [f"... and {len(diffs) - 8} more"]
     return diffs
-
-
-def flatten_config(data: Any, prefix: str = "") -> dict[str, Any]:
-    """Nested dicts and lists -> ``{"links.0.EI": 1.0, ...}`` with scalar leaves."""
-    out: dict[str, Any] = {}
-    if isinstance(data, dict):
-        for k, v in data.items():
-            out.update(flatten_config(v, f"{prefix}{k}."))
-    elif isinstance(data, list):
-        for i, v in enumerate(data):
-            out.update(flatten_config(v, f"{prefix}{i}."))
-    else:
-        out[prefix[:-1]] = data
-    return out
 
 
 def _load(path_or_result):
@@ -701,9 +678,7 @@ def _identity(path: Path) -> dict[str, str]:
         raise StoreError(f"{path}: not a readable flexrun result ({exc})") from None
     key = ""
     try:
-        import tomllib
-
-        cfg = tomllib.loads(str(a.get("config_toml", "")))
+        cfg = parse_stored_config(a.get("config_toml", ""), where=str(path))
         params = {k: v for k, v in cfg.items() if k not in ("name", "sweep", "solver")}
         key = json.dumps(params, sort_keys=True)
     except Exception:  # noqa: BLE001 - unreadable config: cannot match by parameters
@@ -840,8 +815,7 @@ def write_baseline(source, path: str | Path, every: int | None = None,
             f.attrs[k] = v
         f.attrs["baseline_downsample"] = int(every)
         f.attrs["baseline_source_samples"] = len(t)
-        f.attrs["baseline_created_utc"] = _dt.datetime.now(_dt.UTC).isoformat(
-            timespec="seconds")
+        f.attrs["baseline_created_utc"] = utc_timestamp()
         for k, v in (extra_attrs or {}).items():
             f.attrs[k] = v
         tds = f.create_dataset("time", data=t[keep], **opts)

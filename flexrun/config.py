@@ -26,6 +26,7 @@ from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError,
 from flexrun.errors import ConfigError
 from flexrun.integrators import METHODS
 from flexrun.models.presets import ALIASES, PRESETS, preset_data
+from flexrun.util.tomlvalues import parse_literal
 from flexrun.version import MODEL_VERSION
 
 __all__ = ["Config", "load_config", "parse_config", "apply_overrides", "parse_override",
@@ -283,14 +284,7 @@ def parse_override(text: str) -> tuple[list[str | int], Any]:
     key, raw = key.strip(), raw.strip()
     if not key or not re.fullmatch(r"[A-Za-z_][\w-]*(\.([\w-]+))*", key):
         raise ConfigError(f"bad key {key!r}", source=f"--set {text}")
-    try:
-        value = tomllib.loads(f"v = {raw}")["v"]
-    except tomllib.TOMLDecodeError:
-        if re.fullmatch(r"[\w.+-]+", raw):
-            value = raw
-        else:
-            raise ConfigError(f"value {raw!r} is not a TOML literal", source=f"--set {text}",
-                              field=key) from None
+    value = parse_literal(raw, source=f"--set {text}", field=key)
     path: list[str | int] = [int(p) if p.isdigit() else p for p in key.split(".")]
     return path, value
 

@@ -1,12 +1,30 @@
 """Typed exceptions of flexrun.
 
 Every error a user can cause derives from :class:`FlexrunError`; the CLI turns
-:class:`ConfigError` into exit code 2 and a one-line message, never a traceback.
+:class:`ConfigError`, :class:`StoreError` and :class:`SweepChanged` into exit code 2 and a
+one-line message, never a traceback. This module is the one home of every exception type of
+flexrun (the modules that raise them import them from here).
+
+Hierarchy::
+
+    FlexrunError
+      ConfigError (ValueError)          a config, an override or a CLI value is bad
+      ModelError (ValueError)           the model cannot be built from the parameters
+        StepTooLarge                    RK4's fixed step is unstable for the model
+          BatchStepTooLarge             ... for one member of a batch
+      InputError (ValueError)           an input signal or reference cannot be built
+      UnknownPlugin (KeyError)          no registry entry of that name
+      UnknownPreset (KeyError)          no preset of that name
+      SimulationError (RuntimeError)    a run failed (NaN, Inf, solver failure)
+      StoreError (OSError)              the result store cannot be read or written
+      SweepChanged                      a sweep's definition differs from its manifest
 """
 
 from __future__ import annotations
 
-__all__ = ["FlexrunError", "ConfigError", "ModelError", "SimulationError", "StoreError"]
+__all__ = ["FlexrunError", "ConfigError", "ModelError", "StepTooLarge", "BatchStepTooLarge",
+           "InputError", "UnknownPlugin", "UnknownPreset", "SimulationError", "StoreError",
+           "SweepChanged"]
 
 
 class FlexrunError(Exception):
@@ -46,9 +64,73 @@ class ModelError(FlexrunError, ValueError):
     """The physical model cannot be built from the given parameters."""
 
 
+class StepTooLarge(ModelError):
+    """The fixed step is outside RK4's stability region for this model.
+
+    Attributes
+    ----------
+    dt, dt_max : float
+        The step and the largest stable step [s].
+    lam : complex
+        The eigenvalue of the linearisation that limits the step [1/s].
+    """
+
+    def __init__(self, dt: float, dt_max: float, lam: complex):
+        self.dt, self.dt_max, self.lam = dt, dt_max, lam
+        super().__init__(
+            f"dt = {dt:g} s is too large for RK4 on this model: the linearisation has an "
+            f"eigenvalue {lam.real:.4g}{lam.imag:+.4g}j 1/s, so RK4 is stable only for "
+            f"dt < {dt_max:.3g} s. Use a smaller solver.dt or an implicit solver "
+            f"(solver.method = \"Radau\" or \"BDF\").")
+
+
+class BatchStepTooLarge(StepTooLarge):
+    """The fixed step is outside RK4's stability region for one member of the batch.
+
+    Attributes
+    ----------
+    member : int
+        Index of the first offending member.
+    """
+
+    def __init__(self, member: int, dt: float, dt_max: float, lam: complex):
+        self.member = member
+        super().__init__(dt, dt_max, lam)
+        self.args = (f"batch member {member}: {self.args[0]}",)
+
+    def __str__(self) -> str:
+        return self.args[0]
+
+
+class InputError(FlexrunError, ValueError):
+    """An input signal or a reference trajectory cannot be built from the given values."""
+
+
+class _NameNotFound(FlexrunError, KeyError):
+    """A name that is not known (a ``KeyError`` whose message is not quoted)."""
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else ""
+
+
+class UnknownPlugin(_NameNotFound):
+    """No entry of that name in a plugin registry."""
+
+
+class UnknownPreset(_NameNotFound):
+    """No model preset of that name (``"I"``..``"IV"`` or an alias)."""
+
+
 class SimulationError(FlexrunError, RuntimeError):
     """A simulation failed while running (NaN, Inf, solver failure)."""
 
 
 class StoreError(FlexrunError, OSError):
     """The result store cannot be read or written."""
+
+
+class SweepChanged(FlexrunError):
+    """A sweep's definition differs from its manifest in the store (CLI exit code 2).
+
+    Not a :class:`StoreError`: the store is readable, the request conflicts with it.
+    """

@@ -152,7 +152,8 @@ def run_job(job: Job) -> Outcome:
     Holds the run's file lock while computing, so two sweeps sharing a point compute it once:
     the second finds the result done (``computed=False``) unless ``job.force``.
     """
-    from flexrun.io.store import Store, plain
+    from flexrun.io.store import Store
+    from flexrun.util.jsonsafe import json_safe
 
     store = Store(job.store)
     t0, c0 = time.perf_counter(), time.thread_time()
@@ -167,7 +168,7 @@ def run_job(job: Job) -> Outcome:
         if _terminating:  # stopped, not failed: numba may have turned SystemExit into an error
             raise SystemExit(143)
         store.write(result)
-    return Outcome(job.index, job.run_id, result.status, result.error, plain(result.metrics),
+    return Outcome(job.index, job.run_id, result.status, result.error, json_safe(result.metrics),
                    float(result.info.get("wall_time_s", 0.0)), time.perf_counter() - t0, True,
                    _worker_name(), job.attempt + 1, time.thread_time() - c0)
 

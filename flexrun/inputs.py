@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flexrun.errors import InputError
+
 __all__ = ["PiecewiseLinear", "InputSignal", "bang_bang", "step", "constant", "table",
            "Quintic"]
 
@@ -38,7 +40,7 @@ class PiecewiseLinear:
     def __post_init__(self):
         k = np.asarray(self.knots, float)
         if k.ndim != 1 or len(k) < 1 or np.any(np.diff(k) <= 0):
-            raise ValueError("knots must be a non-empty, strictly increasing 1-D array")
+            raise InputError("knots must be a non-empty, strictly increasing 1-D array")
         object.__setattr__(self, "knots", k)
         object.__setattr__(self, "left", np.asarray(self.left, float).reshape(k.shape))
         object.__setattr__(self, "right", np.asarray(self.right, float).reshape(k.shape))
@@ -173,7 +175,7 @@ class Quintic:
         object.__setattr__(self, "theta0", np.atleast_1d(np.asarray(self.theta0, float)))
         object.__setattr__(self, "thetaf", np.atleast_1d(np.asarray(self.thetaf, float)))
         if self.t_d <= 0:
-            raise ValueError("t_d must be positive")
+            raise InputError("t_d must be positive")
 
     def __call__(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(theta_d, theta_dot_d, theta_ddot_d)`` at times t, each ``t.shape + (n,)``."""

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from flexrun.errors import ModelError
+from flexrun.errors import ModelError, StepTooLarge
 from flexrun.inputs import InputSignal
 from flexrun.models._jit import kernels
 from flexrun.models.chain import Chain
@@ -37,18 +37,6 @@ METHODS = ("rk4",) + ADAPTIVE_METHODS
 RK4_REAL_LIMIT = 2.785
 
 Feedback = Callable[[float, np.ndarray], np.ndarray]
-
-
-class StepTooLarge(ModelError):
-    """The fixed step is outside RK4's stability region for this model."""
-
-    def __init__(self, dt: float, dt_max: float, lam: complex):
-        self.dt, self.dt_max, self.lam = dt, dt_max, lam
-        super().__init__(
-            f"dt = {dt:g} s is too large for RK4 on this model: the linearisation has an "
-            f"eigenvalue {lam.real:.4g}{lam.imag:+.4g}j 1/s, so RK4 is stable only for "
-            f"dt < {dt_max:.3g} s. Use a smaller solver.dt or an implicit solver "
-            f"(solver.method = \"Radau\" or \"BDF\").")
 
 
 @dataclass

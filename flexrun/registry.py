@@ -16,14 +16,9 @@ from collections.abc import Callable
 from importlib.metadata import entry_points
 from typing import Any
 
+from flexrun.errors import UnknownPlugin
+
 __all__ = ["Registry", "model_registry", "controller_registry", "input_registry", "UnknownPlugin"]
-
-
-class UnknownPlugin(KeyError):
-    """No entry of that name in the registry."""
-
-    def __str__(self) -> str:
-        return str(self.args[0])
 
 
 class Registry:

@@ -49,6 +49,8 @@ from typing import Any
 
 from flexrun.config import Config, load_config, parse_config, run_id
 from flexrun.errors import ConfigError
+from flexrun.util.dotted import diff_flat, flatten
+from flexrun.util.tomlvalues import format_literal, parse_literal
 from flexrun.version import MODEL_VERSION
 
 __all__ = ["Axis", "SweepSpec", "Point", "Sweep", "parse_values", "parse_param",
@@ -61,7 +63,6 @@ _SPEC_KEYS = {"method", "params", "zip", "samples", "seed", "name"}
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
 _FUNC = re.compile(r"([A-Za-z_]\w*)\s*\((.*)\)", re.S)
 _KEY = re.compile(r"[A-Za-z_][\w-]*(\.[\w-]+)*")
-_BARE = re.compile(r"[\w.+-]+")
 _SIGNIFICANT = 12
 
 
@@ -139,18 +140,6 @@ def _split_top(text: str) -> list[str]:
         cur.append(ch)
     parts.append("".join(cur).strip())
     return parts
-
-
-def _literal(text: str, where: str) -> Any:
-    """A TOML literal (bare words are strings), as :func:`flexrun.config.parse_override`."""
-    if not text:
-        raise ConfigError("empty value", source=where)
-    try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        if _BARE.fullmatch(text):
-            return text
-        raise ConfigError(f"value {text!r} is not a TOML literal", source=where) from None
 
 
 def _number(text: str, where: str) -> int | float:
@@ -238,7 +227,7 @@ def parse_values(text: str, key: str = "", where: str = "--param") -> Axis:
         return _function(m.group(1), args, key, where)
     if m and m.group(1) == "choice":
         text = m.group(2)
-    values = tuple(_literal(p, where) for p in _split_top(text))
+    values = tuple(parse_literal(p, where) for p in _split_top(text))
     return Axis(key, values, text=text)
 
 
@@ -448,26 +437,6 @@ def parse_spec(table: dict | None, where: str = "config", params: list[str] = ()
 
 
 # ---------------------------------------------------------------------------- flat configs
-def flatten(data: Any, prefix: str = "", stop_at_lists: bool = False) -> dict[str, Any]:
-    """Nested tables and arrays to ``{"a.b.0.c": leaf}`` (dotted paths as in overrides)."""
-    out: dict[str, Any] = {}
-    if isinstance(data, dict):
-        for k, v in data.items():
-            out.update(flatten(v, f"{prefix}{k}.", stop_at_lists))
-    elif isinstance(data, list) and not stop_at_lists and data:
-        for i, v in enumerate(data):
-            out.update(flatten(v, f"{prefix}{i}.", stop_at_lists))
-    else:
-        out[prefix[:-1]] = data
-    return out
-
-
-def diff_flat(old: dict[str, Any], new: dict[str, Any]) -> dict[str, tuple[Any, Any]]:
-    """Keys whose values differ, ``{key: (old, new)}`` (``None`` for absent)."""
-    return {k: (old.get(k), new.get(k)) for k in sorted(set(old) | set(new))
-            if old.get(k) != new.get(k)}
-
-
 def _short(v: Any) -> str:
     if v is None:
         return "(absent)"
@@ -567,12 +536,6 @@ def sweep_id_for(source: str, spec: SweepSpec) -> str:
     return re.sub(r"[^\w.-]+", "_", base).strip("._") or "sweep"
 
 
-def _toml_literal(value: Any) -> str:
-    import tomli_w
-
-    return tomli_w.dumps({"v": value}).split("=", 1)[1].strip()
-
-
 def build_sweep(data: dict, source: str = "config", params: list[str] = (),
                 overrides: list[str] = (), sweep_id: str | None = None) -> Sweep:
     """Expand config data with a ``[sweep]`` table into validated points.
@@ -608,7 +571,7 @@ def build_sweep(data: dict, source: str = "config", params: list[str] = (),
     points = []
     for i, combo in enumerate(combos):
         text = params_text(combo)
-        ov = list(overrides) + [f"{k}={_toml_literal(v)}" for k, v in combo.items()]
+        ov = list(overrides) + [f"{k}={format_literal(v)}" for k, v in combo.items()]
         cfg = parse_config(data, source=f"{source} (sweep point {i}: {text})", overrides=ov)
         cfg.name = f"{label} [{text}]"
         cfg.sweep = None  # each point is a single run

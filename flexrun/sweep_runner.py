@@ -22,8 +22,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from flexrun.errors import ConfigError, StoreError
-from flexrun.io.store import Manifest, RunState, Store, plain
+from flexrun.errors import ConfigError, StoreError, SweepChanged
+from flexrun.io.store import Manifest, RunState, Store
 from flexrun.sweep import (
     Point,
     Sweep,
@@ -31,13 +31,10 @@ from flexrun.sweep import (
     diff_flat,
     format_diff,
 )
+from flexrun.util.jsonsafe import json_safe
 
 __all__ = ["PlanEntry", "SweepReport", "SweepChanged", "plan_sweep", "run_sweep",
            "parse_points"]
-
-
-class SweepChanged(StoreError):
-    """The sweep's definition differs from its manifest in the store (CLI exit code 2)."""
 
 
 @dataclass
@@ -194,11 +191,11 @@ def _new_manifest(sweep: Sweep, plan: list[PlanEntry], command: str) -> Manifest
     for e in plan:
         st = e.state
         status = {"ok": "ok", "failed": "failed"}.get(st.state, "pending")
-        points.append({"index": e.point.index, "params": plain(e.point.params),
-                       "run_id": e.point.run_id, "delta": plain(e.point.delta),
+        points.append({"index": e.point.index, "params": json_safe(e.point.params),
+                       "run_id": e.point.run_id, "delta": json_safe(e.point.delta),
                        "status": status, "error": _first_line(st.error) or None,
                        "metrics": st.metrics, "wall_time_s": None, "computed": None})
-    return Manifest(sweep.id, sweep.source, plain(sweep.identity()), command, points)
+    return Manifest(sweep.id, sweep.source, json_safe(sweep.identity()), command, points)
 
 
 def _final_state(manifest: Manifest, execution) -> str:
@@ -262,7 +259,7 @@ def run_sweep(sweep: Sweep, store: str | Path | Store = "results", backend=None,
         if not (update or dry_run):
             raise
         previous = None
-    identity = plain(sweep.identity())
+    identity = json_safe(sweep.identity())
     changed = definition_diff(previous.identity, identity) if previous else {}
     if changed and not (update or dry_run):
         lines = "\n  ".join(format_diff(changed, limit=10))
@@ -302,7 +299,7 @@ def run_sweep(sweep: Sweep, store: str | Path | Store = "results", backend=None,
         outcome = payload
         for dup in by_run.get(job.run_id, []):
             dup.update(status=outcome.status, error=_first_line(outcome.error) or None,
-                       metrics=plain(outcome.metrics), wall_time_s=outcome.sim_time_s,
+                       metrics=json_safe(outcome.metrics), wall_time_s=outcome.sim_time_s,
                        computed=outcome.computed)
             report.outcomes[dup["index"]] = outcome
         emit("done", (point, outcome))

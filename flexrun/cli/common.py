@@ -7,7 +7,7 @@ import sys
 
 import click
 
-from flexrun.errors import ConfigError, FlexrunError, StoreError
+from flexrun.errors import ConfigError, FlexrunError, StoreError, SweepChanged
 from flexrun.version import __version__
 
 __all__ = ["main", "handle_errors", "EXIT_CONFIG", "EXIT_FAILED"]
@@ -24,7 +24,7 @@ def handle_errors(fn):
     def wrapper(*args, **kwargs):
         try:
             return fn(*args, **kwargs)
-        except (ConfigError, StoreError) as exc:
+        except (ConfigError, StoreError, SweepChanged) as exc:
             click.echo(f"error: {exc}", err=True)
             sys.exit(EXIT_CONFIG)
         except FlexrunError as exc:

@@ -6,7 +6,6 @@ renamed into place, so an interrupted run never leaves a partial file under the 
 
 from __future__ import annotations
 
-import datetime as _dt
 import platform
 import subprocess
 from pathlib import Path
@@ -16,6 +15,8 @@ import numpy as np
 
 from flexrun.errors import StoreError
 from flexrun.io.atomic import atomic_path
+from flexrun.util.timestamps import utc_timestamp
+from flexrun.util.tomlvalues import parse_stored_config
 from flexrun.version import SCHEMA, __version__
 
 __all__ = ["UNITS", "write_result", "read_result", "ResultFile", "git_commit"]
@@ -90,7 +91,7 @@ def write_result(result, path: str | Path) -> Path:
         a["controller"] = result.config.controller.name
         a["status"] = result.status
         a["error"] = result.error or ""
-        a["created_utc"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+        a["created_utc"] = utc_timestamp()
         a["wall_time_s"] = float(result.info.get("wall_time_s", 0.0))
         a["python"] = platform.python_version()
         a["numpy"] = np.__version__
@@ -180,9 +181,7 @@ class ResultFile:
 
     def config_data(self) -> dict:
         """The resolved config stored in the file, as a dict."""
-        import tomllib
-
-        return tomllib.loads(self.attrs.get("config_toml", ""))
+        return parse_stored_config(self.attrs.get("config_toml", ""), where=str(self.path))
 
     def series_keys(self) -> list[str]:
         """Paths of all time series (datasets whose first axis is time)."""

@@ -21,9 +21,7 @@ Python API::
 from __future__ import annotations
 
 import contextlib
-import datetime as _dt
 import json
-import math
 import re
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -31,33 +29,17 @@ from typing import Any
 
 from flexrun.errors import StoreError
 from flexrun.io.atomic import atomic_path
+from flexrun.util.dotted import flatten
+from flexrun.util.jsonsafe import json_safe
+from flexrun.util.timestamps import utc_timestamp
+from flexrun.util.tomlvalues import parse_stored_config
 
-__all__ = ["Store", "RunState", "Manifest", "Problem", "load_runs", "failed_result", "read_attrs",
-           "plain"]
+__all__ = ["Store", "RunState", "Manifest", "Problem", "load_runs", "failed_result", "read_attrs"]
 
 _RUN_FILE = re.compile(r"[0-9a-f]{16}\.h5")
 _INDEX_VERSION = 1
 _MANIFEST_VERSION = 1
 _META = ("run_id", "status", "error", "label", "created_utc", "wall_time_s", "file")
-
-
-def _now() -> str:
-    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
-
-
-def plain(v: Any) -> Any:
-    """A JSON-safe copy of ``v``: arrays to lists, numpy scalars to Python, NaN/Inf to None."""
-    if hasattr(v, "tolist"):
-        v = v.tolist()
-    if isinstance(v, dict):
-        return {str(k): plain(x) for k, x in v.items()}
-    if isinstance(v, list | tuple):
-        return [plain(x) for x in v]
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    if isinstance(v, bytes):
-        return v.decode(errors="replace")
-    return v
 
 
 def _atomic_write_text(path: Path, text: str) -> None:
@@ -124,8 +106,8 @@ class Manifest:
     identity: dict
     command: str = ""
     points: list[dict] = field(default_factory=list)
-    created_utc: str = field(default_factory=_now)
-    updated_utc: str = field(default_factory=_now)
+    created_utc: str = field(default_factory=utc_timestamp)
+    updated_utc: str = field(default_factory=utc_timestamp)
     state: str = "pending"
     manifest_version: int = _MANIFEST_VERSION
 
@@ -146,7 +128,7 @@ class Manifest:
         return flat
 
     def to_json(self) -> str:
-        return json.dumps(plain(asdict(self)), indent=1, allow_nan=False)
+        return json.dumps(json_safe(asdict(self)), indent=1, allow_nan=False)
 
     @classmethod
     def from_json(cls, text: str, where: str) -> Manifest:
@@ -257,8 +239,8 @@ class Store:
         if attrs.get("run_id") != run_id:
             return RunState("unreadable", f"holds run {attrs.get('run_id')!r}, not {run_id}")
         if attrs.get("status") == "ok":
-            return RunState("ok", None, plain(metrics))
-        return RunState("failed", str(attrs.get("error") or "failed"), plain(metrics))
+            return RunState("ok", None, json_safe(metrics))
+        return RunState("failed", str(attrs.get("error") or "failed"), json_safe(metrics))
 
     def write(self, result) -> Path:
         """Write a :class:`flexrun.runner.RunResult` as ``<run_id>.h5`` (atomic)."""
@@ -386,7 +368,7 @@ class Store:
 
     def save_manifest(self, manifest: Manifest) -> Path:
         """Write a manifest atomically (under its lock)."""
-        manifest.updated_utc = _now()
+        manifest.updated_utc = utc_timestamp()
         path = self.manifest_path(manifest.sweep_id)
         text = manifest.to_json()
         try:
@@ -499,10 +481,6 @@ def read_attrs(path: Path) -> tuple[dict, dict]:
 
 
 def _row_from_file(path: Path) -> dict[str, Any]:
-    import tomllib
-
-    from flexrun.sweep import flatten
-
     attrs, metrics = read_attrs(path)
     error = str(attrs.get("error") or "")
     row: dict[str, Any] = {
@@ -512,18 +490,18 @@ def _row_from_file(path: Path) -> dict[str, Any]:
         "wall_time_s": attrs.get("wall_time_s"), "file": path.name,
     }
     try:
-        cfg = tomllib.loads(str(attrs.get("config_toml", "")))
-    except tomllib.TOMLDecodeError:
+        cfg = parse_stored_config(attrs.get("config_toml", ""), where=str(path))
+    except StoreError:
         cfg = {}
     cfg.pop("sweep", None)
     cfg.pop("name", None)
     for k, v in flatten(cfg).items():
         row.setdefault(k, v)
     for k, v in metrics.items():
-        flat = flatten({k: plain(v)})
+        flat = flatten({k: json_safe(v)})
         for fk, fv in flat.items():
             row[fk if fk not in row else f"metrics.{fk}"] = fv
-    return plain(row)
+    return json_safe(row)
 
 
 def load_runs(store: str | Path = "results", sweep: str | None = None,

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import json
 
+from flexrun.errors import UnknownPreset
+
 __all__ = ["PRESETS", "preset_data", "ALIASES"]
 
 _TABLE1_LINK = {"length": 2.0, "rho": 0.1569, "EI": 31.75, "damping": [0.2, 0.2]}
@@ -46,5 +48,5 @@ def preset_data(name: str) -> dict:
     """
     key = ALIASES.get(str(name).lower(), str(name).upper())
     if key not in PRESETS:
-        raise KeyError(name)
+        raise UnknownPreset(f"unknown preset {name!r}; expected one of {sorted(PRESETS)}")
     return json.loads(json.dumps(PRESETS[key]))

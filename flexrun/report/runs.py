@@ -16,6 +16,7 @@ import numpy as np
 
 from flexrun.errors import StoreError
 from flexrun.io.hdf5 import ResultFile, read_result
+from flexrun.util.dotted import flatten
 
 __all__ = ["Run", "column", "Factor", "Source", "load_runs", "resolve_input", "varied_factors",
            "assign_labels", "common_label"]
@@ -45,7 +46,7 @@ class Run:
         if not self.config:
             try:
                 self.config = self.result.config_data()
-            except Exception:  # noqa: BLE001 - a result without a readable config still plots
+            except StoreError:  # a result without a readable config still plots
                 self.config = {}
         if not self.label:
             self.label = self.result.label
@@ -318,11 +319,9 @@ def varied_factors(runs: Sequence[Run]) -> list[Factor]:
     descriptive key: a swept key (from the sweep's manifest or the config's ``sweep``
     table), else ``preset``, else the first in config order.
     """
-    from flexrun.compare import flatten_config
-
     if len(runs) < 2:
         return []
-    flat = [flatten_config({k: v for k, v in r.config.items() if k != "sweep"}) for r in runs]
+    flat = [flatten({k: v for k, v in r.config.items() if k != "sweep"}) for r in runs]
     keys = list(dict.fromkeys(k for f in flat for k in f))
     varying = []
     for k in keys:
