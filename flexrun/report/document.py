@@ -1,9 +1,11 @@
 """Assemble the pages of a report and write them as one PDF or as PNG files.
 
 Page order for each group of runs drawn together: the response pages (one per link), the
-two control pages (runs with a reference), the energy page; then, over all runs, the sweep
-pages (one per varied parameter). Runs are drawn together (overlaid) when they have the
-same number of links, or each on its own pages with ``separate=True``.
+two control pages (runs with a reference), the energy page, the arm snapshots; then, over
+all runs, the sweep pages (one per varied parameter) and, with several runs, the list of
+runs (the footer names only their count and digest; the PDF metadata hold the ids too).
+Runs are drawn together (overlaid) when they have the same number of links, or each on its
+own pages with ``separate=True``.
 """
 
 from __future__ import annotations
@@ -17,7 +19,8 @@ from flexrun.report.control import control_figures
 from flexrun.report.energy import energy_figures
 from flexrun.report.response import response_figures
 from flexrun.report.runs import Run, load_runs
-from flexrun.report.style import ReportFigure
+from flexrun.report.snapshots import snapshot_figures
+from flexrun.report.style import ReportFigure, run_digest, runs_pages
 from flexrun.report.sweep import sweep_figures
 from flexrun.version import __version__
 
@@ -66,8 +69,11 @@ def build_figures(inputs: Iterable, separate: bool = False, sweep: bool | None =
         pages += response_figures(group)
         pages += control_figures(group)
         pages += energy_figures(group)
+        pages += snapshot_figures(group)
     if sweep is None or sweep:
         pages += sweep_figures(runs)
+    if len(runs) > 1:
+        pages += runs_pages(runs)
     return pages
 
 
@@ -77,10 +83,14 @@ def write_pdf(pages: Sequence[ReportFigure], path: str | Path) -> Path:
     from matplotlib.backends.backend_pdf import PdfPages
 
     path = Path(path)
+    runs = list({id(r): r for page in pages for r in page.runs}.values())
+    ids = " ".join(r.run_id for r in runs)
     # TrueType fonts: the text of the PDF stays searchable and extractable
     with atomic_path(path, ".pdf.tmp") as tmp, matplotlib.rc_context(
             {"pdf.fonttype": 42}), PdfPages(tmp, metadata={
-                "Title": "flexrun report", "Creator": f"flexrun {__version__}"}) as pdf:
+                "Title": "flexrun report", "Creator": f"flexrun {__version__}",
+                "Subject": f"{len(runs)} runs, run-set digest {run_digest(runs)}" if runs else "",
+                "Keywords": ids}) as pdf:
         for page in pages:
             pdf.savefig(page.figure)
     return path

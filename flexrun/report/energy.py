@@ -20,8 +20,8 @@ from flexrun.report.style import (
     draw_signals,
     finish,
     new_figure,
+    overlay_for,
     page_title,
-    run_colour,
 )
 
 __all__ = ["energy_figures"]
@@ -42,40 +42,53 @@ def _residual(run: Run):
 
 
 def energy_figures(runs: Sequence[Run]) -> list[ReportFigure]:
-    """One page with the energy balance and end-effector path of all ``runs``."""
+    """One page with the energy balance and end-effector path of all ``runs``.
+
+    With several runs panel (c) shows the kinetic energy alone (four terms per run would
+    not be readable).
+    """
+    overlay = overlay_for(runs)
     fig, axes = new_figure(page_title("Energy balance and end-effector path", runs), 2, 2,
-                           runs)
+                           runs, overlay=overlay)
+    terms = [Signal("kinetic T", column("outputs/energy/kinetic")),
+             Signal("potential U", column("outputs/energy/potential")),
+             Signal("input work W_in", column("outputs/energy/input_work")),
+             Signal("dissipated W_d", column("outputs/energy/dissipated"))]
     panels = [
         ("energy balance", "energy", [Signal("E − E0", _balance(0)),
                                       Signal("W_in − W_d", _balance(1), style="--")]),
         ("balance residual (E − E0) − (W_in − W_d)", "residual", [Signal("residual",
                                                                          _residual)]),
-        ("energy terms", "energy", [
-            Signal("kinetic T", column("outputs/energy/kinetic")),
-            Signal("potential U", column("outputs/energy/potential")),
-            Signal("input work W_in", column("outputs/energy/input_work")),
-            Signal("dissipated W_d", column("outputs/energy/dissipated"))]),
+        ("energy terms", "energy", terms) if not overlay.multi else
+        ("kinetic energy", "kinetic energy T", terms[:1]),
     ]
     for letter, (ax, (ptitle, quantity, signals)) in enumerate(zip(axes[:3], panels,
                                                                    strict=True)):
-        draw_signals(ax, runs, signals)
-        finish(ax, letter, ptitle, _T, axis_label(quantity, "J"), runs, signals)
-    _path(axes[3], runs)
+        draw_signals(ax, runs, signals, overlay)
+        finish(ax, letter, ptitle, _T, axis_label(quantity, "J"), runs, signals, overlay)
+    _path(axes[3], runs, overlay)
     return [ReportFigure("energy_path", fig, list(runs), "energy")]
 
 
-def _path(ax, runs: Sequence[Run]) -> None:
-    multi = len(runs) > 1
-    for i, run in enumerate(runs):
+def _path(ax, runs: Sequence[Run], overlay) -> None:
+    shown = runs if overlay.mode != "band" else []
+    for i, run in enumerate(shown):
         p = run.get("outputs/end_effector")
         if p is None:
             continue
-        colour = run_colour(i)
+        colour = overlay.colours[i] if overlay.multi else "C0"
         ax.plot(p[:, 0], p[:, 1], color=colour, lw=1.0,
-                label=run.label if multi else "path")
+                label=run.label if overlay.multi else "path")
         ends = np.stack([p[0], p[-1]])
         ax.plot(ends[:1, 0], ends[:1, 1], "o", color=colour, ms=5, mfc="none")
         ax.plot(ends[1:, 0], ends[1:, 1], "s", color=colour, ms=5, mfc="none")
+    if overlay.mode == "band":
+        # many runs: every path thin and grey, their ends marked
+        for run in runs:
+            p = run.get("outputs/end_effector")
+            if p is not None:
+                ax.plot(p[:, 0], p[:, 1], color="0.3", lw=0.3, alpha=0.4)
+                ax.plot(p[-1:, 0], p[-1:, 1], "s", color="0.3", ms=2, mfc="none")
     ax.set_aspect("equal", adjustable="datalim")
     finish(ax, 3, "end-effector path (○ start, □ end)", axis_label("x", "m"),
-           axis_label("y", "m"), runs)
+           axis_label("y", "m"), runs, overlay=overlay)

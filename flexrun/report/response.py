@@ -17,6 +17,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from flexrun.io.hdf5 import UNITS
+from flexrun.report.arm import modal_caption
 from flexrun.report.runs import Run, column
 from flexrun.report.style import (
     ReportFigure,
@@ -25,6 +26,7 @@ from flexrun.report.style import (
     draw_signals,
     finish,
     new_figure,
+    overlay_for,
     page_title,
 )
 
@@ -81,8 +83,10 @@ def _link_figure(runs: Sequence[Run], i: int, n_max: int) -> ReportFigure:
     any_flex = any(r.flexible[i] for r in runs)
     max_modes = max(r.n_modes for r in runs)
     what = f"link {k} and rotor {k}" if n_max > 1 else "link and rotor"
+    overlay = overlay_for(runs)
     fig, axes = new_figure(page_title("Responses", runs, what), 3, 2, runs,
-                           subtitle=_paper_reference(runs, k))
+                           subtitle=_paper_reference(runs, k), overlay=overlay,
+                           caption=modal_caption(runs, [i]) if max_modes else None)
     panels = [
         ("input torque", "torque τ", "inputs/torque",
          [Signal(f"τ{k}", column("inputs/torque", i))]),
@@ -104,7 +108,8 @@ def _link_figure(runs: Sequence[Run], i: int, n_max: int) -> ReportFigure:
         if not signals or (key == "outputs/joint_deflection" and not any_flex):
             ax.remove()
             continue
-        draw_signals(ax, runs, signals)
-        finish(ax, letter, ptitle, _T, axis_label(quantity, UNITS.get(key, "")), runs, signals)
+        draw_signals(ax, runs, signals, overlay)
+        finish(ax, letter, ptitle, _T, axis_label(quantity, UNITS.get(key, "")), runs, signals,
+               overlay)
         letter += 1
     return ReportFigure(f"response_link{k}", fig, list(runs), "response")

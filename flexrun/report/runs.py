@@ -19,7 +19,7 @@ from flexrun.io.hdf5 import ResultFile, read_result
 from flexrun.util.dotted import flatten
 
 __all__ = ["Run", "column", "Factor", "Source", "load_runs", "resolve_input", "varied_factors",
-           "assign_labels", "common_label"]
+           "assign_labels", "common_label", "common_words", "sweep_method"]
 
 
 @dataclass
@@ -35,12 +35,18 @@ class Run:
         The resolved config stored in the file (empty when unreadable).
     swept : tuple of str
         The swept parameters of the sweep the run came from (from its manifest).
+    sweep_id : str
+        The sweep the run came from ("" when given as a file or directory).
+    sweep_method : str
+        The sweep's sampling method (``"grid"``, ``"random"``, ``"lhs"``; "" when unknown).
     """
 
     result: ResultFile
     label: str = ""
     config: dict[str, Any] = field(default_factory=dict)
     swept: tuple[str, ...] = ()
+    sweep_id: str = ""
+    sweep_method: str = ""
 
     def __post_init__(self):
         if not self.config:
@@ -153,12 +159,16 @@ class Source:
         A directory or a sweep (its runs are ordered by their parameters), not one file.
     notes : list of str
         What was left out (points without results).
+    sweep_id, method : str
+        The sweep's id and sampling method (when the input is a sweep).
     """
 
     files: list[Path]
     swept: tuple[str, ...] = ()
     is_set: bool = False
     notes: list[str] = field(default_factory=list)
+    sweep_id: str = ""
+    method: str = ""
 
 
 def resolve_input(item: str | Path, store: str | Path = "results") -> Source:
@@ -199,8 +209,9 @@ def _sweep_source(path: Path) -> Source:
     if len(present) < len(files):
         notes.append(f"sweep {m.sweep_id}: {len(present)} of {len(files)} points have "
                      f"results in {root}")
-    swept = tuple(m.identity.get("definition", {}).get("params", {}))
-    return Source(present, swept, True, notes)
+    definition = m.identity.get("definition", {})
+    swept = tuple(definition.get("params", {}))
+    return Source(present, swept, True, notes, m.sweep_id, str(definition.get("method", "")))
 
 
 def load_runs(inputs: Iterable[str | Path | ResultFile | Run], store: str | Path = "results",
@@ -244,7 +255,8 @@ def load_runs(inputs: Iterable[str | Path | ResultFile | Run], store: str | Path
                 continue
             seen.add(path.resolve())
             try:
-                found.append(Run(read_result(path), swept=src.swept))
+                found.append(Run(read_result(path), swept=src.swept, sweep_id=src.sweep_id,
+                                 sweep_method=src.method))
             except StoreError as exc:
                 if not src.is_set:
                     raise
@@ -331,21 +343,34 @@ def varied_factors(runs: Sequence[Run]) -> list[Factor]:
         if len(set(map(repr, vals))) > 1:
             varying.append(k)
     swept = {k for r in runs for k in r.swept}
+    for r in runs:
+        table = r.config.get("sweep")
+        if isinstance(table, dict) and isinstance(table.get("params"), dict):
+            swept |= set(table["params"])
     sweep_text = " ".join(repr(r.config.get("sweep", "")) for r in runs)
+    # Parameters that split the runs the same way are one factor, except swept ones: each
+    # swept parameter is a factor of its own (random and LHS samples give every parameter
+    # a distinct value in every run, so their partitions coincide).
     groups: dict[tuple, list[str]] = {}
+    partition_of: dict[tuple, tuple] = {}
     for k in varying:
         vals = [repr(f.get(k)) for f in flat]
         first: dict[str, int] = {}
         partition = tuple(first.setdefault(v, len(first)) for v in vals)
-        groups.setdefault(partition, []).append(k)
+        gid = (partition, k) if k in swept else (partition, "")
+        groups.setdefault(gid, []).append(k)
+        partition_of[gid] = partition
     # A factor whose value is a function of a finer factor's value (joint type given the
     # preset) is not a parameter of its own: it joins the finer factor.
     parts = list(groups)
-    n_levels = {p: len(set(p)) for p in parts}
+    n_levels = {p: len(set(partition_of[p])) for p in parts}
     members: dict[tuple, list[str]] = {p: list(groups[p]) for p in parts}
     for p in sorted(parts, key=lambda p: n_levels[p]):
+        if p[1]:
+            continue
         finer = [a for a in parts if a in members and a is not p and n_levels[a] > n_levels[p]
-                 and len(set(zip(a, p, strict=True))) == n_levels[a]]
+                 and len(set(zip(partition_of[a], partition_of[p], strict=True)))
+                 == n_levels[a]]
         if finer and p in members:
             target = max(finer, key=lambda a: n_levels[a])
             members[target] += members.pop(p)
@@ -366,7 +391,7 @@ def assign_labels(runs: Sequence[Run]) -> None:
     """
     base = [r.base_label for r in runs]
     if len(set(base)) == len(base):
-        for r, b in zip(runs, base, strict=True):
+        for r, b in zip(runs, _differing_words(base), strict=True):
             r.label = b
         return
     factors = varied_factors(runs)
@@ -383,12 +408,43 @@ def assign_labels(runs: Sequence[Run]) -> None:
             r.label = f"{r.label} [{r.run_id[:8]}]"
 
 
+def _differing_words(labels: Sequence[str]) -> list[str]:
+    """The labels without the words all of them start or end with ("Model IV composite",
+    "Model IV LQR" -> "composite", "LQR"); the whole labels when nothing would be left."""
+    if len(labels) < 2:
+        return list(labels)
+    words = [lb.split() for lb in labels]
+    head = 0
+    while all(len(w) > head + 1 for w in words) and len({w[head] for w in words}) == 1:
+        head += 1
+    tail = 0
+    while (all(len(w) > head + tail + 1 for w in words)
+           and len({w[-1 - tail] for w in words}) == 1):
+        tail += 1
+    out = [" ".join(w[head:len(w) - tail]) for w in words]
+    return out if len(set(out)) == len(out) and all(out) else list(labels)
+
+
+def common_words(runs: Sequence[Run]) -> str:
+    """The words every run's stored label starts with ("Model IV"), "" when none."""
+    words = [r.base_label.split() for r in runs]
+    head = []
+    for group in zip(*words, strict=False):
+        if len(set(group)) != 1:
+            break
+        head.append(group[0])
+    return " ".join(head)
+
+
 def common_label(runs: Sequence[Run]) -> str | None:
     """The label a figure title names: the run's, or the one all runs share (else None)."""
     if len(runs) == 1:
-        return runs[0].label
+        return runs[0].base_label
     base = {r.base_label for r in runs}
-    return f"{base.pop()} ({len(runs)} runs)" if len(base) == 1 else None
+    if len(base) == 1:
+        return f"{base.pop()} ({len(runs)} runs)"
+    head = common_words(runs)
+    return f"{head} ({len(runs)} runs)" if head else None
 
 
 def _short(key: str) -> str:
@@ -400,3 +456,19 @@ def _fmt_value(v: Any) -> str:
     if isinstance(v, float):
         return f"{v:.4g}"
     return str(v)
+
+
+def sweep_method(runs: Sequence[Run], factors: Sequence[Factor]) -> str:
+    """How the runs sample their factors: ``"grid"`` or ``"samples"`` (random, LHS).
+
+    From the sweep manifest when the runs came from one; else a grid when every
+    combination of the factors' levels occurs (a full factorial), samples otherwise.
+    """
+    methods = {r.sweep_method for r in runs if r.sweep_method}
+    if methods:
+        return "grid" if methods == {"grid"} else "samples"
+    if len(factors) < 2:
+        return "grid"
+    combos = {tuple(repr(f.values[i]) for f in factors) for i in range(len(runs))}
+    full = int(np.prod([len(f.levels()) for f in factors]))
+    return "grid" if len(combos) == full else "samples"

@@ -1,13 +1,21 @@
-"""Page layout, footers, labels and the line drawing every figure builder shares.
+"""Page layout, footers, labels, colours and the line drawing every figure builder shares.
 
 Conventions of all figures:
 
 - one page per figure, A4 landscape, panels lettered (a), (b), ... as in the paper;
 - every axis label carries its unit in brackets;
-- one run: colours distinguish the signals of a panel, each panel has its own legend;
-- several runs: colours distinguish the runs (one figure legend under the title, shared by
-  all panels), line styles distinguish the signals of a panel (a panel legend of styles);
-- a footer with run id, config hash and flexrun version on every page.
+- legends never cover data: a panel legend sits to the right of its panel, the figure's
+  run legend (or colour bar) in a column reserved on the right of the page;
+- how runs are told apart depends on how many there are and how they differ
+  (:class:`Overlay`): one run: colours mark the signals of a panel; up to
+  :data:`MAX_LINES` runs that differ in one ordered numeric parameter: a sequential colour
+  map and a labelled colour bar; up to :data:`MAX_LINES` other runs: distinct colours and
+  a legend; more runs: the median and the 5-95 % band of each signal over the runs, with
+  the runs of the largest and smallest peak drawn thin and named;
+- several runs: line styles distinguish the signals of a panel (a panel legend of styles);
+- a footer of fixed size on every page: flexrun version, the sweep, the run count and a
+  digest of the run set (one run: its id and config hash); the full id list is on the
+  last page (:func:`runs_pages`) and in the PDF metadata.
 
 Matplotlib is imported lazily, and figures are plain :class:`matplotlib.figure.Figure`
 objects (no pyplot state), so building a report works with any backend.
@@ -15,23 +23,61 @@ objects (no pyplot state), so building a report works with any backend.
 
 from __future__ import annotations
 
+import hashlib
 import textwrap
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-from flexrun.report.runs import Run
+from flexrun.report.runs import Factor, Run, varied_factors
 from flexrun.version import __version__
 
-__all__ = ["PAGE_SIZE", "Signal", "ReportFigure", "new_figure", "draw_signals", "finish",
-           "axis_label", "page_title", "footer_text", "STYLES", "LETTERS", "run_colour"]
+__all__ = ["PAGE_SIZE", "Signal", "ReportFigure", "Overlay", "overlay_for", "new_figure",
+           "draw_signals", "finish", "axis_label", "page_title", "footer_text", "run_digest",
+           "runs_pages", "STYLES", "LETTERS", "MAX_LINES", "PALETTE", "parameter_unit",
+           "shorten"]
 
 #: Page size [in] (A4 landscape).
 PAGE_SIZE = (11.69, 8.27)
 #: Line styles of the signals in a panel when colours mark runs.
 STYLES = ("-", "--", "-.", ":", (0, (8, 2, 1, 2, 1, 2)), (0, (1, 4)))
 LETTERS = "abcdefghijklmnopqrstuvwxyz"
+#: Most runs drawn as individual lines; more are summarised by median and band.
+MAX_LINES = 12
+#: Twelve distinct colours (tab10 and two more).
+PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",
+           "#7f7f7f", "#bcbd22", "#17becf", "#393b79", "#000000")
+#: Units of config fields, by the last name of the dotted path.
+_PARAM_UNITS = {
+    "length": "m", "rho": "kg/m", "EI": "N m²", "damping": "N m s", "Ir": "kg m²", "G": "-",
+    "ks": "N m/rad", "hub_mass": "kg", "mass": "kg", "inertia": "kg m²", "amplitude": "N m",
+    "duration": "s", "t0": "s", "switch": "-", "dt": "s", "t_end": "s", "output_dt": "s",
+    "rtol": "-", "atol": "-", "t_d": "s", "theta0": "rad", "thetaf": "rad", "theta": "rad",
+    "alpha": "rad", "theta_dot": "rad/s", "alpha_dot": "rad/s", "n_modes": "-",
+    "saturation": "N m", "path_extend": "s", "settle_band": "rad", "accel_weight": "s⁴",
+    "path_accel_weight": "s⁴",
+}
+
+# Page geometry (figure fractions).
+_LEFT, _BOTTOM = 0.07, 0.10
+_RIGHT_SINGLE, _RIGHT_MULTI = 0.87, 0.72
+_LEGEND_X = 0.835          # the run legend / colour bar column
+
+
+def parameter_unit(key: str) -> str:
+    """Unit of a dotted config path (``"links.0.EI"`` -> ``"N m²"``); ``-`` when unknown."""
+    names = [p for p in key.split(".") if not p.isdigit()]
+    for name in reversed(names):
+        if name in _PARAM_UNITS:
+            return _PARAM_UNITS[name]
+    return "-"
+
+
+def shorten(text: str, width: int) -> str:
+    """``text`` cut to ``width`` characters with an ellipsis."""
+    return text if len(text) <= width else text[:width - 1] + "…"
 
 
 @dataclass
@@ -66,9 +112,10 @@ class ReportFigure:
         File-name stem for PNG output (``"response_link1"``).
     figure : matplotlib.figure.Figure
     runs : list of Run
-        The runs drawn on it (named in the footer).
+        The runs drawn on it (counted in the footer).
     kind : str
-        ``"response"``, ``"control"``, ``"energy"`` or ``"sweep"``.
+        ``"response"``, ``"control"``, ``"energy"``, ``"snapshots"``, ``"sweep"`` or
+        ``"runs"``.
     """
 
     name: str
@@ -77,8 +124,58 @@ class ReportFigure:
     kind: str
 
 
-def run_colour(i: int) -> str:
-    return f"C{i % 10}"
+@dataclass
+class Overlay:
+    """How the runs of a page are told apart.
+
+    Attributes
+    ----------
+    mode : {"single", "distinct", "ordered", "band"}
+    colours : list
+        Colour of each run (``"single"``: unused; ``"band"``: unused).
+    factor : Factor, optional
+        The ordered parameter of ``"ordered"``.
+    norm, cmap :
+        Its colour scale.
+    """
+
+    mode: str
+    colours: list[Any] = field(default_factory=list)
+    factor: Factor | None = None
+    norm: Any = None
+    cmap: Any = None
+
+    @property
+    def multi(self) -> bool:
+        return self.mode != "single"
+
+
+def _sequential(values: Sequence[float]):
+    from matplotlib import colormaps
+    from matplotlib.colors import Normalize
+
+    lo, hi = float(np.nanmin(values)), float(np.nanmax(values))
+    if hi == lo:
+        hi = lo + 1.0
+    cmap = colormaps["viridis"].resampled(256)
+    from matplotlib.colors import ListedColormap
+
+    cmap = ListedColormap(cmap(np.linspace(0.0, 0.88, 256)), name="viridis_dark")
+    return Normalize(lo, hi), cmap
+
+
+def overlay_for(runs: Sequence[Run]) -> Overlay:
+    """The :class:`Overlay` of ``runs`` (see the module notes)."""
+    if len(runs) == 1:
+        return Overlay("single")
+    if len(runs) > MAX_LINES:
+        return Overlay("band")
+    factors = varied_factors(runs)
+    if len(factors) == 1 and factors[0].numeric:
+        f = factors[0]
+        norm, cmap = _sequential(f.values)
+        return Overlay("ordered", [cmap(norm(v)) for v in f.values], f, norm, cmap)
+    return Overlay("distinct", [PALETTE[i % len(PALETTE)] for i in range(len(runs))])
 
 
 def page_title(subject: str, runs: Sequence[Run], what: str = "") -> str:
@@ -96,15 +193,22 @@ def axis_label(quantity: str, unit: str) -> str:
 
 
 def new_figure(title: str, nrows: int, ncols: int, runs: Sequence[Run],
-               subtitle: str | None = None, legend: tuple[list, list[str]] | None = None):
+               subtitle: str | None = None, legend: tuple[list, list[str]] | None = None,
+               overlay: Overlay | None = None, caption: str | None = None,
+               colourbar: tuple[Any, Any, str] | None = None, hspace: float = 0.62):
     """A page with an ``nrows`` x ``ncols`` grid of panels.
 
     Parameters
     ----------
     legend : (handles, labels), optional
-        The figure legend; default, with several runs, the run of each colour. A legend of
-        up to five short entries sits under the title, a longer one in a column on the
-        right.
+        The figure legend (in the right-hand column); default from ``overlay``: the run of
+        each colour, or what the band and the thin lines mean.
+    overlay : Overlay, optional
+        Default :func:`overlay_for` of ``runs``.
+    caption : str, optional
+        A note under the panels (wrapped).
+    colourbar : (norm, cmap, label), optional
+        A colour bar in the right-hand column (default: the overlay's, when ordered).
 
     Returns
     -------
@@ -113,37 +217,71 @@ def new_figure(title: str, nrows: int, ncols: int, runs: Sequence[Run],
         Row by row.
     """
     from matplotlib.figure import Figure
-    from matplotlib.lines import Line2D
 
-    if legend is None and len(runs) > 1:
-        legend = ([Line2D([], [], color=run_colour(i), lw=1.5) for i in range(len(runs))],
-                  [r.label for r in runs])
-    if legend is not None and not legend[1]:
-        legend = None
-    labels = legend[1] if legend else []
-    side = len(labels) > 5 or sum(len(t) + 6 for t in labels) > 150
+    overlay = overlay_for(runs) if overlay is None else overlay
+    if legend is None:
+        legend = _run_legend(runs, overlay)
+    if colourbar is None and overlay.mode == "ordered":
+        f = overlay.factor
+        colourbar = (overlay.norm, overlay.cmap, axis_label(f.key, parameter_unit(f.key)))
+    has_column = bool(legend and legend[1]) or colourbar is not None or overlay.multi
     fig = Figure(figsize=PAGE_SIZE)
-    top = 0.86 if labels and not side else 0.88 if subtitle else 0.9
-    right = 0.78 if side else 0.985
-    grid = fig.add_gridspec(nrows, ncols, left=0.07, right=right, top=top, bottom=0.11,
-                            hspace=0.5, wspace=0.22 if not side else 0.32)
+    top = 0.86 if subtitle else 0.89
+    bottom = _BOTTOM + (0.035 * min(caption.count("\n") + 1, 3) if caption else 0.0)
+    right = _RIGHT_MULTI if has_column else _RIGHT_SINGLE
+    grid = fig.add_gridspec(nrows, ncols, left=_LEFT, right=right, top=top, bottom=bottom,
+                            hspace=hspace, wspace=0.55 if ncols > 1 else 0.2)
     axes = [fig.add_subplot(grid[i, j]) for i in range(nrows) for j in range(ncols)]
-    fig.suptitle(title, fontsize=13, y=0.985)
+    fig.suptitle(shorten(title, 110), fontsize=13, y=0.975)
     if subtitle:
-        fig.text(0.5, 0.945, subtitle, ha="center", va="center", fontsize=9, color="0.3")
-    if legend and side:
-        fig.legend(*legend, loc="center left", bbox_to_anchor=(0.795, 0.5), fontsize=7,
-                   frameon=False)
-    elif legend:
-        fig.legend(*legend, loc="upper center", ncol=len(labels), bbox_to_anchor=(0.5, 0.935),
-                   fontsize=8, frameon=False)
+        fig.text(0.5, 0.925, shorten(subtitle, 160), ha="center", va="center", fontsize=9,
+                 color="0.3")
+    y_top = top
+    if colourbar is not None:
+        norm, cmap, label = colourbar
+        from matplotlib.cm import ScalarMappable
+
+        cax = fig.add_axes([_LEGEND_X + 0.03, top - 0.38, 0.015, 0.36])
+        cb = fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), cax=cax)
+        cb.set_label(shorten(label, 40), fontsize=8)
+        cb.ax.tick_params(labelsize=7)
+        y_top = top - 0.45
+    if legend and legend[1]:
+        handles, labels = legend
+        fig.legend(handles, [shorten(t, 30) for t in labels], loc="upper left",
+                   bbox_to_anchor=(_LEGEND_X, y_top), fontsize=7, frameon=False,
+                   borderaxespad=0.0, handlelength=2.2)
+    if caption:
+        text = "\n".join(textwrap.wrap(caption, 190)[:3])
+        fig.text(_LEFT, 0.035, text, ha="left", va="bottom", fontsize=7.5, color="0.2")
     fig.text(0.01, 0.008, footer_text(runs), ha="left", va="bottom", fontsize=6,
-             color="0.35", wrap=False)
+             color="0.35")
     return fig, axes
 
 
-def footer_text(runs: Sequence[Run], width: int = 210) -> str:
-    """``flexrun <version> | run <id> config <hash> (written by flexrun <v>)`` wrapped."""
+def _run_legend(runs: Sequence[Run], overlay: Overlay):
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    if overlay.mode == "distinct":
+        return ([Line2D([], [], color=c, lw=1.5) for c in overlay.colours],
+                [r.label for r in runs])
+    if overlay.mode == "band":
+        return ([Line2D([], [], color="0.2", lw=1.4), Patch(color="0.2", alpha=0.25),
+                 Line2D([], [], color="0.2", lw=0.6, ls="--")],
+                [f"median of {len(runs)} runs", "5–95 % of the runs",
+                 "largest / smallest peak (named in the panel)"])
+    return None
+
+
+def run_digest(runs: Sequence[Run]) -> str:
+    """12 hex digits identifying the set of run ids (order-free)."""
+    ids = "\n".join(sorted(r.run_id for r in runs))
+    return hashlib.sha256(ids.encode()).hexdigest()[:12]
+
+
+def footer_text(runs: Sequence[Run], width: int = 200) -> str:
+    """One line: flexrun version, the sweep, run count and digest (or the one run's id)."""
     versions = sorted({r.version for r in runs})
     head = (f"flexrun {__version__} report; results written by flexrun "
             f"{', '.join(versions)}")
@@ -151,54 +289,148 @@ def footer_text(runs: Sequence[Run], width: int = 210) -> str:
         r = runs[0]
         body = f"run id {r.run_id}  config hash {r.config_hash}  ({r.label})"
     else:
-        body = "runs (run id / config hash): " + "; ".join(
-            f"{r.run_id} / {r.config_hash[:16]}" for r in runs)
-    return "\n".join(textwrap.wrap(f"{head} | {body}", width=width))
+        sweeps = sorted({r.sweep_id for r in runs if r.sweep_id})
+        body = (f"sweep {', '.join(sweeps)} | " if sweeps else "") + (
+            f"{len(runs)} runs, run-set digest {run_digest(runs)} (ids: last page)")
+    return shorten(f"{head} | {body}", width)
 
 
-def draw_signals(ax, runs: Sequence[Run], signals: Sequence[Signal]) -> int:
+def _on_grid(runs: Sequence[Run], signal: Signal):
+    """The signal of every run on the first run's time grid: (t, Y (k, N), run indices)."""
+    t0 = None
+    rows, idx = [], []
+    for i, run in enumerate(runs):
+        y = signal.get(run)
+        if y is None:
+            continue
+        if t0 is None:
+            t0 = run.t
+        rows.append(y if len(run.t) == len(t0) and np.array_equal(run.t, t0)
+                    else np.interp(t0, run.t, y, left=np.nan, right=np.nan))
+        idx.append(i)
+    if t0 is None:
+        return None, None, []
+    return t0, np.vstack(rows), idx
+
+
+def draw_signals(ax, runs: Sequence[Run], signals: Sequence[Signal],
+                 overlay: Overlay | None = None, transform=None) -> int:
     """Draw every signal of every run on ``ax``; returns the number of lines drawn.
 
-    One ``plot`` call per (run, signal): whole arrays, no per-point work.
+    One ``plot`` call per (run, signal): whole arrays, no per-point work. In band mode
+    one median, one band and two named runs per signal. ``transform(y)`` maps the values
+    before drawing (``np.abs`` and a unit change for an error on a log axis).
     """
-    multi = len(runs) > 1
+    overlay = overlay_for(runs) if overlay is None else overlay
+    f = (lambda y: y) if transform is None else transform
+    if overlay.mode == "band":
+        return _draw_band(ax, runs, signals, f)
     drawn = 0
     for i, run in enumerate(runs):
         for j, sig in enumerate(signals):
             y = sig.get(run)
             if y is None:
                 continue
-            if multi:
-                colour, style = run_colour(i), STYLES[j % len(STYLES)]
+            if overlay.multi:
+                colour, style = overlay.colours[i], STYLES[j % len(STYLES)]
                 label = f"{run.label}: {sig.name}"
             else:
-                colour = run_colour(sig.colour if sig.colour is not None else j)
+                colour = PALETTE[(sig.colour if sig.colour is not None else j) % 10]
                 style, label = sig.style, sig.name
-            ax.plot(run.t, y, color=colour, ls=style, lw=1.0, label=label)
+            ax.plot(run.t, f(y), color=colour, ls=style, lw=1.0, label=label)
             drawn += 1
     return drawn
 
 
+def _draw_band(ax, runs, signals, f) -> int:
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    entries = []
+    drawn = 0
+    for j, sig in enumerate(signals):
+        t, Y, idx = _on_grid(runs, sig)
+        if t is None:
+            continue
+        Y = f(Y)
+        colour = PALETTE[(sig.colour if sig.colour is not None else j) % 10]
+        lo, med, hi = np.nanpercentile(Y, [5, 50, 95], axis=0)
+        ax.fill_between(t, lo, hi, color=colour, alpha=0.25, lw=0)
+        ax.plot(t, med, color=colour, lw=1.3, ls=sig.style)
+        entries.append((Line2D([], [], color=colour, lw=1.3, ls=sig.style), sig.name))
+        drawn += 1
+        if j == 0 or len(signals) <= 2:
+            peak = np.nanmax(np.abs(Y), axis=1)
+            for which, k in (("max", int(np.nanargmax(peak))), ("min", int(np.nanargmin(peak)))):
+                ax.plot(t, Y[k], color=colour, lw=0.6, ls="--")
+                name = shorten(runs[idx[k]].label, 22)
+                entries.append((Line2D([], [], color=colour, lw=0.6, ls="--"),
+                                f"{which}: {name}"))
+                drawn += 1
+    entries.append((Patch(color="0.3", alpha=0.25), "5–95 %"))
+    ax.flexrun_legend = entries
+    return drawn
+
+
 def finish(ax, letter_index: int, title: str, xlabel: str, ylabel: str,
-           runs: Sequence[Run], signals: Sequence[Signal] = ()) -> None:
+           runs: Sequence[Run], signals: Sequence[Signal] = (),
+           overlay: Overlay | None = None) -> None:
     """Title ``(a) title``, axis labels, grid, and the panel legend where it is needed.
 
-    A panel legend lists the signals: by colour for one run, by line style (in black) for
-    several runs, whose colours the figure legend explains.
+    The panel legend sits right of the panel (never on the data). It lists the signals:
+    by colour for one run, by line style (in black) for several runs, whose colours the
+    figure legend or colour bar explains; in band mode the medians and the named runs.
     """
     from matplotlib.lines import Line2D
 
-    ax.set_title(f"({LETTERS[letter_index]}) {title}", loc="left", fontsize=10, pad=12)
+    overlay = overlay_for(runs) if overlay is None else overlay
+    ax.set_title(shorten(f"({LETTERS[letter_index]}) {title}", 52), loc="left", fontsize=10,
+                 pad=8)
     ax.set_xlabel(xlabel, fontsize=9)
-    ax.set_ylabel(ylabel, fontsize=9)
+    ax.set_ylabel(shorten(ylabel, 34), fontsize=9)
     ax.tick_params(labelsize=8)
     ax.grid(True, lw=0.3, alpha=0.6)
+    place = dict(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0,
+                 fontsize=7, frameon=False, handlelength=2.0)
+    entries = getattr(ax, "flexrun_legend", None)
+    if entries:
+        ax.legend([h for h, _ in entries], [shorten(t, 24) for _, t in entries], **place)
+        return
     present = [s for s in signals if any(s.get(r) is not None for r in runs)]
     if len(present) < 2:
         return
-    if len(runs) == 1:
-        ax.legend(fontsize=7, loc="upper right")
+    if not overlay.multi:
+        ax.legend(**place)
     else:
         handles = [Line2D([], [], color="k", ls=STYLES[signals.index(s) % len(STYLES)], lw=1)
                    for s in present]
-        ax.legend(handles, [s.name for s in present], fontsize=7, loc="upper right")
+        ax.legend(handles, [shorten(s.name, 16) for s in present], **place)
+
+
+def runs_pages(runs: Sequence[Run], per_column: int = 48, columns: int = 2,
+               ) -> list[ReportFigure]:
+    """The last page(s): every run of the report, its id, config hash and label."""
+    from matplotlib.figure import Figure
+
+    rows = [f"{i + 1:>4}  {r.run_id}  {r.config_hash[:12]}  {shorten(r.label, 34)}"
+            for i, r in enumerate(runs)]
+    per_page = per_column * columns
+    chunks = [rows[i:i + per_page] for i in range(0, len(rows), per_page)]
+    out = []
+    for p, chunk in enumerate(chunks):
+        fig = Figure(figsize=PAGE_SIZE)
+        suffix = f" ({p + 1}/{len(chunks)})" if len(chunks) > 1 else ""
+        fig.suptitle(f"Runs of this report: {len(runs)}, run-set digest "
+                     f"{run_digest(runs)}{suffix}", fontsize=13, y=0.975)
+        head = "   #  run id            config hash   label"
+        for c in range(columns):
+            part = chunk[c * per_column:(c + 1) * per_column]
+            if not part:
+                break
+            fig.text(0.03 + c * 0.49, 0.92, "\n".join([head, *part]), ha="left", va="top",
+                     fontsize=7, family="monospace")
+        fig.text(0.01, 0.008, footer_text(runs), ha="left", va="bottom", fontsize=6,
+                 color="0.35")
+        out.append(ReportFigure("runs" + (f"_{p + 1}" if suffix else ""), fig, list(runs),
+                                "runs"))
+    return out

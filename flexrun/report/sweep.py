@@ -1,12 +1,22 @@
-"""Sweeps: every metric against every varied parameter.
+"""Sweeps: every metric against every varied parameter, drawn as the sampling calls for.
 
-For a set of runs whose configs differ (a sweep directory, or any files given together),
+For a set of runs whose configs differ (a sweep, a directory, or files given together)
 the varied parameters are found from the configs stored in the results (co-varying ones
-merged into one factor, see :func:`~flexrun.report.runs.varied_factors`). For each factor
-there is a page (or several, 9 metrics a page) with one panel per metric: the metric
-against the factor's value, one line per combination of the other factors' values (colour)
-and per link for per-link metrics (line style). A categorical factor (preset, joint type)
-is drawn at equally spaced positions labelled with its values.
+merged into one factor, see :func:`~flexrun.report.runs.varied_factors`). Each factor gets
+a page (or several, 9 metrics a page) with one panel per metric against the factor:
+
+- a grid (every combination of the levels): one line per value of the other factors,
+  coloured by a sequential map with a colour bar when the other factor is one ordered
+  number, by distinct colours with a legend otherwise;
+- random or Latin-hypercube samples: a scatter plot of the metric against the factor,
+  coloured by the other factor (no lines: neighbouring points differ in every parameter);
+- a categorical factor (preset, controller, joint type): points at equally spaced
+  positions labelled with its values, no lines.
+
+Per-link and per-joint metrics draw one line style (grid) or marker (scatter) per link or
+joint; names, units and titles come from :mod:`flexrun.catalogue`. Metrics that are
+constant over the runs, or present in fewer than half of them, are listed in a note under
+the panels instead of getting a panel. Angles below 0.1 rad are shown in mrad.
 """
 
 from __future__ import annotations
@@ -16,37 +26,23 @@ from collections.abc import Sequence
 import numpy as np
 
 from flexrun.catalogue import BOOKKEEPING, metric_info
-from flexrun.report.runs import Factor, Run, varied_factors
+from flexrun.report.runs import Factor, Run, sweep_method, varied_factors
 from flexrun.report.style import (
     LETTERS,
+    PALETTE,
     STYLES,
+    Overlay,
     ReportFigure,
     axis_label,
     new_figure,
-    run_colour,
+    parameter_unit,
+    shorten,
 )
 
-__all__ = ["sweep_figures", "metric_table", "parameter_unit"]
+__all__ = ["sweep_figures", "metric_table", "parameter_unit", "split_metrics"]
 
-#: Units of config fields, by the last name of the dotted path.
-_PARAM_UNITS = {
-    "length": "m", "rho": "kg/m", "EI": "N m²", "damping": "N m s", "Ir": "kg m²", "G": "-",
-    "ks": "N m/rad", "hub_mass": "kg", "mass": "kg", "inertia": "kg m²", "amplitude": "N m",
-    "duration": "s", "t0": "s", "switch": "-", "dt": "s", "t_end": "s", "output_dt": "s",
-    "rtol": "-", "atol": "-", "t_d": "s", "theta0": "rad", "thetaf": "rad", "theta": "rad",
-    "alpha": "rad", "theta_dot": "rad/s", "alpha_dot": "rad/s", "n_modes": "-",
-    "saturation": "N m",
-}
 _PER_PAGE = 9
-
-
-def parameter_unit(key: str) -> str:
-    """Unit of a dotted config path (``"links.0.EI"`` -> ``"N m²"``); ``-`` when unknown."""
-    names = [p for p in key.split(".") if not p.isdigit()]
-    for name in reversed(names):
-        if name in _PARAM_UNITS:
-            return _PARAM_UNITS[name]
-    return "-"
+_MARKERS = ("o", "s", "^", "D", "v", "P")
 
 
 def metric_table(runs: Sequence[Run]) -> dict[str, np.ndarray]:
@@ -55,8 +51,13 @@ def metric_table(runs: Sequence[Run]) -> dict[str, np.ndarray]:
                                if not isinstance(v, str) and k not in BOOKKEEPING))
     out = {}
     for name in names:
-        vals = [np.atleast_1d(np.asarray(r.result.metrics.get(name, np.nan), float)).ravel()
-                for r in runs]
+        vals = []
+        for r in runs:
+            try:
+                vals.append(np.atleast_1d(np.asarray(r.result.metrics.get(name, np.nan),
+                                                     float)).ravel())
+            except (TypeError, ValueError):
+                vals.append(np.array([np.nan]))
         k = max(v.size for v in vals)
         table = np.full((len(runs), k), np.nan)
         for i, v in enumerate(vals):
@@ -66,6 +67,25 @@ def metric_table(runs: Sequence[Run]) -> dict[str, np.ndarray]:
     return out
 
 
+def split_metrics(table: dict[str, np.ndarray]) -> tuple[list[str], list[str], list[str]]:
+    """``(drawn, constant, minority)``: the metrics that get a panel, those constant over
+    the runs, those present (finite) in fewer than half of the runs."""
+    drawn, constant, minority = [], [], []
+    for name, y in table.items():
+        present = np.any(np.isfinite(y), axis=1)
+        if present.sum() * 2 < len(y):
+            minority.append(name)
+            continue
+        v = y[present]
+        finite = v[np.isfinite(v)]
+        scale = max(float(np.max(np.abs(finite))), 1e-300)
+        if float(np.ptp(finite)) <= 1e-9 * scale:
+            constant.append(name)
+        else:
+            drawn.append(name)
+    return drawn, constant, minority
+
+
 def _positions(factor: Factor) -> tuple[np.ndarray, list | None]:
     """x of each run and the tick labels for a categorical factor (None if numeric)."""
     if factor.numeric:
@@ -73,7 +93,16 @@ def _positions(factor: Factor) -> tuple[np.ndarray, list | None]:
     levels = factor.levels()
     index = {repr(v): i for i, v in enumerate(levels)}
     x = np.array([index[repr("none" if v is None else v)] for v in factor.values], float)
-    return x, [str(v) for v in levels]
+    return x, [shorten(str(v), 14) for v in levels]
+
+
+def _display(name: str, y: np.ndarray) -> tuple[np.ndarray, str]:
+    """Values and unit as drawn: small angles in mrad."""
+    unit = metric_info(name).unit
+    finite = y[np.isfinite(y)]
+    if unit == "rad" and finite.size and np.max(np.abs(finite)) < 0.1:
+        return y * 1e3, "mrad"
+    return y, unit
 
 
 def sweep_figures(runs: Sequence[Run], factors: Sequence[Factor] | None = None,
@@ -83,58 +112,123 @@ def sweep_figures(runs: Sequence[Run], factors: Sequence[Factor] | None = None,
     if not factors:
         return []
     table = metric_table(runs)
-    if not table:
+    names, constant, minority = split_metrics(table)
+    if not names:
         return []
-    names = list(table)
+    method = sweep_method(runs, factors)
+    note = _note(runs, table, constant, minority, method, factors)
     out = []
     for f in factors:
         others = [g for g in factors if g is not f]
         pages = [names[i:i + _PER_PAGE] for i in range(0, len(names), _PER_PAGE)]
         for p, page in enumerate(pages):
             suffix = f" ({p + 1}/{len(pages)})" if len(pages) > 1 else ""
-            out.append(_factor_page(runs, f, others, page, table, suffix, p))
+            out.append(_factor_page(runs, f, others, page, table, suffix, p, method, note))
     return out
 
 
+def _note(runs, table, constant, minority, method, factors) -> str:
+    parts = []
+    if method == "samples" and len(factors) > 1:
+        parts.append("Sampled points (random or Latin hypercube): each metric against each "
+                     "parameter, coloured by another; no lines.")
+    if constant:
+        parts.append("Constant over the runs (no panel): " + ", ".join(
+            f"{n} = {_fmt(table[n])}" for n in constant[:8]) + (" …" if len(constant) > 8
+                                                                 else "") + ".")
+    if minority:
+        parts.append("In fewer than half of the runs (no panel): " + ", ".join(
+            f"{n} ({int(np.any(np.isfinite(table[n]), axis=1).sum())} of {len(runs)})"
+            for n in minority[:8]) + (" …" if len(minority) > 8 else "") + ".")
+    return " ".join(parts)
+
+
+def _fmt(y: np.ndarray) -> str:
+    v = y[np.isfinite(y[:, 0])][0] if np.any(np.isfinite(y[:, 0])) else y[0]
+    return ", ".join(f"{x:.3g}" for x in v[np.isfinite(v)][:3])
+
+
+def _colouring(others: Sequence[Factor], n: int):
+    """Colour of each run from the first other factor, and its legend or colour bar."""
+    from matplotlib.lines import Line2D
+
+    from flexrun.report.style import _sequential
+
+    if not others:
+        return [PALETTE[0]] * n, None, None
+    g = others[0]
+    if g.numeric:
+        norm, cmap = _sequential(g.values)
+        return ([cmap(norm(v)) for v in g.values], None,
+                (norm, cmap, axis_label(g.key, parameter_unit(g.key))))
+    levels = [repr(v) for v in g.levels()]
+    colours = [PALETTE[levels.index(repr("none" if v is None else v)) % len(PALETTE)]
+               for v in g.values]
+    handles = [Line2D([], [], color=PALETTE[i % len(PALETTE)], marker="o", ms=4, lw=0)
+               for i in range(len(levels))]
+    labels = [f"{g.key}={v}" for v in g.levels()]
+    return colours, (handles, labels), None
+
+
 def _factor_page(runs, factor: Factor, others: Sequence[Factor], names: Sequence[str],
-                 table: dict[str, np.ndarray], suffix: str, page: int) -> ReportFigure:
+                 table: dict[str, np.ndarray], suffix: str, page: int, method: str,
+                 note: str) -> ReportFigure:
     from matplotlib.lines import Line2D
 
     x, ticks = _positions(factor)
+    lines = method == "grid" and ticks is None
+    colours, legend, colourbar = _colouring(others, len(runs))
     keys = [tuple(repr(g.values[i]) for g in others) for i in range(len(runs))]
     groups = list(dict.fromkeys(keys))
     members = {g: np.array([i for i, k in enumerate(keys) if k == g]) for g in groups}
     ncols = 3 if len(names) > 4 else 2
     nrows = int(np.ceil(len(names) / ncols))
     covary = [k for k in factor.keys if k != factor.key]
-    subtitle = (f"varies with {factor.key}: " + ", ".join(covary[:4])
-                + (" ..." if len(covary) > 4 else "")) if covary else None
-    handles, labels = [], []
-    if len(groups) > 1:
-        for gi, g in enumerate(groups):
-            i = members[g][0]
-            handles.append(Line2D([], [], color=run_colour(gi), marker="o", ms=3))
-            labels.append(", ".join(f"{o.key}={o.values[i]}" for o in others))
+    subtitle = (f"{factor.key} varies together with " + ", ".join(covary[:4])
+                + (" …" if len(covary) > 4 else "")) if covary else None
+    handles, labels = (list(legend[0]), list(legend[1])) if legend else ([], [])
+    pers = {metric_info(n).per for n in names if table[n].shape[1] > 1}
     max_k = max(table[name].shape[1] for name in names)
     if max_k > 1:
+        what = pers.pop() if len(pers) == 1 else "link/joint"
         for c in range(max_k):
-            handles.append(Line2D([], [], color="k", ls=STYLES[c % len(STYLES)]))
-            labels.append(f"link {c + 1}")
-    fig, axes = new_figure(f"Sweep: metrics against {factor.key}{suffix}", nrows, ncols,
-                           runs, subtitle=subtitle, legend=(handles, labels))
+            handles.append(Line2D([], [], color="k", ls=STYLES[c % len(STYLES)] if lines
+                                  else "none", marker=_MARKERS[c % len(_MARKERS)], ms=4))
+            labels.append(f"{what} {c + 1}")
+    sweeps = sorted({r.sweep_id for r in runs if r.sweep_id})
+    head = f"Sweep {', '.join(sweeps)}" if sweeps else "Sweep"
+    fig, axes = new_figure(f"{head}: metrics against {factor.key}{suffix}", nrows, ncols,
+                           runs, subtitle=subtitle, legend=(handles, labels),
+                           overlay=Overlay("single"), caption=note or None,
+                           colourbar=colourbar, hspace=0.75)
     for n_ax, (ax, name) in enumerate(zip(axes, names, strict=False)):
-        y = table[name]
-        for gi, g in enumerate(groups):
-            idx = members[g][np.argsort(x[members[g]], kind="stable")]
-            for c in range(y.shape[1]):
-                ax.plot(x[idx], y[idx, c], color=run_colour(gi), ls=STYLES[c % len(STYLES)],
-                        marker="o", ms=3, lw=1.0)
+        y, unit = _display(name, table[name])
+        info = metric_info(name)
+        for c in range(y.shape[1]):
+            if lines:
+                for g in groups:
+                    idx = members[g][np.argsort(x[members[g]], kind="stable")]
+                    ax.plot(x[idx], y[idx, c], color=colours[idx[0]],
+                            ls=STYLES[c % len(STYLES)], marker=_MARKERS[c % len(_MARKERS)],
+                            ms=3, lw=1.0)
+            else:
+                dx = 0.0 if ticks is None else (c - (y.shape[1] - 1) / 2) * 0.12
+                ax.scatter(x + dx, y[:, c], c=colours, marker=_MARKERS[c % len(_MARKERS)],
+                           s=14, lw=0.3, edgecolors="k")
         if ticks is not None:
             ax.set_xticks(range(len(ticks)), ticks)
-        ax.set_title(f"({LETTERS[n_ax]}) {name}", loc="left", fontsize=9, pad=10)
-        ax.set_xlabel(axis_label(factor.key, parameter_unit(factor.key)), fontsize=8)
-        ax.set_ylabel(axis_label(name, metric_info(name).unit), fontsize=8)
+            ax.set_xlim(-0.5, len(ticks) - 0.5)
+            if sum(len(t) for t in ticks) > 24:
+                for lab in ax.get_xticklabels():
+                    lab.set_rotation(20)
+                    lab.set_ha("right")
+        ax.set_title(shorten(f"({LETTERS[n_ax]}) {info.title}", 40), loc="left", fontsize=9,
+                     pad=6)
+        ax.set_xlabel(shorten(axis_label(factor.key, parameter_unit(factor.key)), 40),
+                      fontsize=8)
+        ax.set_ylabel(axis_label("", unit).strip(), fontsize=8)
         ax.tick_params(labelsize=7)
+        ax.yaxis.get_offset_text().set_fontsize(7)
         ax.grid(True, lw=0.3, alpha=0.6)
     for ax in axes[len(names):]:
         ax.remove()

@@ -29,7 +29,7 @@ def ylabels(fig):
 def test_single_link_flexible_joint_page(model2):
     res = read_result(model2)
     pages = pages_of(model2)
-    assert [p.kind for p in pages] == ["response", "energy"]
+    assert [p.kind for p in pages] == ["response", "energy", "snapshots"]
     fig = pages[0].figure
     assert ylabels(fig) == ["torque τ [N m]", "angle [rad]", "q11 [m]", "q12 [m]",
                             "w1(l1) [m]", "α1 − θ1 [rad]"]
@@ -61,13 +61,13 @@ def test_rigid_joint_page_has_no_rotor_line_and_no_joint_deflection(model1):
 
 def test_overlay_draws_both_runs_on_the_same_axes(model1, model2):
     pages = pages_of(model1, model2)
-    assert [p.kind for p in pages] == ["response", "energy", "sweep"]
+    assert [p.kind for p in pages] == ["response", "energy", "snapshots", "sweep", "runs"]
     fig = pages[0].figure
     # torque: 2 runs; angle: theta of both, alpha of the flexible one; joint deflection: one
     assert [len(ax.lines) for ax in fig.axes] == [2, 3, 2, 2, 2, 1]
     (legend,) = fig.legends
-    assert [t.get_text() for t in legend.get_texts()] == ["Model I bang-bang",
-                                                          "Model II bang-bang"]
+    # labels show only what differs between the runs
+    assert [t.get_text() for t in legend.get_texts()] == ["I", "II"]
     colours = [line.get_color() for line in fig.axes[0].lines]
     assert colours[0] != colours[1]
     # the angle panel explains its line styles
@@ -77,7 +77,8 @@ def test_overlay_draws_both_runs_on_the_same_axes(model1, model2):
 
 def test_two_links_one_page_per_link(model4):
     pages = pages_of(model4)
-    assert [p.name for p in pages] == ["response_link1", "response_link2", "energy_path"]
+    assert [p.name for p in pages] == ["response_link1", "response_link2", "energy_path",
+                                       "snapshots"]
     res = read_result(model4)
     fig2 = pages[1].figure
     assert fig2._suptitle.get_text().endswith("link 2 and rotor 2")
@@ -90,16 +91,26 @@ def test_two_links_one_page_per_link(model4):
 def test_control_pages_for_runs_with_a_reference(tracking, model4):
     res = read_result(tracking)
     pages = pages_of(tracking)
-    assert [p.kind for p in pages] == ["response", "response", "control", "control", "energy"]
+    assert [p.kind for p in pages] == ["response", "response", "control", "control", "energy",
+                                       "snapshots"]
     track, modes = (p.figure for p in by_kind(pages, "control"))
-    assert ylabels(track) == ["angle [rad]", "α − θ [rad]", "w(l) [m]", "torque τ [N m]"]
+    assert ylabels(track) == ["angle [rad]", "|θd − θ| [mrad]", "|p − p_d| [m]", "w(l) [m]",
+                              "α − θ [rad]", "torque τ [N m]"]
     a = track.axes[0]
     assert len(a.lines) == 4
     np.testing.assert_array_equal(a.lines[1].get_ydata(), res["reference/theta_d"][:, 0])
     np.testing.assert_array_equal(a.lines[3].get_ydata(), res["reference/theta_d"][:, 1])
     assert a.lines[1].get_linestyle() == "--" and a.lines[0].get_linestyle() == "-"
     assert a.lines[0].get_color() == a.lines[1].get_color() != a.lines[2].get_color()
-    assert [len(ax.lines) for ax in track.axes] == [4, 2, 2, 2]
+    assert [len(ax.lines) for ax in track.axes] == [4, 2, 1, 2, 2, 2]
+    err = track.axes[1]
+    assert err.get_yscale() == "log"
+    e1 = np.abs(res["reference/theta_d"][:, 0] - res["states/theta"][:, 0]) * 1e3
+    np.testing.assert_allclose(err.lines[0].get_ydata(), np.maximum(e1, 1e-7))
+    p_err = np.hypot(*(res["outputs/end_effector"] - res["reference/end_effector_d"]).T)
+    np.testing.assert_allclose(track.axes[2].lines[0].get_ydata(), p_err)
+    assert np.max(p_err) == pytest.approx(res.metrics["max_end_effector_error"])
+    assert any("normalised to the link mass" in t.get_text() for t in modes.texts)
     assert ylabels(modes) == ["q11 [m]", "q12 [m]", "q21 [m]", "q22 [m]"]
     # a run without a reference gets no control page, also next to one that has it
     both = pages_of(tracking, model4)
@@ -125,15 +136,25 @@ def test_energy_page(model2):
 
 def test_every_axis_has_units_and_every_page_a_footer(model1, model4, tracking, mass_sweep):
     pages = pages_of(model1, model4, tracking, mass_sweep)
-    assert {p.kind for p in pages} == {"response", "control", "energy", "sweep"}
+    assert {p.kind for p in pages} == {"response", "control", "energy", "snapshots", "sweep",
+                                       "runs"}
     for page in pages:
         for ax in page.figure.axes:
+            if getattr(ax, "_colorbar", None) is not None:
+                assert UNIT.search(ax.get_ylabel()), (page.name, ax.get_ylabel())
+                continue
             assert UNIT.search(ax.get_xlabel()), (page.name, ax.get_xlabel())
             assert UNIT.search(ax.get_ylabel()), (page.name, ax.get_ylabel())
         footer = page.figure.texts[-1].get_text()
-        assert f"flexrun {__version__}" in footer
-        for run in page.runs:
-            assert run.run_id in footer and run.config_hash[:16] in footer
+        assert f"flexrun {__version__}" in footer and "\n" not in footer
+        if len(page.runs) == 1:
+            assert page.runs[0].run_id in footer
+        else:
+            assert f"{len(page.runs)} runs, run-set digest" in footer
+    # the full id list is on the last page(s)
+    listed = " ".join(t.get_text() for p in by_kind(pages, "runs") for t in p.figure.texts)
+    for run in pages[0].runs + by_kind(pages, "sweep")[0].runs:
+        assert run.run_id in listed and run.config_hash[:12] in listed
 
 
 def test_sweep_page_metric_against_parameter(mass_sweep):
@@ -146,14 +167,21 @@ def test_sweep_page_metric_against_parameter(mass_sweep):
                                        "payload.mass=0.3"]
     pages = pages_of(mass_sweep)
     sweeps = by_kind(pages, "sweep")
-    metrics = sorted(k for k in runs[0].result.metrics if k != "t_end")
+    from flexrun.catalogue import metric_info
+    from flexrun.report.sweep import metric_table, split_metrics
+
+    drawn, constant, _ = split_metrics(metric_table(runs))
+    assert "peak_torque" in constant and "max_tip_deflection" in drawn
     titles = [ax.get_title(loc="left").split(" ", 1)[1] for p in sweeps for ax in
               p.figure.axes]
-    assert sorted(titles) == metrics
+    assert sorted(titles) == sorted(metric_info(k).title for k in drawn)
+    # constant metrics are named in the note instead
+    note = " ".join(t.get_text() for t in sweeps[0].figure.texts)
+    assert "Constant over the runs" in note and "peak_torque" in note
     ax = next(ax for p in sweeps for ax in p.figure.axes
-              if ax.get_title(loc="left").endswith("max_tip_deflection"))
+              if ax.get_title(loc="left").endswith("max tip deflection"))
     assert ax.get_xlabel() == "payload.mass [kg]"
-    assert ax.get_ylabel() == "max_tip_deflection [m]"
+    assert ax.get_ylabel() == "[m]"
     (line,) = ax.lines
     np.testing.assert_array_equal(line.get_xdata(), [0.1, 0.2, 0.3])
     np.testing.assert_array_equal(line.get_ydata(), [r.result.metrics["max_tip_deflection"][0]
@@ -173,14 +201,16 @@ def test_sweep_with_two_factors_draws_one_line_per_other_value(tmp_path, simulat
     sweeps = by_kind(pages_of(d), "sweep")
     by_factor = {p.name.split("_", 1)[1]: p.figure for p in sweeps}
     assert set(by_factor) >= {"input_amplitude", "payload_mass"}
-    ax = next(ax for ax in by_factor["input_amplitude"].axes
-              if ax.get_title(loc="left").endswith("peak_torque"))
+    fig = by_factor["input_amplitude"]
+    ax = next(ax for ax in fig.axes if ax.get_title(loc="left").endswith("peak torque"))
     assert len(ax.lines) == 2                         # one per payload mass
     for line in ax.lines:
         np.testing.assert_array_equal(line.get_xdata(), [1.0, 2.0, 3.0])
         np.testing.assert_allclose(line.get_ydata(), [1.0, 2.0, 3.0])   # peak |tau| = A
-    legend_texts = [t.get_text() for t in by_factor["input_amplitude"].legends[0].get_texts()]
-    assert legend_texts == ["payload.mass=0.1", "payload.mass=0.2"]
+    # the other parameter is an ordered number: a sequential colour map and a colour bar
+    assert ax.lines[0].get_color() != ax.lines[1].get_color()
+    (cbar,) = [a for a in fig.axes if getattr(a, "_colorbar", None) is not None]
+    assert cbar.get_ylabel() == "payload.mass [kg]"
 
 
 def test_co_varying_parameters_are_one_factor(model1, model2):
@@ -194,8 +224,9 @@ def test_co_varying_parameters_are_one_factor(model1, model2):
 
 def test_separate_and_no_sweep(model1, model2):
     assert [p.kind for p in pages_of(model1, model2, separate=True)] == [
-        "response", "energy", "response", "energy", "sweep"]
-    assert [p.kind for p in pages_of(model1, model2, sweep=False)] == ["response", "energy"]
+        "response", "energy", "snapshots", "response", "energy", "snapshots", "sweep", "runs"]
+    assert [p.kind for p in pages_of(model1, model2, sweep=False)] == [
+        "response", "energy", "snapshots", "runs"]
     one = pages_of(model1, model2, separate=True)[0]
     assert len(one.runs) == 1 and [len(ax.lines) for ax in one.figure.axes][0] == 1
 

@@ -25,16 +25,20 @@ def test_pdf_has_the_expected_pages_with_footers(model1, model4, tmp_path):
     assert r.exit_code == 0, r.output
     assert f"wrote {out}" in r.output
     pdf = PdfReader(out)
-    # Model I: response + energy; Model IV: 2 responses + energy; sweep over the preset
-    assert len(pdf.pages) == 6
+    # Model I: response, energy, snapshots; Model IV: 2 responses, energy, snapshots;
+    # sweep over the preset; the runs
+    assert len(pdf.pages) == 9
     texts = [p.extract_text() for p in pdf.pages]
     ids = {read_result(p).run_id for p in (model1, model4)}
     for text in texts:
         assert f"flexrun {__version__}" in text
+    for text in texts[:7]:
         assert any(i in text for i in ids)
+    assert all(i in texts[8] for i in ids)
+    assert all(i in pdf.metadata["/Keywords"] for i in ids)
     assert "Responses of Model I bang-bang" in texts[0]
-    assert "link 2 and rotor 2" in texts[3]
-    assert "Sweep: metrics against preset" in texts[5]
+    assert "link 2 and rotor 2" in texts[4]
+    assert "Sweep: metrics against preset" in texts[7]
     width, height = (float(v) for v in pdf.pages[0].mediabox.upper_right)
     assert (width, height) == pytest.approx((PAGE_SIZE[0] * 72, PAGE_SIZE[1] * 72), abs=1)
 
@@ -47,7 +51,7 @@ def test_png_one_file_per_figure_at_the_requested_dpi(model4, tmp_path):
     assert r.exit_code == 0, r.output
     files = sorted(out.iterdir())
     assert [f.name for f in files] == ["01_response_link1.png", "02_response_link2.png",
-                                       "03_energy_path.png"]
+                                       "03_energy_path.png", "04_snapshots.png"]
     with Image.open(files[0]) as im:
         assert im.size == (int(PAGE_SIZE[0] * 40), int(PAGE_SIZE[1] * 40))
 
@@ -55,7 +59,7 @@ def test_png_one_file_per_figure_at_the_requested_dpi(model4, tmp_path):
 def test_default_png_resolution_is_150_dpi(model1, tmp_path):
     from PIL import Image
 
-    (path, _) = write_report([model1], tmp_path / "png", fmt="png")
+    (path, *_) = write_report([model1], tmp_path / "png", fmt="png")
     with Image.open(path) as im:
         assert im.size == (int(PAGE_SIZE[0] * 150), int(PAGE_SIZE[1] * 150))
 
@@ -64,7 +68,7 @@ def test_directory_input_is_a_sweep_report(mass_sweep, tmp_path):
     out = tmp_path / "s.pdf"
     assert report(mass_sweep, "-o", out).exit_code == 0
     texts = [p.extract_text() for p in PdfReader(out).pages]
-    assert len(texts) == 3 and "Sweep: metrics against payload.mass" in texts[2]
+    assert len(texts) == 5 and "metrics against payload.mass" in texts[3]
     assert "Model I bang-bang (3 runs)" in texts[0]
 
 
@@ -103,7 +107,7 @@ def test_failed_runs_without_data_are_skipped(model1, tmp_path):
         f.create_dataset("time", data=[])
         f.attrs["status"] = "failed"
     pages = write_report([model1, empty], tmp_path / "r.pdf")
-    assert len(PdfReader(pages[0]).pages) == 2
+    assert len(PdfReader(pages[0]).pages) == 3      # response, energy, snapshots
     r = report(empty, "-o", tmp_path / "none.pdf")
     assert r.exit_code == 2 and "no result with data" in r.output
 
@@ -114,7 +118,7 @@ def test_sweep_id_from_the_store_and_manifest_path(sweep_store, tmp_path):
     assert r.exit_code == 0, r.output
     assert "3 of 4 points have results" in r.stderr
     texts = [p.extract_text() for p in PdfReader(out).pages]
-    assert len(texts) == 3 and "Sweep: metrics against payload.mass" in texts[2]
+    assert len(texts) == 5 and "Sweep mass: metrics against payload.mass" in texts[3]
     r = report(sweep_store / "sweeps" / "mass.json", "-o", tmp_path / "m.pdf")
     assert r.exit_code == 0, r.output
     r = report("other", "--store", sweep_store, "-o", tmp_path / "x.pdf")
