@@ -6,12 +6,14 @@ The public API, for notebooks and scripts::
     cfg = flexrun.load_config("experiments/paper/model4_bangbang.toml", ["payload.mass=0.3"])
     res = flexrun.simulate(cfg)
     res.data["outputs/tip_deflection"]
+    sys = flexrun.linearize(cfg, theta=[0.0, 0.5], inputs=["tau1"], outputs=["ee_y"])
 
 Physics core (pure, no I/O): :mod:`flexrun.models.modes`, :mod:`flexrun.models.chain`,
 :mod:`flexrun.inputs`, :mod:`flexrun.integrators`. Runner: :mod:`flexrun.config`,
 :mod:`flexrun.runner`, :mod:`flexrun.io`. Plugins: :mod:`flexrun.registry`.
 """
 
+from flexrun.analysis.api import analyze, linearize
 from flexrun.config import Config, load_config, parse_config
 from flexrun.controllers import Controller, OpenLoop
 from flexrun.errors import ConfigError, FlexrunError, ModelError, SimulationError, StoreError
@@ -36,4 +38,5 @@ __all__ = [
     "Config", "load_config", "parse_config",
     "RunResult", "simulate", "run_to_store",
     "ResultFile", "read_result", "write_result",
+    "linearize", "analyze",
 ]

@@ -1,0 +1,164 @@
+"""Config-level entry points: ``flexrun.linearize(config, ...)`` and ``flexrun.analyze``.
+
+These build the model through the runner's :func:`~flexrun.runner.build_model` (the same
+model ``flexrun simulate`` integrates) and hand it to the physics modules of
+:mod:`flexrun.analysis`.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flexrun.analysis.linearize import linearize_model
+from flexrun.analysis.summary import analyze_configuration, parse_pair
+from flexrun.config import Config, load_config, parse_config
+from flexrun.errors import ConfigError, ModelError
+from flexrun.runner import build_model
+
+__all__ = ["linearize", "analyze", "model_of", "initial_theta", "parse_at", "THETA_KEY"]
+
+#: ``--sweep-at theta.K=...`` varies link angle K (0-based, as ``initial.theta.K``).
+THETA_KEY = "theta"
+
+
+def model_of(config: Config | str | Path, overrides: Sequence[str] = ()) -> tuple[Config, Any]:
+    """The validated config and its built model."""
+    if not isinstance(config, Config):
+        config = load_config(config, list(overrides))
+    return config, build_model(config)
+
+
+def initial_theta(config: Config, n: int) -> np.ndarray:
+    """The config's initial link angles (zero where not given) [rad], shape (n,)."""
+    th = config.initial.theta
+    return np.zeros(n) if th is None else np.asarray(th, dtype=float)
+
+
+def _theta(config: Config, model, theta, field: str = "theta") -> np.ndarray:
+    if theta is None:
+        return initial_theta(config, model.n)
+    th = np.atleast_1d(np.asarray(theta, dtype=float))
+    if th.shape != (model.n,) or not np.all(np.isfinite(th)):
+        raise ConfigError(f"needs {model.n} finite link angles [rad], got {th.tolist()}",
+                          source=config.source, field=field)
+    return th
+
+
+def linearize(config: Config | str | Path, theta: Sequence[float] | None = None,
+              inputs: Sequence[str] | None = None, outputs: Sequence[str] | None = None,
+              overrides: Sequence[str] = (), damping: bool = True):
+    """The chain of ``config`` linearised about rest at link angles ``theta``.
+
+    Parameters
+    ----------
+    config : Config or path
+        A validated config, or a TOML file (loaded with ``overrides``).
+    theta : array_like, shape (n,), optional
+        Link angles [rad]; default the config's initial state.
+    inputs, outputs : list of str, optional
+        Selected signal names (default all): inputs ``tau1..taun``; outputs ``theta{i}``,
+        ``alpha{i}``, ``joint_deflection{i}`` (flexible joints), ``tip{i}``, ``ee_x``,
+        ``ee_y``, ``q{i}_{j}``.
+    damping : bool
+        Include the modal damping (default).
+
+    Returns
+    -------
+    control.StateSpace
+        States ``alpha{i}, theta{i}, q{i}_{j}`` and their rates ``*_dot*`` (SI units).
+
+    Raises
+    ------
+    ConfigError
+        For a bad config, a wrong number of angles, or an unknown signal name.
+    """
+    cfg, model = model_of(config, overrides)
+    th = _theta(cfg, model, theta)
+    try:
+        return linearize_model(model, th, inputs, outputs, damping)
+    except ModelError as exc:
+        raise ConfigError(str(exc), source=cfg.source, field="inputs/outputs") from None
+
+
+def parse_at(text: str) -> list[float]:
+    """``theta=[0.0, 1.2]`` (a TOML literal; nothing evaluated) -> the angles [rad]."""
+    from flexrun.config import parse_override
+
+    path, value = parse_override(text)
+    if path != [THETA_KEY] or not isinstance(value, list) or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+        raise ConfigError("expected theta=[angle, ...] with one angle [rad] per link",
+                          source=f"--at {text}")
+    return [float(v) for v in value]
+
+
+def analyze(config: Config | str | Path, at: Sequence[Sequence[float]] | None = None,
+            pairs: Sequence[str | tuple[str, str]] | None = None,
+            overrides: Sequence[str] = (), sweep: tuple[str, Sequence[Any]] | None = None
+            ) -> dict:
+    """What ``flexrun analyze --json`` prints.
+
+    Parameters
+    ----------
+    config : Config or path
+    at : list of angle lists, optional
+        Configurations [rad]; default the config's initial angles.
+    pairs : list of ``"input:output"`` or (input, output), optional
+        Default: every ``tau_i`` to ``theta_i``, ``tip_i``, ``ee_x``, ``ee_y``.
+    sweep : (key, values), optional
+        ``("theta.K", angles)`` repeats the analysis at each ``--at`` configuration with link
+        angle K (0-based) replaced by each value; any other key is a config field
+        (``payload.mass``), rebuilding the model for each value. Each configuration then
+        carries ``"sweep": {key: value}``.
+
+    Returns
+    -------
+    dict
+        ``{"configurations": [...]}``, see :func:`~flexrun.analysis.summary
+        .analyze_configuration`.
+    """
+    cfg, model = model_of(config, overrides)
+    thetas = [None] if not at else list(at)
+    sel = None
+    if pairs is not None:
+        try:
+            sel = [parse_pair(p) if isinstance(p, str) else tuple(p) for p in pairs]
+        except ModelError as exc:
+            raise ConfigError(str(exc), source=cfg.source, field="--pair") from None
+    points: list[tuple[dict, Any, Config]] = [({}, model, cfg)]
+    angle = None
+    if sweep is not None:
+        key, values = sweep
+        parts = key.split(".")
+        if parts[0] == THETA_KEY:
+            if len(parts) != 2 or not parts[1].isdigit() or int(parts[1]) >= model.n:
+                raise ConfigError(f"expected theta.K with K in 0..{model.n - 1}",
+                                  source=f"--sweep-at {key}")
+            angle = int(parts[1])
+            points = [({key: v}, model, cfg) for v in values]
+        else:
+            points = []
+            data = cfg.model_dump(mode="json", exclude_none=True)
+            for v in values:
+                c2 = parse_config(data, cfg.source, [f"{key}={json.dumps(v)}"])
+                points.append(({key: v}, build_model(c2), c2))
+    confs = []
+    for params, m, c in points:
+        for th in thetas:
+            t = _theta(c, m, th, "--at")
+            if angle is not None:
+                t = t.copy()
+                t[angle] = float(params[f"theta.{angle}"])
+            try:
+                entry = analyze_configuration(m, t, sel)
+            except ModelError as exc:
+                raise ConfigError(str(exc), source=c.source, field="--pair") from None
+            if params:
+                entry["sweep"] = params
+            confs.append(entry)
+    return {"configurations": confs}

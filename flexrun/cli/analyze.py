@@ -1,0 +1,103 @@
+"""``flexrun analyze``: linear models, natural frequencies, zeros and margins of a config."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+from flexrun.cli.common import handle_errors, main
+from flexrun.cli.simulate import set_option
+
+
+def _c(z) -> str:
+    re_, im = z
+    if abs(im) <= 1e-9 * max(abs(re_), 1e-300):
+        return f"{re_:.4g}"
+    return f"{re_:.4g}{'+' if im >= 0 else '-'}{abs(im):.4g}j"
+
+
+def _zeros_text(zs: list) -> str:
+    shown = [z for z in zs if z[1] >= 0 or abs(z[1]) <= 1e-9 * abs(z[0])]   # one per pair
+    return ", ".join(_c(z) + (" (pair)" if abs(z[1]) > 1e-9 * abs(z[0]) else "")
+                     for z in shown) or "none"
+
+
+def _print_text(result: dict) -> None:
+    for conf in result["configurations"]:
+        th = ", ".join(f"{v:.4g}" for v in conf["theta"])
+        head = f"theta = [{th}] rad"
+        if conf.get("sweep"):
+            head += "   (" + ", ".join(f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}"
+                                       for k, v in conf["sweep"].items()) + ")"
+        click.echo(head)
+        p, c = conf["pinned"], conf["clamped"]
+        click.echo(f"  pinned  [rad/s]   {', '.join(f'{w:.4g}' for w in p['omega_undamped'])}"
+                   f"   ({p['rigid_modes']} rigid modes removed)")
+        click.echo("          damped    " + ", ".join(
+            f"{w:.4g} (zeta {z:.3g})" for w, z in zip(p["omega"], p["zeta"], strict=True)))
+        click.echo(f"  clamped [rad/s]   {', '.join(f'{w:.4g}' for w in c['omega_undamped'])}"
+                   + (f"   ({c['rigid_modes']} rigid modes removed)" if c["rigid_modes"] else ""))
+        for t in conf["transfer"]:
+            dc = "none (pole at 0)" if t["dc_gain"] is None else f"{t['dc_gain']:.4g}"
+            flag = "NON-MINIMUM PHASE" if t["nonminimum_phase"] else "minimum phase"
+            click.echo(f"  {t['input']} -> {t['output']}: order {t['order']}, DC gain {dc}, "
+                       f"{flag}")
+            click.echo(f"      zeros [1/s]: {_zeros_text(t['zeros'])}")
+    cl = result.get("closed_loop")
+    if cl:
+        click.echo(f"closed loop ({cl['controller']}) about theta = "
+                   f"[{', '.join(f'{v:.4g}' for v in cl['theta'])}] rad: "
+                   f"max Re {cl['max_real']:.4g} 1/s, "
+                   f"{'stable' if cl['stable'] else 'UNSTABLE'}")
+        for m in cl["loops"]:
+            gm = "inf" if m["gain_margin_db"] is None else f"{m['gain_margin_db']:.3g} dB"
+            pm = "inf" if m["phase_margin_deg"] is None else f"{m['phase_margin_deg']:.3g} deg"
+            bw = "-" if m["bandwidth"] is None else f"{m['bandwidth']:.4g} rad/s"
+            click.echo(f"  loop broken at {m['input']}: gain margin {gm}, phase margin {pm}, "
+                       f"bandwidth {bw}")
+
+
+@main.command()
+@click.argument("config", type=click.Path(dir_okay=False, path_type=Path))
+@set_option
+@click.option("--at", "at", multiple=True, metavar="'theta=[...]'",
+              help="Link angles [rad] to analyse at (TOML list, one per link). Repeatable; "
+                   "default the config's initial angles.")
+@click.option("--pair", "pairs", multiple=True, metavar="INPUT:OUTPUT",
+              help="Transfer function to analyse, e.g. tau1:ee_y (outputs theta{i}, "
+                   "alpha{i}, tip{i}, joint_deflection{i}, ee_x, ee_y, q{i}_{j}). "
+                   "Repeatable; default every tau_i to theta_i, tip_i, ee_x, ee_y.")
+@click.option("--sweep-at", "sweep_at", metavar="KEY=VALUES",
+              help="Repeat over values in the sweep grammar: theta.K (link angle K, "
+                   "0-based) or a config field, e.g. 'theta.1=linspace(0,3.14,31)' or "
+                   "'payload.mass=linspace(0,0.5,6)'.")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+@handle_errors
+def analyze(config: Path, overrides: tuple[str, ...], at: tuple[str, ...],
+            pairs: tuple[str, ...], sweep_at: str | None, as_json: bool) -> None:
+    """Linear analysis of CONFIG: pinned and clamped natural frequencies, poles and zeros of
+    the torque-to-output transfer functions (non-minimum phase flagged), and for a
+    controlled config the closed-loop poles and margins (docs/analysis.md)."""
+    from flexrun.analysis.api import analyze as run_analysis
+    from flexrun.analysis.api import parse_at
+
+    thetas = [parse_at(a) for a in at] or None
+    sweep = None
+    if sweep_at:
+        from flexrun.sweep import parse_param
+
+        axis = parse_param(sweep_at)
+        if not axis.discrete:
+            from flexrun.errors import ConfigError
+
+            raise ConfigError("needs discrete values (a list, range, linspace, ...)",
+                              source=f"--sweep-at {sweep_at}")
+        sweep = (axis.key, list(axis.values))
+    result = run_analysis(config, thetas, list(pairs) or None, overrides, sweep)
+    if as_json:
+        click.echo(json.dumps(result, indent=1, allow_nan=False))
+    else:
+        _print_text(result)
+

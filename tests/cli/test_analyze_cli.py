@@ -1,0 +1,82 @@
+"""``flexrun analyze`` end to end: text, JSON, selections, sweeps and bad input."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+from click.testing import CliRunner
+
+import flexrun
+from flexrun.cli import main
+
+ROOT = Path(__file__).resolve().parents[2]
+M1 = ROOT / "experiments/paper/model1_bangbang.toml"
+M4 = ROOT / "experiments/paper/model4_bangbang.toml"
+
+
+def run(*args):
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
+def test_json_has_the_documented_shape():
+    r = run("analyze", M4, "--json", "--at", "theta=[0, 0.5]", "--at", "theta=[0.1, 1.0]",
+            "--pair", "tau1:ee_y", "--pair", "tau2:theta2")
+    assert r.exit_code == 0, r.output
+    out = json.loads(r.output)
+    confs = out["configurations"]
+    assert [c["theta"] for c in confs] == [[0.0, 0.5], [0.1, 1.0]]
+    c = confs[0]
+    assert c["rigid_modes"] == 2 and len(c["pinned"]["omega"]) == len(c["pinned"]["zeta"])
+    assert np.all(np.diff(c["pinned"]["omega_undamped"]) > 0)
+    assert [(t["input"], t["output"]) for t in c["transfer"]] == [("tau1", "ee_y"),
+                                                                  ("tau2", "theta2")]
+    t = c["transfer"][0]
+    assert t["nonminimum_phase"] is True and t["dc_gain"] is None
+    z = t["zeros"]
+    assert all(len(p) == 2 for p in z) and [p[1] for p in z] == sorted(p[1] for p in z)
+    # the same numbers as the Python API
+    api = flexrun.analyze(M4, at=[[0.0, 0.5]], pairs=["tau1:ee_y"])
+    assert api["configurations"][0]["transfer"][0]["zeros"] == z
+
+
+def test_text_and_default_pairs():
+    r = run("analyze", M1)
+    assert r.exit_code == 0, r.output
+    for s in ("pinned  [rad/s]", "clamped [rad/s]", "tau1 -> theta1", "tau1 -> tip1",
+              "tau1 -> ee_y", "NON-MINIMUM PHASE", "(1 rigid modes removed)"):
+        assert s in r.output
+
+
+def test_sweep_over_a_link_angle_and_a_config_field():
+    r = run("analyze", M4, "--json", "--sweep-at", "theta.1=linspace(0, 3, 4)",
+            "--pair", "tau1:tip1")
+    assert r.exit_code == 0, r.output
+    confs = json.loads(r.output)["configurations"]
+    assert [c["theta"][1] for c in confs] == [0.0, 1.0, 2.0, 3.0]
+    assert [c["sweep"]["theta.1"] for c in confs] == [0.0, 1.0, 2.0, 3.0]
+    w = [c["pinned"]["omega_undamped"][0] for c in confs]
+    assert len(set(np.round(w, 9))) == 4
+    r = run("analyze", M4, "--json", "--sweep-at", "payload.mass=0.1,0.4", "--pair",
+            "tau1:tip1")
+    assert r.exit_code == 0, r.output
+    w = [c["pinned"]["omega_undamped"][0] for c in json.loads(r.output)["configurations"]]
+    assert w[1] < w[0]                          # a heavier payload lowers the frequency
+
+
+def test_bad_input_is_one_line_and_exit_2():
+    for args in (("--pair", "tau1:tip9"), ("--pair", "tau1"), ("--at", "theta=[1]"),
+                 ("--at", "theta=1"), ("--at", "alpha=[0, 0]"), ("--sweep-at", "theta.5=[1]"),
+                 ("--sweep-at", "theta.1=interval(0, 1)"), ("--set", "links.0.EI=-1")):
+        r = run("analyze", M4, *args)
+        assert r.exit_code == 2, (args, r.output)
+        lines = r.output.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("error: "), (args, r.output)
+        assert "Traceback" not in r.output
+
+
+def test_linearize_from_a_config():
+    sys = flexrun.linearize(M4, theta=[0.0, 0.5], inputs=["tau1"], outputs=["ee_y", "tip2"])
+    assert sys.ninputs == 1 and sys.noutputs == 2 and sys.nstates == 16
+    assert sys.output_labels == ["ee_y", "tip2"]
+    default = flexrun.linearize(M4, overrides=["initial.theta=[0.0, 0.5]"])
+    np.testing.assert_array_equal(default.A, sys.A)
