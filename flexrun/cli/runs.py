@@ -136,7 +136,7 @@ def _show_sweep(st, m) -> None:
 
 
 def _show_run(path: Path) -> None:
-    from flexrun.io.store import read_attrs
+    from flexrun.io.hdf5 import read_attrs
 
     attrs, metrics = read_attrs(path)
     click.echo(f"run {attrs.get('run_id')}  ({path})")

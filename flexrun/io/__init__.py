@@ -1,5 +1,23 @@
-"""Reading and writing result files."""
+"""Storage: result files, the result store, sweep manifests, queries and golden baselines.
 
-from flexrun.io.hdf5 import ResultFile, read_result, write_result
+- :mod:`flexrun.io.hdf5`: the result file layout, the one writer (:func:`write_file`) and
+  readers (:func:`read_result`, :func:`read_attrs`); the only module that opens result files;
+- :mod:`flexrun.io.store`: the result store (files, locks, run states, the run table);
+- :mod:`flexrun.io.query`: the ``--where`` filter language of the run table;
+- :mod:`flexrun.io.baseline`: golden baselines (down-sampled compressed copies);
+- :mod:`flexrun.io.atomic`: atomic file writes.
+"""
 
-__all__ = ["ResultFile", "read_result", "write_result"]
+from flexrun.io.baseline import write_baseline
+from flexrun.io.hdf5 import (
+    UNITS,
+    ResultFile,
+    read_attrs,
+    read_result,
+    write_file,
+    write_result,
+)
+from flexrun.io.store import Manifest, RunState, Store, load_runs, result_files
+
+__all__ = ["UNITS", "ResultFile", "read_result", "read_attrs", "write_result", "write_file",
+           "write_baseline", "Store", "Manifest", "RunState", "load_runs", "result_files"]

@@ -1,4 +1,20 @@
-"""HDF5 result files, layout schema 1 (spec section 10).
+"""HDF5 result files, layout schema 1: the only module that knows the file layout.
+
+One file per run::
+
+    /            attrs: schema = 1, flexrun_version, run_id, config_hash, config_toml (the
+                 resolved config as TOML text), model, label, controller, status ("ok" or
+                 "failed"), error, created_utc, wall_time_s, python, numpy, scipy, solver,
+                 solver_nfev / solver_n_steps / solver_message, git_commit when known
+    /time        (N,) s, an HDF5 dimension scale attached to the first axis of every series
+    /inputs, /states, /outputs, /reference   time series (N, ...), each with ``units``
+    /modes       beta, omega, phi_tip, phi_tip_slope (n, n_m), no time axis
+    /metrics     attrs: scalar or per-link summaries (arrays as float, booleans as 0/1)
+
+Everything that reads or writes these files goes through here: :func:`write_file` (the one
+writer: results through :func:`write_result`, golden baselines through
+:func:`flexrun.io.baseline.write_baseline`), :func:`read_attrs` (root and metric attributes
+only, for the store index and run matching) and :func:`read_result` (the whole file).
 
 Writes are atomic: the file is written under a temporary name in the same directory and
 renamed into place, so an interrupted run never leaves a partial file under the final name.
@@ -8,6 +24,7 @@ from __future__ import annotations
 
 import platform
 import subprocess
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +36,8 @@ from flexrun.util.timestamps import utc_timestamp
 from flexrun.util.tomlvalues import parse_stored_config
 from flexrun.version import SCHEMA, __version__
 
-__all__ = ["UNITS", "write_result", "read_result", "ResultFile", "git_commit"]
+__all__ = ["UNITS", "write_result", "write_file", "result_attrs", "read_result", "read_attrs",
+           "ResultFile", "git_commit"]
 
 #: Units of every dataset of the layout.
 UNITS = {
@@ -58,6 +76,7 @@ def git_commit() -> str | None:
 
 
 def _attr_value(v: Any) -> Any:
+    """A metric value as stored: arrays as float arrays, booleans as 0/1, None as "none"."""
     if isinstance(v, np.ndarray | list | tuple):
         return np.asarray(v, dtype=float)
     if isinstance(v, bool | np.bool_):
@@ -67,57 +86,155 @@ def _attr_value(v: Any) -> Any:
     return v
 
 
-def write_result(result, path: str | Path) -> Path:
-    """Write a :class:`flexrun.runner.RunResult` to ``path`` atomically."""
-    import h5py
+def result_attrs(result) -> dict[str, Any]:
+    """The root attributes of the result file of a :class:`flexrun.runner.RunResult`."""
     import scipy
 
     from flexrun.config import to_toml
 
+    a: dict[str, Any] = {
+        "schema": SCHEMA,
+        "flexrun_version": __version__,
+        "run_id": result.run_id,
+        "config_hash": result.config_hash,
+        "config_toml": to_toml(result.config),
+        "model": result.config.preset or result.config.model,
+        "label": result.config.label,
+        "controller": result.config.controller.name,
+        "status": result.status,
+        "error": result.error or "",
+        "created_utc": utc_timestamp(),
+        "wall_time_s": float(result.info.get("wall_time_s", 0.0)),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "solver": result.config.solver.method,
+    }
+    for k in ("nfev", "n_steps", "message"):
+        if k in result.info:
+            a[f"solver_{k}"] = result.info[k]
+    commit = git_commit()
+    if commit:
+        a["git_commit"] = commit
+    return a
+
+
+def write_result(result, path: str | Path) -> Path:
+    """Write a :class:`flexrun.runner.RunResult` to ``path`` atomically."""
+    return write_file(path, result_attrs(result), result.time, result.data,
+                      {f"modes/{k}": np.asarray(v, float) for k, v in result.modes.items()},
+                      result.metrics)
+
+
+#: Dataset options of a compact file (:func:`write_file` with ``compact=True``).
+_COMPACT = {"compression": "gzip", "compression_opts": 9, "shuffle": True}
+
+
+def write_file(path: str | Path, attrs: Mapping[str, Any], time: np.ndarray,
+               series: Mapping[str, np.ndarray], static: Mapping[str, np.ndarray] | None = None,
+               metrics: Mapping[str, Any] | None = None,
+               units: Mapping[str, str] | None = None, compact: bool = False) -> Path:
+    """Write a result file of layout schema 1 atomically: the one writer of the layout.
+
+    Parameters
+    ----------
+    path : path
+        Written under a temporary name in its directory, then renamed into place.
+    attrs : mapping
+        Root attributes (``schema``, ``run_id``, ``config_toml``, ...), written as given.
+    time : array, shape (N,)
+        The time axis [s]; written as ``/time``, an HDF5 dimension scale.
+    series : mapping of str to array, shape (N, ...)
+        Time series by dataset path; the scale ``/time`` is attached to their first axis.
+    static : mapping of str to array, optional
+        Datasets without a time axis (``modes/omega``, ...).
+    metrics : mapping, optional
+        Attributes of ``/metrics`` (arrays stored as float, booleans as 0/1, None as
+        ``"none"``).
+    units : mapping of str to str, optional
+        The ``units`` attribute of each dataset (default :data:`UNITS`; ``""`` for a
+        dataset it does not name).
+    compact : bool
+        gzip-compress (level 9, shuffled) every non-scalar dataset, for files kept in a
+        repository (golden baselines).
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    StoreError
+        The directory cannot be created.
+    """
+    import h5py
+
     path = Path(path)
+    units = UNITS if units is None else units
+    opts = _COMPACT if compact else {}
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise StoreError(f"cannot write in {path.parent}: {exc}") from None
-    with atomic_path(path, ".h5.tmp") as tmp, h5py.File(tmp, "w") as f:
-        a = f.attrs
-        a["schema"] = SCHEMA
-        a["flexrun_version"] = __version__
-        a["run_id"] = result.run_id
-        a["config_hash"] = result.config_hash
-        a["config_toml"] = to_toml(result.config)
-        a["model"] = result.config.preset or result.config.model
-        a["label"] = result.config.label
-        a["controller"] = result.config.controller.name
-        a["status"] = result.status
-        a["error"] = result.error or ""
-        a["created_utc"] = utc_timestamp()
-        a["wall_time_s"] = float(result.info.get("wall_time_s", 0.0))
-        a["python"] = platform.python_version()
-        a["numpy"] = np.__version__
-        a["scipy"] = scipy.__version__
-        a["solver"] = result.config.solver.method
-        for k in ("nfev", "n_steps", "message"):
-            if k in result.info:
-                a[f"solver_{k}"] = result.info[k]
-        commit = git_commit()
-        if commit:
-            a["git_commit"] = commit
-        tds = f.create_dataset("time", data=np.asarray(result.time, float))
+    file_opts = {"libver": ("v108", "latest")} if compact else {}
+    with atomic_path(path, ".h5.tmp") as tmp, h5py.File(tmp, "w", **file_opts) as f:
+        for k, v in attrs.items():
+            f.attrs[k] = v
+        tds = f.create_dataset("time", data=np.asarray(time, float), **opts)
         tds.attrs["units"] = "s"
         tds.make_scale("time")
-        for key, arr in result.data.items():
-            ds = f.create_dataset(key, data=np.asarray(arr))
-            ds.attrs["units"] = UNITS.get(key, "")
+        for key, arr in series.items():
+            ds = f.create_dataset(key, data=np.asarray(arr), **opts)
+            ds.attrs["units"] = units.get(key, "")
             ds.dims[0].attach_scale(tds)
             ds.dims[0].label = "time"
-        for key, arr in result.modes.items():
-            ds = f.create_dataset(f"modes/{key}", data=np.asarray(arr, float))
-            ds.attrs["units"] = UNITS[f"modes/{key}"]
+        for key, arr in (static or {}).items():
+            arr = np.asarray(arr)
+            ds = f.create_dataset(key, data=arr, **(opts if arr.ndim else {}))
+            ds.attrs["units"] = units.get(key, "")
         g = f.create_group("metrics")
-        for k, v in result.metrics.items():
+        for k, v in (metrics or {}).items():
             g.attrs[k] = _attr_value(v)
     return path
+
+
+def read_attrs(path: str | Path, validate: bool = True) -> tuple[dict, dict]:
+    """Root attributes and ``/metrics`` attributes of a result file, reading no dataset.
+
+    Values are plain Python (text decoded, numpy scalars converted); arrays stay arrays.
+
+    Parameters
+    ----------
+    path : path
+    validate : bool
+        Require a flexrun result of a supported schema (``schema`` = 1 and ``run_id``).
+
+    Raises
+    ------
+    StoreError
+        The file is not readable HDF5 or (``validate``) not a supported flexrun result.
+    """
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as f:
+            attrs, metrics = _attrs(f)
+    except (OSError, KeyError, ValueError) as exc:
+        raise StoreError(f"{path}: unreadable HDF5 ({type(exc).__name__}: "
+                         f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
+    if validate:
+        if "schema" not in attrs or "run_id" not in attrs:
+            raise StoreError(f"{path}: not a flexrun result (no schema or run_id attribute)")
+        if attrs["schema"] != SCHEMA:
+            raise StoreError(f"{path}: result schema {attrs['schema']!r} is not supported")
+    return attrs, metrics
+
+
+def _attrs(f) -> tuple[dict, dict]:
+    """Root and ``/metrics`` attributes of an open file, as plain values."""
+    attrs = {k: _plain(v) for k, v in f.attrs.items()}
+    metrics = {k: _plain(v) for k, v in f["metrics"].attrs.items()} if "metrics" in f else {}
+    return attrs, metrics
 
 
 class ResultFile:
@@ -131,7 +248,10 @@ class ResultFile:
     time : ndarray, shape (N,)
     data : dict of str to ndarray
         Every dataset by path (``"states/theta"``, ``"modes/omega"``, ...).
+    units : dict of str to str
+        The ``units`` attribute of every dataset (``""`` when it has none).
     metrics : dict
+        Attributes of ``/metrics``.
     """
 
     def __init__(self, path: str | Path):
@@ -140,11 +260,10 @@ class ResultFile:
         self.path = Path(path)
         try:
             with h5py.File(self.path, "r") as f:
-                self.attrs = {k: _plain(v) for k, v in f.attrs.items()}
+                self.attrs, self.metrics = _attrs(f)
                 self.data: dict[str, np.ndarray] = {}
+                self.units: dict[str, str] = {}
                 f.visititems(self._visit)
-                self.metrics = ({k: _plain(v) for k, v in f["metrics"].attrs.items()}
-                                if "metrics" in f else {})
         except (OSError, KeyError) as exc:
             raise StoreError(f"{self.path}: not a readable flexrun result ({exc})") from None
         if "schema" not in self.attrs or "time" not in self.data:
@@ -156,6 +275,7 @@ class ResultFile:
 
         if isinstance(obj, h5py.Dataset):
             self.data[name] = obj[()]
+            self.units[name] = _plain(obj.attrs.get("units", ""))
 
     def __getitem__(self, key: str) -> np.ndarray:
         return self.data[key.lstrip("/")]
@@ -199,6 +319,11 @@ def _plain(v):
     return v
 
 
-def read_result(path: str | Path) -> ResultFile:
-    """Read a result file (raises :class:`StoreError` for a corrupt or foreign file)."""
+def read_result(path: str | Path | ResultFile) -> ResultFile:
+    """Read a result file (raises :class:`StoreError` for a corrupt or foreign file).
+
+    A :class:`ResultFile` is returned as it is, so callers accept either.
+    """
+    if isinstance(path, ResultFile):
+        return path
     return ResultFile(path)

@@ -29,12 +29,14 @@ from typing import Any
 
 from flexrun.errors import StoreError
 from flexrun.io.atomic import atomic_path
+from flexrun.io.hdf5 import read_attrs, write_result
 from flexrun.util.dotted import flatten
 from flexrun.util.jsonsafe import json_safe
 from flexrun.util.timestamps import utc_timestamp
 from flexrun.util.tomlvalues import parse_stored_config
 
-__all__ = ["Store", "RunState", "Manifest", "Problem", "load_runs", "failed_result", "read_attrs"]
+__all__ = ["Store", "RunState", "Manifest", "Problem", "load_runs", "failed_result",
+           "result_files"]
 
 _RUN_FILE = re.compile(r"[0-9a-f]{16}\.h5")
 _INDEX_VERSION = 1
@@ -244,8 +246,6 @@ class Store:
 
     def write(self, result) -> Path:
         """Write a :class:`flexrun.runner.RunResult` as ``<run_id>.h5`` (atomic)."""
-        from flexrun.io.hdf5 import write_result
-
         return write_result(result, self.path(result.run_id))
 
     def write_failed(self, config, error: str, wall_time_s: float = 0.0) -> Path:
@@ -459,27 +459,6 @@ def _ordered(columns) -> list[str]:
     return front + meta + [c for c in cols if c not in front and c not in meta]
 
 
-def read_attrs(path: Path) -> tuple[dict, dict]:
-    """Root attributes and ``/metrics`` attributes, without reading any dataset."""
-    import h5py
-
-    from flexrun.io.hdf5 import _plain
-
-    try:
-        with h5py.File(path, "r") as f:
-            attrs = {k: _plain(v) for k, v in f.attrs.items()}
-            metrics = ({k: _plain(v) for k, v in f["metrics"].attrs.items()}
-                       if "metrics" in f else {})
-    except (OSError, KeyError, ValueError) as exc:
-        raise StoreError(f"{path}: unreadable HDF5 ({type(exc).__name__}: "
-                         f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
-    if "schema" not in attrs or "run_id" not in attrs:
-        raise StoreError(f"{path}: not a flexrun result (no schema or run_id attribute)")
-    if attrs["schema"] != 1:
-        raise StoreError(f"{path}: result schema {attrs['schema']!r} is not supported")
-    return attrs, metrics
-
-
 def _row_from_file(path: Path) -> dict[str, Any]:
     attrs, metrics = read_attrs(path)
     error = str(attrs.get("error") or "")
@@ -502,6 +481,21 @@ def _row_from_file(path: Path) -> dict[str, Any]:
         for fk, fv in flat.items():
             row[fk if fk not in row else f"metrics.{fk}"] = fv
     return json_safe(row)
+
+
+def result_files(directory: str | Path) -> list[Path]:
+    """Every ``*.h5`` file under ``directory``, recursively, hidden entries skipped.
+
+    Unlike :meth:`Store.result_files` (the top level of a store), this finds results in any
+    directory tree (a copy of a store, a folder of baselines).
+    """
+    root = Path(directory)
+    out = []
+    for p in sorted(root.rglob("*.h5")):
+        rel = p.relative_to(root).parts
+        if not any(part.startswith(".") for part in rel):
+            out.append(p)
+    return out
 
 
 def load_runs(store: str | Path = "results", sweep: str | None = None,

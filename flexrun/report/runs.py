@@ -180,7 +180,7 @@ def resolve_input(item: str | Path, store: str | Path = "results") -> Source:
     StoreError
         An input that is neither, a directory without results, a sweep without results.
     """
-    from flexrun.compare import result_files
+    from flexrun.io.store import result_files
 
     p = Path(item)
     if p.is_dir():

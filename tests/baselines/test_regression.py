@@ -24,8 +24,9 @@ from baseline_cases import (
 from click.testing import CliRunner
 
 from flexrun.cli import main
-from flexrun.compare import compare_results, write_baseline
+from flexrun.compare import compare_results
 from flexrun.config import load_config
+from flexrun.io.baseline import write_baseline
 from flexrun.io.hdf5 import read_result, write_result
 from flexrun.runner import simulate
 

@@ -13,7 +13,6 @@ from flexrun.compare import (
     compare_results,
     parse_tolerance,
     parse_window,
-    write_baseline,
 )
 from flexrun.io.hdf5 import read_result
 
@@ -106,23 +105,6 @@ def test_different_grids_are_interpolated(synthetic, tmp_path):
 
     moved_file = synthetic(tmp_path / "m.h5", t_coarse, {"states/theta": moved(t_coarse)})
     assert compare_results(fine, moved_file, rtol=1e-4, atol=0.0).status == "regression"
-
-
-def test_downsampled_baseline_matches_its_source_exactly(model1, tmp_path):
-    path = write_baseline(model1, tmp_path / "base.h5", step=0.01,
-                          extra_attrs={"baseline_case": "test"})
-    base = read_result(path)
-    src = read_result(model1)
-    assert len(base.time) == 101 and base.time[-1] == src.time[-1]
-    assert base.attrs["baseline_downsample"] == 10 and base.attrs["baseline_case"] == "test"
-    assert base.attrs["run_id"] == src.attrs["run_id"]
-    import h5py
-
-    with h5py.File(path) as f:
-        assert f["states/q"].compression == "gzip"
-    rc = compare_results(path, model1, rtol=0.0, atol=0.0)
-    assert rc.status == "pass", rc.format()
-    assert all(r.max_abs == 0.0 for r in rc.rows)
 
 
 @pytest.mark.parametrize("change, reason", [

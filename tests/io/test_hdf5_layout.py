@@ -104,3 +104,59 @@ def test_foreign_file_is_a_store_error(tmp_path):
         f["x"] = 1
     with pytest.raises(StoreError):
         read_result(tmp_path / "other.h5")
+
+
+def test_read_attrs_reads_attributes_only_and_validates(result_file, tmp_path):
+    from flexrun.errors import StoreError
+    from flexrun.io.hdf5 import read_attrs
+
+    attrs, metrics = read_attrs(result_file)
+    full = read_result(result_file)
+    assert attrs == full.attrs and attrs["schema"] == 1
+    assert metrics.keys() == full.metrics.keys()
+    assert all(isinstance(v, str) for k, v in attrs.items() if k in ("run_id", "config_toml"))
+    with h5py.File(tmp_path / "no_run_id.h5", "w") as f:
+        f.attrs["schema"] = 1
+    with pytest.raises(StoreError, match="no schema or run_id"):
+        read_attrs(tmp_path / "no_run_id.h5")
+    assert read_attrs(tmp_path / "no_run_id.h5", validate=False) == ({"schema": 1}, {})
+    with h5py.File(tmp_path / "schema2.h5", "w") as f:
+        f.attrs.update({"schema": 2, "run_id": "x"})
+    with pytest.raises(StoreError, match="schema 2 is not supported"):
+        read_attrs(tmp_path / "schema2.h5")
+    (tmp_path / "junk.h5").write_bytes(b"not hdf5")
+    with pytest.raises(StoreError, match="unreadable HDF5"):
+        read_attrs(tmp_path / "junk.h5", validate=False)
+
+
+def test_units_are_read_back_for_every_dataset(result_file):
+    from flexrun.io.hdf5 import UNITS
+
+    r = read_result(result_file)
+    assert set(r.units) == set(r.data)
+    for key, unit in r.units.items():
+        assert unit == UNITS[key], key
+    assert read_result(r) is r
+
+
+def test_write_file_round_trips_and_compacts(tmp_path):
+    from flexrun.io.hdf5 import write_file
+
+    t = np.linspace(0.0, 1.0, 11)
+    series = {"states/theta": np.outer(t, [1.0, 2.0])}
+    static = {"modes/omega": np.array([[3.0, 4.0]])}
+    metrics = {"flag": True, "none": None, "per_link": [1, 2], "x": 0.5}
+    path = write_file(tmp_path / "sub" / "r.h5", {"schema": 1, "run_id": "abc"}, t, series,
+                      static, metrics, units={"states/theta": "rad"}, compact=True)
+    r = read_result(path)
+    np.testing.assert_array_equal(r["states/theta"], series["states/theta"])
+    np.testing.assert_array_equal(r["modes/omega"], static["modes/omega"])
+    assert r.units == {"time": "s", "states/theta": "rad", "modes/omega": ""}
+    assert r.metrics["flag"] == 1 and r.metrics["none"] == "none" and r.metrics["x"] == 0.5
+    assert r.metrics["per_link"].dtype == float
+    assert r.series_keys() == ["states/theta"]
+    with h5py.File(path) as f:
+        assert f["states/theta"].compression == "gzip"
+        assert f["states/theta"].dims[0][0].name == "/time"
+        assert not f["modes/omega"].dims[0].keys()
+    assert [p.name for p in (tmp_path / "sub").iterdir()] == ["r.h5"]

@@ -1,0 +1,143 @@
+"""Which results are compared with which: files, directories and sweep manifests.
+
+A file is compared with a file. Directories and sweep manifests are compared run by run:
+each baseline run is matched, in this order, by run id, by config hash and by its
+parameters (the config without ``name``, ``sweep`` and ``solver``); a key that is not
+unique on either side does not match. A baseline run without a match is ``missing``, new
+runs without a baseline are ``extra``.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from flexrun.compare.core import compare_results
+from flexrun.compare.outcome import Comparison, RunComparison
+from flexrun.compare.tolerance import DEFAULT_ATOL, DEFAULT_RTOL, ToleranceTable, as_tolerance
+from flexrun.errors import StoreError
+from flexrun.io.hdf5 import read_attrs
+from flexrun.io.store import result_files
+from flexrun.util.tomlvalues import parse_stored_config
+
+__all__ = ["compare_paths", "run_files", "manifest_files"]
+
+
+def manifest_files(path: str | Path) -> list[Path]:
+    """The result files of a sweep manifest (``STORE/sweeps/<sweep_id>.json``) that exist.
+
+    Raises
+    ------
+    StoreError
+        The manifest cannot be read.
+    """
+    from flexrun.io.store import Manifest
+
+    _, files = Manifest.read(path)
+    return [f for f in files if f.exists()]
+
+
+def run_files(target: str | Path) -> list[Path] | None:
+    """Result files of a directory or a sweep manifest (``.json``); None for a single file."""
+    target = Path(target)
+    if target.is_dir():
+        return result_files(target)
+    if target.suffix.lower() == ".json":
+        return manifest_files(target)
+    return None
+
+
+def _identity(path: Path) -> dict[str, str]:
+    """Run id, config hash and a parameter key of a result file, from its attributes only."""
+    a, _ = read_attrs(path, validate=False)
+    key = ""
+    try:
+        cfg = parse_stored_config(a.get("config_toml", ""), where=str(path))
+        params = {k: v for k, v in cfg.items() if k not in ("name", "sweep", "solver")}
+        key = json.dumps(params, sort_keys=True)
+    except Exception:  # noqa: BLE001 - unreadable config: cannot match by parameters
+        pass
+    return {"run_id": str(a.get("run_id", path.stem)), "config_hash": str(a.get("config_hash",
+            "")), "parameters": key, "label": str(a.get("label", ""))}
+
+
+def _match(base: list[Path], new: list[Path]) -> tuple[list[tuple[Path, Path | None, str]],
+                                                         list[Path]]:
+    """Pair baseline and new files by run id, then config hash, then parameters."""
+    ib = {p: _identity(p) for p in base}
+    inew = {p: _identity(p) for p in new}
+    pairs: dict[Path, tuple[Path, str]] = {}
+    free_new = list(new)
+    for key in ("run_id", "config_hash", "parameters"):
+        todo = [p for p in base if p not in pairs]
+        by_new: dict[str, list[Path]] = {}
+        for p in free_new:
+            if inew[p][key]:
+                by_new.setdefault(inew[p][key], []).append(p)
+        count_b: dict[str, int] = {}
+        for p in todo:
+            count_b[ib[p][key]] = count_b.get(ib[p][key], 0) + 1
+        for p in todo:
+            v = ib[p][key]
+            cands = by_new.get(v, []) if v else []
+            if len(cands) == 1 and count_b[v] == 1:
+                pairs[p] = (cands[0], key)
+                free_new.remove(cands[0])
+    out = [(p, pairs[p][0] if p in pairs else None, pairs[p][1] if p in pairs else "")
+           for p in base]
+    return out, free_new
+
+
+def compare_paths(baseline: str | Path, new: str | Path, rtol: float = DEFAULT_RTOL,
+                  atol: float = DEFAULT_ATOL,
+                  tolerances: Mapping[str, Any] | Sequence[tuple[str, Any]] = (),
+                  window: tuple[float, float] | None = None, norm: str = "max",
+                  ) -> Comparison:
+    """Compare two result files, or two sets of runs (directories, sweep manifests).
+
+    Directory runs are matched by run id, then config hash, then by their parameters
+    (the config without name, sweep and solver sections, so a baseline can be matched by
+    a run with other solver settings). A baseline run without a match is ``missing``
+    (a failure); new runs without a baseline are listed in ``extra``.
+
+    Raises
+    ------
+    StoreError
+        A path that does not exist or is not a result; a file compared with a set of runs.
+    """
+    baseline, new = Path(baseline), Path(new)
+    for p in (baseline, new):
+        if not p.exists():
+            raise StoreError(f"{p}: no such file or directory")
+    settings = {"rtol": rtol, "atol": atol, "norm": norm,
+                "window": list(window) if window else None,
+                "tolerances": {p: [as_tolerance(t).rtol, as_tolerance(t).atol] for p, t in (
+                    tolerances.items() if isinstance(tolerances, Mapping) else tolerances)}}
+    table = ToleranceTable(rtol, atol, tolerances)
+    base_files, new_files = run_files(baseline), run_files(new)
+    if (base_files is None) != (new_files is None):
+        def kind(files):
+            return "file" if files is None else "set of runs"
+        raise StoreError(f"cannot compare a {kind(base_files)} ({baseline}) with a "
+                         f"{kind(new_files)} ({new})")
+    if base_files is None or new_files is None:
+        rc = compare_results(baseline, new, tolerances=table, window=window, norm=norm)
+        return Comparison(baseline, new, [rc], settings=settings)
+    if not base_files:
+        raise StoreError(f"{baseline}: no result files (*.h5)")
+    pairs, extra = _match(base_files, new_files)
+    runs = []
+    for pb, pn, how in pairs:
+        if pn is None:
+            ident = _identity(pb)
+            runs.append(RunComparison(pb, None, ident["run_id"], ident["label"], "missing",
+                                      [f"no run in {new} matches {pb.name}"],
+                                      matched_by=""))
+            continue
+        rc = compare_results(pb, pn, tolerances=table, window=window, norm=norm)
+        rc.matched_by = how
+        runs.append(rc)
+    return Comparison(baseline, new, runs, extra, settings)
+
