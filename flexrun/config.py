@@ -16,21 +16,59 @@ import copy
 import hashlib
 import json
 import re
+import stat
 import tomllib
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    PrivateAttr,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from flexrun.errors import ConfigError
 from flexrun.integrators import METHODS
 from flexrun.models.presets import ALIASES, PRESETS, preset_data
-from flexrun.util.tomlvalues import parse_literal
+from flexrun.util.tomlvalues import MAX_DEPTH, parse_literal, too_deep
 from flexrun.version import MODEL_VERSION
 
-__all__ = ["Config", "load_config", "parse_config", "apply_overrides", "parse_override",
-           "config_hash", "run_id", "to_toml", "json_schema"]
+__all__ = ["Config", "load_config", "read_config_data", "parse_config", "apply_overrides",
+           "parse_override", "config_hash", "run_id", "to_toml", "json_schema", "check_label",
+           "MAX_DEPTH", "DT_MIN", "RTOL_MIN", "ATOL_MIN"]
+
+#: Largest config file read [bytes].
+MAX_CONFIG_BYTES = 16 * 2**20
+#: Smallest fixed step [s]: below it round-off dominates any step a model needs.
+DT_MIN = 1e-9
+#: Tolerance floors of the adaptive solvers (scipy's own floor on rtol is 100 eps).
+RTOL_MIN, ATOL_MIN = 1e-13, 1e-15
+#: Longest label (``name``, plugin names) accepted.
+MAX_LABEL = 200
+_CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f]")
+
+
+def check_label(value: str) -> str:
+    """A label is one printable line: no control characters, at most :data:`MAX_LABEL` long.
+
+    Raises
+    ------
+    ValueError
+    """
+    if _CONTROL.search(value):
+        raise ValueError("must not contain control characters (newline, tab, escape, NUL)")
+    if len(value) > MAX_LABEL:
+        raise ValueError(f"is {len(value)} characters long; at most {MAX_LABEL}")
+    return value
+
+
+Label = Annotated[str, AfterValidator(check_label)]
 
 Positive = Annotated[float, Field(gt=0)]
 NonNegative = Annotated[float, Field(ge=0)]
@@ -38,7 +76,10 @@ FloatOrList = float | list[float]
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", validate_default=True)
+    # strict: no lax coercion ("0.001" is not a number, 1 is not true, true is not 1);
+    # allow_inf_nan: every float is finite (nothing in a config means infinity)
+    model_config = ConfigDict(extra="forbid", validate_default=True, strict=True,
+                              allow_inf_nan=False)
 
 
 class LinkConfig(_Strict):
@@ -127,6 +168,22 @@ class SolverConfig(_Strict):
     rtol: Positive = 1e-8
     atol: Positive = 1e-10
     check_step: bool = True
+    max_steps: Annotated[int, Field(ge=1)] | None = None
+
+    @field_validator("dt", "output_dt")
+    @classmethod
+    def _step_floor(cls, v):
+        if v is not None and v < DT_MIN:
+            raise ValueError(f"must be >= {DT_MIN:g} s")
+        return v
+
+    @field_validator("rtol", "atol")
+    @classmethod
+    def _tolerance_floor(cls, v, info):
+        floor = RTOL_MIN if info.field_name == "rtol" else ATOL_MIN
+        if v < floor:
+            raise ValueError(f"must be >= {floor:g} (an adaptive solver cannot reach less)")
+        return v
 
     @model_validator(mode="after")
     def _check(self):
@@ -134,6 +191,8 @@ class SolverConfig(_Strict):
             raise ValueError(f"t_end = {self.t_end:g} s is shorter than dt = {self.dt:g} s")
         if self.method == "rk4":
             k = self.t_end / self.dt
+            if k > 2**52:
+                raise ValueError(f"t_end / dt = {k:.3g} steps cannot be counted")
             if abs(k - round(k)) > 1e-6:
                 raise ValueError(f"t_end = {self.t_end:g} s is not a whole number of steps "
                                  f"dt = {self.dt:g} s")
@@ -182,9 +241,9 @@ class ControllerConfig(BaseModel):
     Options other than the common ones are passed to the controller, which validates them.
     """
 
-    model_config = ConfigDict(extra="allow")
+    model_config = ConfigDict(extra="allow", strict=True, allow_inf_nan=False)
 
-    name: str = "open-loop"
+    name: Label = "open-loop"
     sampling: Literal["zoh", "continuous"] = "zoh"
     saturation: Positive | list[Positive] | None = None
 
@@ -192,9 +251,9 @@ class ControllerConfig(BaseModel):
 class Config(_Strict):
     """A complete run configuration. See ``docs/config.md`` for every field."""
 
-    name: str | None = None
-    model: str = "chain"
-    preset: str | None = None
+    name: Label | None = None
+    model: Label = "chain"
+    preset: Label | None = None
     basis: Literal["paper", "clamped-mass", "clamped-free"] = "paper"
     n_modes: Annotated[int, Field(ge=1, le=12)] = 2
     links: list[LinkConfig] = Field(min_length=1)
@@ -224,8 +283,14 @@ class Config(_Strict):
             if isinstance(v, list) and len(v) != n:
                 raise ValueError(f"input.{key} has {len(v)} values for {n} joints")
         if self.input.type == "table":
-            cols = np.asarray(self.input.tau, float)
-            width = 1 if cols.ndim == 1 else cols.shape[1]
+            tau = self.input.tau
+            rows = [len(r) if isinstance(r, list) else None for r in tau]
+            if len(set(rows)) > 1:
+                i = next(i for i, r in enumerate(rows) if r != rows[0])
+                raise ValueError(f"input.tau is ragged: row {i} has "
+                                 f"{rows[i] if rows[i] is not None else 'a number'}, row 0 "
+                                 f"{rows[0] if rows[0] is not None else 'a number'}")
+            width = 1 if rows[0] is None else rows[0]
             if width != n:
                 raise ValueError(f"input.tau has {width} columns for {n} joints")
         ini = self.initial
@@ -235,8 +300,13 @@ class Config(_Strict):
                 raise ValueError(f"initial.{key} has {len(v)} values for {n} links")
         for key in ("q", "q_dot"):
             v = getattr(ini, key)
-            if v is not None and np.asarray(v, float).shape != (n, self.n_modes):
-                raise ValueError(f"initial.{key} must have shape ({n}, {self.n_modes})")
+            if v is not None and (len(v) != n or any(len(r) != self.n_modes for r in v)):
+                got = f"{len(v)} rows of {sorted({len(r) for r in v})} values"
+                raise ValueError(f"initial.{key} must have shape ({n}, {self.n_modes}) "
+                                 f"(got {got})")
+        sat = self.controller.saturation
+        if isinstance(sat, list) and len(sat) != n:
+            raise ValueError(f"controller.saturation has {len(sat)} values for {n} joints")
         if self.reference is not None:
             for key in ("theta0", "thetaf"):
                 if len(getattr(self.reference, key)) != n:
@@ -274,19 +344,29 @@ def _deep_merge(base: Any, over: Any) -> Any:
 def parse_override(text: str) -> tuple[list[str | int], Any]:
     """Split ``a.b.0.c=value`` into its path and a TOML-literal value (bare words are strings).
 
+    The whole override is one line: a newline or another control character in it is refused
+    (TOML would read what follows a newline as another key and drop it silently).
+
     Raises
     ------
     ConfigError
     """
+    src = f"--set {text}"
     if "=" not in text:
-        raise ConfigError("expected KEY=VALUE", source=f"--set {text}")
+        raise ConfigError("expected KEY=VALUE", source=src)
     key, raw = text.split("=", 1)
     key, raw = key.strip(), raw.strip()
     if not key or not re.fullmatch(r"[A-Za-z_][\w-]*(\.([\w-]+))*", key):
-        raise ConfigError(f"bad key {key!r}", source=f"--set {text}")
-    value = parse_literal(raw, source=f"--set {text}", field=key)
+        raise ConfigError(f"bad key {key!r}", source=src)
+    value = parse_literal(raw, source=src, field=key)
     path: list[str | int] = [int(p) if p.isdigit() else p for p in key.split(".")]
     return path, value
+
+
+def _check_depth(data: Any, source: str) -> None:
+    if too_deep(data):
+        raise ConfigError(f"nested too deeply (more than {MAX_DEPTH} levels of tables and "
+                          "arrays)", source=source)
 
 
 def apply_overrides(data: dict, overrides: list[str] | tuple[str, ...]) -> dict:
@@ -335,35 +415,54 @@ def _expand_preset(data: dict, source: str) -> dict:
     return out
 
 
+_UNION_TAG = re.compile(r"(float|int|str|bool|none|list\[.*\]|dict\[.*\]|[A-Z]\w*Config)")
+
+
 def _format_loc(loc: tuple) -> str:
     parts = []
     for p in loc:
-        if isinstance(p, str) and (p.startswith("function-") or p in ("tagged-union",)):
-            continue
+        if isinstance(p, str) and (p.startswith("function-") or p in ("tagged-union",)
+                                   or _UNION_TAG.fullmatch(p)):
+            continue  # validator names and the members of a union are not fields
         parts.append(str(p))
     return ".".join(parts)
 
 
+def _pick(errors: list[dict]) -> list[dict]:
+    """One error per field: for a union, the member that got furthest (not a type mismatch)."""
+    best: dict[str, dict] = {}
+    for e in errors:
+        field = _format_loc(e["loc"])
+        if any(other.startswith(field + ".") for other in map(_format_loc,
+                                                              (x["loc"] for x in errors))):
+            continue  # a deeper error of the same field says more
+        old = best.get(field)
+        if old is None or (old["type"].endswith("_type") and not e["type"].endswith("_type")):
+            best[field] = e
+    return list(best.values())
+
+
 def _validation_error(err: ValidationError, source: str) -> ConfigError:
     msgs = []
-    first_field = None
-    for e in err.errors()[:5]:
+    errors = _pick(err.errors())
+    for e in errors[:5]:
         field = _format_loc(e["loc"])
-        first_field = first_field or field
         msg = e["msg"].removeprefix("Value error, ")
         if e["type"] == "extra_forbidden":
             msg = "unknown key"
         if "input" in e and e["type"] not in ("extra_forbidden", "missing") and not isinstance(
                 e["input"], dict | list):
-            msg += f" (got {e['input']!r})"
+            got = repr(e["input"])
+            msg += f" (got {got[:60] + '...' if len(got) > 60 else got})"
         msgs.append(f"{field}: {msg}" if field else msg)
-    more = len(err.errors()) - 5
+    more = len(errors) - 5
     text = "; ".join(msgs) + (f"; and {more} more" if more > 0 else "")
-    return ConfigError(text, source=source)
+    return ConfigError(_CONTROL.sub("?", text), source=source)
 
 
 def parse_config(data: dict, source: str = "config", overrides=()) -> Config:
     """Validate config data (a dict as read from TOML), with optional ``--set`` overrides."""
+    _check_depth(data, source)
     data = _expand_preset(data, source)
     data = apply_overrides(data, overrides)
     if "preset" in data and any(o.split("=", 1)[0].strip() == "preset" for o in overrides):
@@ -376,6 +475,65 @@ def parse_config(data: dict, source: str = "config", overrides=()) -> Config:
     return config
 
 
+def _decode(raw: bytes, source: str) -> str:
+    """Config bytes to text: UTF-8 (a BOM is allowed), anything else a readable refusal."""
+    if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
+        raise ConfigError("is UTF-16 text; save it as UTF-8", source=source)
+    if b"\x00" in raw:
+        raise ConfigError("is a binary file, not TOML text (it contains NUL bytes)",
+                          source=source)
+    try:
+        return raw.decode("utf-8").removeprefix("\ufeff")
+    except UnicodeDecodeError as exc:
+        line = raw[:exc.start].count(b"\n") + 1
+        raise ConfigError(f"is not UTF-8 text (byte 0x{raw[exc.start]:02x}); save it as "
+                          "UTF-8", source=source, line=line) from None
+
+
+def read_config_data(path: str | Path) -> dict:
+    """Read a TOML config file into plain data, refusing anything that is not a TOML file.
+
+    A directory, a FIFO or device (never opened, so nothing hangs), an unreadable or
+    over-large file, text that is not UTF-8, a TOML syntax error and nesting deeper than
+    :data:`MAX_DEPTH` all raise a one-line :class:`ConfigError` naming the file.
+
+    Raises
+    ------
+    ConfigError
+    """
+    path = Path(path)
+    source = str(path)
+    try:
+        st = path.stat()
+    except OSError as exc:
+        raise ConfigError(f"cannot read file: {exc.strerror or exc}", source=source) from None
+    if stat.S_ISDIR(st.st_mode):
+        raise ConfigError("is a directory, not a config file", source=source)
+    if not stat.S_ISREG(st.st_mode):
+        raise ConfigError("is not a regular file (a FIFO, socket or device); give a TOML file",
+                          source=source)
+    if st.st_size > MAX_CONFIG_BYTES:
+        raise ConfigError(f"is {st.st_size / 2**20:.0f} MB; a config is at most "
+                          f"{MAX_CONFIG_BYTES // 2**20} MB", source=source)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"cannot read file: {exc.strerror or exc}", source=source) from None
+    text = _decode(raw, source)
+    try:
+        data = tomllib.loads(text)
+    except RecursionError:
+        raise ConfigError(f"nested too deeply (more than {MAX_DEPTH} levels of tables and "
+                          "arrays)", source=source) from None
+    except tomllib.TOMLDecodeError as exc:
+        m = re.search(r"at line (\d+)", str(exc))
+        msg = re.sub(r"\s*\(at line \d+, column \d+\)", "", str(exc))
+        raise ConfigError(f"invalid TOML: {msg}", source=source,
+                          line=int(m.group(1)) if m else None) from None
+    _check_depth(data, source)
+    return data
+
+
 def load_config(path: str | Path, overrides=()) -> Config:
     """Read and validate a TOML config file.
 
@@ -384,19 +542,7 @@ def load_config(path: str | Path, overrides=()) -> Config:
     ConfigError
         Naming the file, the line for TOML syntax errors, and the dotted field path.
     """
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"cannot read file: {exc.strerror or exc}", source=str(path)) from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        m = re.search(r"at line (\d+)", str(exc))
-        msg = re.sub(r"\s*\(at line \d+, column \d+\)", "", str(exc))
-        raise ConfigError(f"invalid TOML: {msg}", source=str(path),
-                          line=int(m.group(1)) if m else None) from None
-    return parse_config(data, source=str(path), overrides=overrides)
+    return parse_config(read_config_data(path), source=str(path), overrides=overrides)
 
 
 # ---------------------------------------------------------------------------- identity

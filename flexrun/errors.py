@@ -9,6 +9,7 @@ Hierarchy::
 
     FlexrunError
       ConfigError (ValueError)          a config, an override or a CLI value is bad
+        LimitError                      a run or sweep over a resource limit
       ModelError (ValueError)           the model cannot be built from the parameters
         StepTooLarge                    RK4's fixed step is unstable for the model
           BatchStepTooLarge             ... for one member of a batch
@@ -16,15 +17,16 @@ Hierarchy::
       UnknownPlugin (KeyError)          no registry entry of that name
       UnknownPreset (KeyError)          no preset of that name
       SimulationError (RuntimeError)    a run failed (NaN, Inf, solver failure)
+        RunTimeout                      a run over its wall-time limit
       StoreError (OSError)              the result store cannot be read or written
       SweepChanged                      a sweep's definition differs from its manifest
 """
 
 from __future__ import annotations
 
-__all__ = ["FlexrunError", "ConfigError", "ModelError", "StepTooLarge", "BatchStepTooLarge",
-           "InputError", "UnknownPlugin", "UnknownPreset", "SimulationError", "StoreError",
-           "SweepChanged"]
+__all__ = ["FlexrunError", "ConfigError", "LimitError", "ModelError", "StepTooLarge",
+           "BatchStepTooLarge", "InputError", "UnknownPlugin", "UnknownPreset", "SimulationError",
+           "RunTimeout", "StoreError", "SweepChanged"]
 
 
 class FlexrunError(Exception):
@@ -58,6 +60,11 @@ class ConfigError(FlexrunError, ValueError):
         if self.field:
             where += f": {self.field}"
         return f"{where}: {self.message}"
+
+
+class LimitError(ConfigError):
+    """A run or sweep would exceed a resource limit (steps, result size, sweep points); it is
+    refused before any work. ``solver.max_steps`` or ``--allow-large`` go past it."""
 
 
 class ModelError(FlexrunError, ValueError):
@@ -123,6 +130,10 @@ class UnknownPreset(_NameNotFound):
 
 class SimulationError(FlexrunError, RuntimeError):
     """A simulation failed while running (NaN, Inf, solver failure)."""
+
+
+class RunTimeout(SimulationError):
+    """A run exceeded its wall-time limit (``flexrun simulate --timeout``)."""
 
 
 class StoreError(FlexrunError, OSError):

@@ -131,7 +131,7 @@ def _simulate_safely(config):
 
     start = time.perf_counter()
     try:
-        result = simulate(config)
+        result = simulate(config, allow_large=True)  # the planner checked the limits
     except Exception as exc:  # a job never raises: the failure is the result
         first = f"{type(exc).__name__}: {exc}".splitlines()[0]
         return failed_result(config, f"{first}\n{traceback.format_exc()}",

@@ -21,8 +21,9 @@ import numpy as np
 
 from flexrun import inputs as _inputs
 from flexrun.config import Config, config_hash, load_config, run_id
-from flexrun.errors import ConfigError, FlexrunError
+from flexrun.errors import ConfigError, FlexrunError, RunTimeout
 from flexrun.integrators import StepTooLarge, integrate
+from flexrun.limits import check_run
 from flexrun.metrics import DEFAULT_SETTLE_BAND, rigid_end_effector, run_metrics
 from flexrun.registry import UnknownPlugin, controller_registry, model_registry
 
@@ -156,13 +157,16 @@ def _series(model, integ, reference, lengths) -> dict[str, np.ndarray]:
     return data
 
 
-def simulate(config: Config | str | Path, overrides=()) -> RunResult:
+def simulate(config: Config | str | Path, overrides=(), *, allow_large: bool = False
+             ) -> RunResult:
     """Run one configuration.
 
     Parameters
     ----------
     config : Config or path
         A validated config, or a TOML file to load (with ``overrides``).
+    allow_large : bool
+        Skip the limits of :mod:`flexrun.limits` (steps, result size).
 
     Returns
     -------
@@ -173,10 +177,14 @@ def simulate(config: Config | str | Path, overrides=()) -> RunResult:
     Raises
     ------
     ConfigError
-        For a config that cannot run at all (bad controller options, an unstable RK4 step).
+        For a config that cannot run at all (bad controller options, an unstable RK4 step);
+        :class:`~flexrun.errors.LimitError` for one over the limits, before any work.
+    RunTimeout
+        When the caller's wall-time limit expires (nothing is returned then).
     """
     if not isinstance(config, Config):
         config = load_config(config, overrides)
+    check_run(config, allow_large)
     start = time.perf_counter()
     model = build_model(config)
     signal = build_signal(config, model.n)
@@ -195,6 +203,8 @@ def simulate(config: Config | str | Path, overrides=()) -> RunResult:
         error = None if integ.success else integ.message
     except StepTooLarge as exc:
         raise ConfigError(str(exc), source=config.source, field="solver.dt") from None
+    except RunTimeout:
+        raise
     except (FlexrunError, ArithmeticError, np.linalg.LinAlgError, ValueError) as exc:
         integ = None
         error = f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"
@@ -219,11 +229,12 @@ def simulate(config: Config | str | Path, overrides=()) -> RunResult:
                      "ok" if error is None else "failed", error, t, data, modes, metrics, info)
 
 
-def run_to_store(config: Config, store: str | Path = "results") -> tuple[RunResult, Path]:
+def run_to_store(config: Config, store: str | Path = "results", *, allow_large: bool = False
+                 ) -> tuple[RunResult, Path]:
     """Simulate and write ``STORE/<run_id>.h5`` atomically. Returns the result and the path."""
     from flexrun.io.hdf5 import write_result
 
-    result = simulate(config)
+    result = simulate(config, allow_large=allow_large)
     path = Path(store) / f"{result.run_id}.h5"
     write_result(result, path)
     return result, path

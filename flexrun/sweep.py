@@ -42,13 +42,13 @@ from __future__ import annotations
 import itertools
 import math
 import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from flexrun.config import Config, load_config, parse_config, run_id
+from flexrun.config import Config, parse_config, read_config_data, run_id
 from flexrun.errors import ConfigError
+from flexrun.limits import check_run, check_sweep_points
 from flexrun.util.dotted import diff_flat, flatten
 from flexrun.util.tomlvalues import format_literal, parse_literal
 from flexrun.version import MODEL_VERSION
@@ -64,6 +64,7 @@ _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
 _FUNC = re.compile(r"([A-Za-z_]\w*)\s*\((.*)\)", re.S)
 _KEY = re.compile(r"[A-Za-z_][\w-]*(\.[\w-]+)*")
 _SIGNIFICANT = 12
+_MAX_AXIS = 1_000_000  # generated values of one axis
 
 
 # ---------------------------------------------------------------------------- values grammar
@@ -177,8 +178,9 @@ def _function(name: str, args: list[int | float], key: str, where: str) -> Axis:
         n = max(0, math.ceil((stop - start) / step - 1e-9))
         if n == 0:
             raise ConfigError(f"{text} is empty", source=where, field=key)
-        if n > 1_000_000:
-            raise ConfigError(f"{text} has {n} values", source=where, field=key)
+        if n > _MAX_AXIS:
+            raise ConfigError(f"{text} has {n} values; at most {_MAX_AXIS:,} per axis",
+                              source=where, field=key)
         ints = all(isinstance(a, int) for a in (start, stop, step))
         vals = [start + i * step if ints else _round(start + i * step) for i in range(n)]
         return Axis(key, tuple(vals), text=text)
@@ -186,6 +188,9 @@ def _function(name: str, args: list[int | float], key: str, where: str) -> Axis:
         need((3,))
         a, b = float(args[0]), float(args[1])
         n = _count(args[2], name, where)
+        if n > _MAX_AXIS:
+            raise ConfigError(f"{text} has {n} values; at most {_MAX_AXIS:,} per axis",
+                              source=where, field=key)
         if name == "linspace":
             vals = _spaced(a, b, n)
         elif name == "logspace":
@@ -341,6 +346,13 @@ class SweepSpec:
                 seen.add(g[0])
                 out.append(list(g))
         return out
+
+    def size(self, where: str = "sweep") -> int:
+        """Number of points, counted from the axes without building any."""
+        if self.method in ("grid", "zip"):
+            groups = self._groups(where)
+            return math.prod(len(self.params[g[0]]) for g in groups) if groups else 0
+        return self.samples or 0
 
     def expand(self, where: str = "sweep") -> list[dict[str, Any]]:
         """The points as ``{key: value}`` dicts, in a deterministic order.
@@ -536,8 +548,26 @@ def sweep_id_for(source: str, spec: SweepSpec) -> str:
     return re.sub(r"[^\w.-]+", "_", base).strip("._") or "sweep"
 
 
+def sweep_size(data: dict, source: str = "config", params: list[str] = (),
+               overrides: list[str] = ()) -> tuple[Config, SweepSpec, int]:
+    """The base config, the sweep definition and its number of points, no point built.
+
+    Raises
+    ------
+    ConfigError
+        A bad base config or definition, or nothing to sweep.
+    """
+    base = parse_config(data, source=source, overrides=list(overrides))
+    spec = parse_spec(base.sweep, source, list(params))
+    if not spec.params:
+        raise ConfigError("nothing to sweep: add a [sweep.params] table or --param KEY=VALUES",
+                          source=source, field="sweep")
+    return base, spec, spec.size(source)
+
+
 def build_sweep(data: dict, source: str = "config", params: list[str] = (),
-                overrides: list[str] = (), sweep_id: str | None = None) -> Sweep:
+                overrides: list[str] = (), sweep_id: str | None = None, *,
+                allow_large: bool = False) -> Sweep:
     """Expand config data with a ``[sweep]`` table into validated points.
 
     Parameters
@@ -552,17 +582,18 @@ def build_sweep(data: dict, source: str = "config", params: list[str] = (),
         ``--set key=value`` texts for the base config (``sweep.*`` keys included).
     sweep_id : str, optional
         Defaults to :func:`sweep_id_for`.
+    allow_large : bool
+        Skip the limits of :mod:`flexrun.limits` (sweep points, and each point's size).
 
     Raises
     ------
     ConfigError
         A bad definition or any bad point (the message names the point); nothing is run.
+        :class:`~flexrun.errors.LimitError` for too many points (counted before any is
+        built) or a point over the run limits.
     """
-    base = parse_config(data, source=source, overrides=list(overrides))
-    spec = parse_spec(base.sweep, source, list(params))
-    if not spec.params:
-        raise ConfigError("nothing to sweep: add a [sweep.params] table or --param KEY=VALUES",
-                          source=source, field="sweep")
+    base, spec, size = sweep_size(data, source, params, overrides)
+    check_sweep_points(size, source, allow_large)
     combos = spec.expand(source)
     base_data = base.resolved()
     base_data.pop("sweep", None)
@@ -575,6 +606,7 @@ def build_sweep(data: dict, source: str = "config", params: list[str] = (),
         cfg = parse_config(data, source=f"{source} (sweep point {i}: {text})", overrides=ov)
         cfg.name = f"{label} [{text}]"
         cfg.sweep = None  # each point is a single run
+        check_run(cfg, allow_large)
         resolved = cfg.resolved()
         resolved.pop("sweep", None)
         resolved.pop("name", None)
@@ -606,12 +638,8 @@ def _check_plugins(points: list[Point], source: str) -> None:
 
 
 def load_sweep(path: str | Path, params: list[str] = (), overrides: list[str] = (),
-               sweep_id: str | None = None) -> Sweep:
+               sweep_id: str | None = None, *, allow_large: bool = False) -> Sweep:
     """Read a TOML config and expand its sweep (see :func:`build_sweep`)."""
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
-        load_config(path)  # raises the ConfigError `flexrun simulate` gives (file, line)
-        raise
-    return build_sweep(data, str(path), params, overrides, sweep_id)
+    data = read_config_data(path)
+    return build_sweep(data, str(path), params, overrides, sweep_id, allow_large=allow_large)

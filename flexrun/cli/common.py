@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import re
 import sys
 
 import click
@@ -10,12 +11,26 @@ import click
 from flexrun.errors import ConfigError, FlexrunError, StoreError, SweepChanged
 from flexrun.version import __version__
 
-__all__ = ["main", "handle_errors", "EXIT_CONFIG", "EXIT_FAILED"]
+__all__ = ["main", "handle_errors", "printable", "allow_large_option", "EXIT_CONFIG",
+           "EXIT_FAILED"]
 
 #: Bad input: a config, an override, a file that cannot be read.
 EXIT_CONFIG = 2
 #: A run (or a comparison) failed.
 EXIT_FAILED = 1
+
+
+_CONTROL = re.compile(r"[\x00-\x08\x0b-\x1f\x7f-\x9f]")
+
+allow_large_option = click.option(
+    "--allow-large", is_flag=True,
+    help="Go past the limits on steps, result size and sweep points (docs/failure-behaviour.md).")
+
+
+def printable(text: object) -> str:
+    """``text`` safe for a terminal: control characters other than newline and tab (escape
+    sequences, NUL, carriage return) become ``?``."""
+    return _CONTROL.sub("?", str(text))
 
 
 def handle_errors(fn):
@@ -25,10 +40,10 @@ def handle_errors(fn):
         try:
             return fn(*args, **kwargs)
         except (ConfigError, StoreError, SweepChanged) as exc:
-            click.echo(f"error: {exc}", err=True)
+            click.echo(f"error: {printable(exc)}", err=True)
             sys.exit(EXIT_CONFIG)
         except FlexrunError as exc:
-            click.echo(f"error: {exc}", err=True)
+            click.echo(f"error: {printable(exc)}", err=True)
             sys.exit(EXIT_FAILED)
         except KeyboardInterrupt:
             click.echo("interrupted", err=True)

@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from flexrun.cli.common import EXIT_FAILED, handle_errors, main
+from flexrun.cli.common import EXIT_FAILED, allow_large_option, handle_errors, main
 
 set_option = click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
                           help="Override a config field (dotted path, TOML literal value). "
@@ -38,19 +38,25 @@ def _with_unit(name: str, value) -> str:
 
 
 @main.command()
-@click.argument("config", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("config", type=click.Path(path_type=Path))
 @click.option("-o", "--store", "store", type=click.Path(file_okay=False, path_type=Path),
               default=Path("results"), show_default=True, help="Result store directory.")
 @set_option
 @click.option("-q", "--quiet", is_flag=True, help="Print only the result path.")
+@click.option("--timeout", type=click.FloatRange(min=0, min_open=True), metavar="S",
+              help="Stop the run after S seconds of wall time (exit 1, nothing written).")
+@allow_large_option
 @handle_errors
-def simulate(config: Path, store: Path, overrides: tuple[str, ...], quiet: bool) -> None:
+def simulate(config: Path, store: Path, overrides: tuple[str, ...], quiet: bool,
+             timeout: float | None, allow_large: bool) -> None:
     """Simulate one TOML CONFIG into one HDF5 result in the store."""
     from flexrun.config import load_config
+    from flexrun.limits import wall_time_limit
     from flexrun.runner import run_to_store
 
     cfg = load_config(config, overrides)
-    result, path = run_to_store(cfg, store)
+    with wall_time_limit(timeout):
+        result, path = run_to_store(cfg, store, allow_large=allow_large)
     if quiet:
         click.echo(str(path))
     else:
@@ -72,14 +78,17 @@ def simulate(config: Path, store: Path, overrides: tuple[str, ...], quiet: bool)
 
 
 @main.command()
-@click.argument("config", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("config", type=click.Path(path_type=Path))
 @set_option
+@allow_large_option
 @handle_errors
-def validate(config: Path, overrides: tuple[str, ...]) -> None:
-    """Check a CONFIG without running it."""
+def validate(config: Path, overrides: tuple[str, ...], allow_large: bool) -> None:
+    """Check a CONFIG without running it (the limits of ``simulate`` included)."""
     from flexrun.config import load_config, run_id
+    from flexrun.limits import check_run
 
     cfg = load_config(config, overrides)
+    check_run(cfg, allow_large)
     click.echo(f"{config}: ok ({cfg.label}, {len(cfg.links)} links, {cfg.n_modes} modes, "
                f"run id {run_id(cfg)})")
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import click
 
-from flexrun.cli.common import EXIT_CONFIG, EXIT_FAILED, handle_errors, main
+from flexrun.cli.common import EXIT_CONFIG, EXIT_FAILED, allow_large_option, handle_errors, main
 
 EXIT_INTERRUPTED = 130
 
@@ -30,7 +30,7 @@ def _compact(indices) -> str:
 
 
 def _command(config, params, overrides, store, jobs, executor, scheduler, sweep_id, timeout,
-             points=None) -> str:
+             points=None, allow_large=False) -> str:
     args = ["flexrun", "sweep", str(config)]
     for p in params:
         args += ["--param", p]
@@ -48,6 +48,8 @@ def _command(config, params, overrides, store, jobs, executor, scheduler, sweep_
         args += ["--job-timeout", f"{timeout:g}"]
     if points:
         args += ["--points", points]
+    if allow_large:
+        args += ["--allow-large"]
     return shlex.join(args)
 
 
@@ -158,8 +160,32 @@ def _print_summary(report, progress, rerun: str, quiet: bool) -> int:
     return EXIT_FAILED if failed or (ex and ex.stopped) else 0
 
 
+#: A dry run lists the points of a sweep up to this size and only summarises a larger one.
+DRY_RUN_LIST = 10_000
+
+
+def _summarise_large(config, params, overrides, allow_large) -> bool:
+    """For ``--dry-run``: summarise a sweep too large to list, counted from its axes.
+
+    Returns False (nothing printed) for a sweep small enough to list point by point.
+    Raises the :class:`~flexrun.errors.LimitError` a real run would give.
+    """
+    from flexrun.config import read_config_data
+    from flexrun.limits import check_sweep_points
+    from flexrun.sweep import sweep_size
+
+    _, spec, n = sweep_size(read_config_data(config), str(config), list(params),
+                            list(overrides))
+    if n <= DRY_RUN_LIST:
+        return False
+    check_sweep_points(n, str(config), allow_large)
+    click.echo(f"sweep of {config} ({spec.describe()}): {n:,} points, too many to list "
+               f"(more than {DRY_RUN_LIST:,}); the points are not built in a dry run")
+    return True
+
+
 @main.command()
-@click.argument("config", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("config", type=click.Path(path_type=Path))
 @click.option("--param", "params", multiple=True, metavar="KEY=VALUES",
               help="Sweep a key: 1,2,3 | range(a,b,step) | linspace(a,b,n) | logspace(a,b,n) "
                    "| geomspace(a,b,n) | interval(a,b). Repeatable; replaces the [sweep] "
@@ -189,9 +215,11 @@ def _print_summary(report, progress, rerun: str, quiet: bool) -> int:
 @click.option("--job-timeout", type=click.FloatRange(min=0, min_open=True), metavar="S",
               help="Stop a job after S seconds and record it as failed.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress; only failures.")
+@allow_large_option
 @handle_errors
 def sweep(config: Path, params, overrides, jobs, executor, scheduler, store: Path, sweep_id,
-          points_text, force, update, dry_run, fail_fast, job_timeout, quiet) -> None:
+          points_text, force, update, dry_run, fail_fast, job_timeout, quiet,
+          allow_large) -> None:
     """Run CONFIG over the points of its [sweep] table and --param values.
 
     Points with a good result in the store are not run again; an interrupted sweep resumes
@@ -205,12 +233,14 @@ def sweep(config: Path, params, overrides, jobs, executor, scheduler, store: Pat
     executor = executor or ("dask" if scheduler else "local")
     if scheduler and executor != "dask":
         raise click.UsageError("--scheduler needs --executor dask")
-    sw = load_sweep(config, list(params), list(overrides), sweep_id)
+    if dry_run and _summarise_large(config, params, overrides, allow_large):
+        sys.exit(0)
+    sw = load_sweep(config, list(params), list(overrides), sweep_id, allow_large=allow_large)
     selected = parse_points(points_text, len(sw.points)) if points_text else None
     command = _command(config, params, overrides, store, jobs, executor, scheduler, sweep_id,
-                       job_timeout, points_text)
+                       job_timeout, points_text, allow_large)
     rerun = _command(config, params, overrides, store, jobs, executor, scheduler, sweep_id,
-                     job_timeout) + " --points "
+                     job_timeout, allow_large=allow_large) + " --points "
 
     backend = None
     if not dry_run:

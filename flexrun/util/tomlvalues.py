@@ -13,10 +13,25 @@ from typing import Any
 
 from flexrun.errors import ConfigError, StoreError
 
-__all__ = ["parse_literal", "format_literal", "parse_stored_config"]
+__all__ = ["parse_literal", "format_literal", "parse_stored_config", "too_deep", "MAX_DEPTH"]
 
 #: A bare word that is taken as a string when it is not a TOML literal.
 BARE_WORD = re.compile(r"[\w.+-]+")
+#: Deepest nesting of tables and arrays accepted anywhere (a config's layout needs 3).
+MAX_DEPTH = 32
+
+
+def too_deep(data: Any, limit: int = MAX_DEPTH) -> bool:
+    """Whether ``data`` nests tables/arrays deeper than ``limit`` (checked without recursion)."""
+    stack = [(data, 0)]
+    while stack:
+        node, depth = stack.pop()
+        if isinstance(node, dict | list):
+            if depth >= limit:
+                return True
+            stack.extend((v, depth + 1) for v in (node.values() if isinstance(node, dict)
+                                                   else node))
+    return False
 
 
 def parse_literal(text: str, source: str, field: str | None = None) -> Any:
@@ -36,13 +51,23 @@ def parse_literal(text: str, source: str, field: str | None = None) -> Any:
     """
     if not text:
         raise ConfigError("empty value", source=source, field=field)
+    if re.search(r"[\x00-\x1f\x7f]", text):  # TOML would drop what follows a newline
+        raise ConfigError("a value is one line without control characters (newline, tab, "
+                          "escape)", source=re.sub(r"[\x00-\x1f\x7f]", "?", source),
+                          field=field)
     try:
-        return tomllib.loads(f"v = {text}")["v"]
+        value = tomllib.loads(f"v = {text}")["v"]
+    except RecursionError:
+        value = None
     except tomllib.TOMLDecodeError:
         if BARE_WORD.fullmatch(text):
             return text
         raise ConfigError(f"value {text!r} is not a TOML literal", source=source,
                           field=field) from None
+    if value is None or too_deep(value):  # None: the parser itself ran out of stack
+        raise ConfigError(f"value is nested too deeply (more than {MAX_DEPTH} levels)",
+                          source=source, field=field)
+    return value
 
 
 def format_literal(value: Any) -> str:
@@ -84,6 +109,12 @@ def parse_stored_config(text: Any, where: str = "result") -> dict:
     if isinstance(text, bytes):
         text = text.decode(errors="replace")
     try:
-        return tomllib.loads(str(text or ""))
+        data = tomllib.loads(str(text or ""))
+    except RecursionError:
+        data = None
     except tomllib.TOMLDecodeError as exc:
         raise StoreError(f"{where}: config_toml is not valid TOML ({exc})") from None
+    if data is None or too_deep(data):  # None: the parser itself ran out of stack
+        raise StoreError(f"{where}: config_toml is nested too deeply (more than {MAX_DEPTH} "
+                         "levels)")
+    return data
