@@ -91,7 +91,7 @@ def test_set_values_are_one_line(case):
     with pytest.raises(ConfigError, match="one line"):
         parse_override('payload.mass=0.2\nsolver.t_end = 100')
     with pytest.raises(ConfigError, match="one line"):
-        parse_override('name="x"\r')
+        parse_override('payload.mass=0.1\rsolver.t_end=9')
 
 
 def test_ragged_arrays_name_the_field(case):
