@@ -2,8 +2,9 @@
 
 A controller is called from Python at every 1 ms step; with numpy each of its dozens of
 operations on 2-vectors costs about a microsecond. These plain-Python functions do the
-same work in one call; :data:`kernels` holds their numba-compiled versions (``cache=True``,
-like :mod:`flexrun.models._jit`) or, with ``FLEXRUN_JIT=0`` or without numba, the functions
+same work in one call; each is marked ``@kernel`` and :data:`kernels` holds their
+numba-compiled versions (:func:`flexrun.models._compile.compile_marked`, like
+:mod:`flexrun.models._jit`) or, with ``FLEXRUN_JIT=0`` or without numba, the functions
 themselves. They call no other compiled function, so their on-disk cache cannot go stale
 when :mod:`flexrun.models._kernels` changes.
 
@@ -12,13 +13,16 @@ Shapes: n links, ``n_dof`` coordinates, ``n_e`` elastic coordinates, x the augme
 
 from __future__ import annotations
 
-import types
+import sys
 
 import numpy as np
+
+from flexrun.models._compile import compile_marked, kernel
 
 __all__ = ["kernels", "rest_state", "slow_control"]
 
 
+@kernel
 def rest_state(x, nd, q0):
     """``(Q, Q_dot)`` of x with the modal coordinates and rates set to zero (each (n_dof,))."""
     Q = x[:nd].copy()
@@ -29,6 +33,7 @@ def rest_state(x, nd, q0):
     return Q, Qd
 
 
+@kernel
 def slow_control(x, M, h, pos, vel, acc, jerk, Kps, Kvs, J_flex, S_def, th0, nd, use_f1):
     """Slow control of eq 106 and the quasi-steady state of the commanded acceleration.
 
@@ -95,18 +100,6 @@ def slow_control(x, M, h, pos, vel, acc, jerk, Kps, Kvs, J_flex, S_def, th0, nd,
     return tau, e_bar, e_dot
 
 
-def _compile() -> types.SimpleNamespace | None:
-    from flexrun.models._jit import numba_or_none
-
-    numba = numba_or_none()
-    if numba is None:
-        return None
-    return types.SimpleNamespace(
-        rest_state=numba.njit(cache=True, nogil=True)(rest_state),
-        slow_control=numba.njit(cache=True, nogil=True)(slow_control))
-
-
-_compiled = _compile()
+_compiled = compile_marked(sys.modules[__name__])
 #: The functions in use: compiled when numba is available, else the Python ones above.
-kernels = _compiled if _compiled is not None else types.SimpleNamespace(
-    rest_state=rest_state, slow_control=slow_control)
+kernels = _compiled if _compiled is not None else sys.modules[__name__]

@@ -23,14 +23,17 @@ The equations solved are ``M(Q) Q_dd = B tau - K Q - D Q_dot - h(Q, Q_dot)``.
 
 Two layers:
 
-- The interface the rest of flexrun calls takes the parameter tuple ``P`` (built by
-  :meth:`flexrun.models.chain.Chain.kernel_params`: ``(n, nm, i_theta, i_q, length, phi_l, dphi_l,
-  gram, hub, payload_mass, M0, K, D, B)``) and states in Q order: :func:`mass_bias`,
-  :func:`rhs`, :func:`rk4_step`, :func:`rk4_step_held`, :func:`rk4_integrate`,
-  :func:`sample_outputs`, :func:`tip_position`, :func:`chol_solve`, :func:`input_vector`.
-  These are plain Python (they prepare arguments and call the kernels).
-- The kernels (the ``*_into`` functions and their helpers), which numba compiles. They take
-  the model as flat arrays made once by :func:`prepare` (see "Performance layout").
+- The interface the rest of flexrun calls takes the parameter tuple ``P`` (a
+  :data:`KernelParams`, built by :attr:`flexrun.models.chain.Chain.kernel_params`, read by
+  field name) and states in Q order: :func:`mass_bias`, :func:`rhs`, :func:`rk4_step`,
+  :func:`rk4_step_held`, :func:`rk4_integrate`, :func:`sample_outputs`,
+  :func:`tip_position`, :func:`chol_solve`, :func:`input_vector`. These are plain Python
+  (they prepare arguments and call the kernels), marked ``@interface``.
+- The kernels (the ``*_into`` functions and their helpers), marked ``@kernel``, which numba
+  compiles (:mod:`flexrun.models._jit` builds the compiled namespace from the marks). They
+  take the model as flat arrays made once by :func:`prepare` (see "Performance layout").
+
+Every function of this module carries one of the two marks (a test checks it).
 
 Performance layout (see ``docs/performance.md``):
 
@@ -61,8 +64,34 @@ from __future__ import annotations
 
 import math
 import threading
+from collections import namedtuple
 
 import numpy as np
+
+from flexrun.models._compile import interface, kernel
+
+__all__ = ["KernelParams", "Layout"]
+
+#: The parameter tuple ``P`` of the interface functions (a namedtuple, which numba compiles),
+#: built by :attr:`flexrun.models.chain.Chain.kernel_params`. Fields: ``n`` (int64, links),
+#: ``nm`` (int64, modes per link), ``i_theta`` (n,) and ``i_q`` (n,) (int64: index in Q of
+#: theta_i and of q_i1), ``length`` (n,) [m], ``phi_l`` and ``dphi_l`` (n, nm) (mode shapes
+#: and slopes at the link tips), ``gram`` (n, 2 + nm, 2 + nm) (rho-weighted Gram matrices
+#: of the basis ``1, x, phi_j``), ``hub`` (n + 1,) [kg] (point mass at each link's origin,
+#: the first one 0), ``payload_mass`` [kg], ``M0`` (n_dof, n_dof) (constant part of M),
+#: ``K`` (n_dof, n_dof), ``D`` (n_dof,) (stiffness, modal damping), ``B`` (n_dof, n)
+#: (torque map), all in Q order.
+KernelParams = namedtuple("KernelParams", "n nm i_theta i_q length phi_l dphi_l gram hub "
+                          "payload_mass M0 K D B")
+
+#: Sizes and offsets of the flat arrays (from :func:`_layout`): ``nk`` (kinematic
+#: coordinates), ``nd`` (n_dof), ``nx`` (augmented state); the offsets in ``prm``
+#: ``o_len, o_phi, o_dphi, o_gram, o_hub, o_mp, o_m0, o_d, o_b, o_kv``; in ``ix``
+#: ``i_perm, i_kptr, i_kcol``; in the work array ``wf`` ``w_m, w_h, w_f, w_idg, w_gq, w_a,
+#: w_ga, w_j, w_stage, w_tau, w_zero``, and its size ``w_size``.
+Layout = namedtuple("Layout", "nk nd nx o_len o_phi o_dphi o_gram o_hub o_mp o_m0 o_d o_b "
+                    "o_kv i_perm i_kptr i_kcol w_m w_h w_f w_idg w_gq w_a w_ga w_j w_stage "
+                    "w_tau w_zero w_size")
 
 # flat input signal: [n, width, knots (n*width), left (n*width), right (n*width), counts (n)]
 _S_HEADER = 2
@@ -73,13 +102,12 @@ _prepared_lock = threading.Lock()
 
 
 # ---------------------------------------------------------------- layout
+@kernel
 def _layout(n, nm, nf):
     """Sizes and offsets of the flat arrays for n links, nm modes, nf flexible joints.
 
-    Returns ``(nk, nd, nx, prm offsets (o_len, o_phi, o_dphi, o_gram, o_hub, o_mp, o_m0,
-    o_d, o_b, o_kv), ix offsets (i_perm, i_kptr, i_kcol), 0 (unused), wf offsets (w_m, w_h,
-    w_f, w_idg, w_gq, w_a, w_ga, w_j, w_stage, w_tau, w_zero), wf size)``. The values of K come
-    last in prm and its column indices last in ix (their number varies).
+    Returns a :data:`Layout` (read by name: ``L.w_m`` is the offset of M in ``wf``). The
+    values of K come last in prm and its column indices last in ix (their number varies).
     """
     s1 = 1 + nm
     k = 2 + nm
@@ -111,11 +139,12 @@ def _layout(n, nm, nf):
     w_tau = w_stage + 6 * nx
     w_zero = w_tau + n
     w_size = w_zero + nd
-    return (nk, nd, nx, o_len, o_phi, o_dphi, o_gram, o_hub, o_mp, o_m0, o_d, o_b, o_kv,
-            i_perm, i_kptr, i_kcol, 0, w_m, w_h, w_f, w_idg, w_gq, w_a, w_ga, w_j,
-            w_stage, w_tau, w_zero, w_size)
+    return Layout(nk, nd, nx, o_len, o_phi, o_dphi, o_gram, o_hub, o_mp, o_m0, o_d, o_b, o_kv,
+                  i_perm, i_kptr, i_kcol, w_m, w_h, w_f, w_idg, w_gq, w_a, w_ga, w_j,
+                  w_stage, w_tau, w_zero, w_size)
 
 
+@kernel
 def compact(P):
     """Flat model arrays ``(prm, ix)`` from the parameter tuple P, in internal order.
 
@@ -140,11 +169,17 @@ def compact(P):
         rotor is ``1/2 J alpha_dot^2`` (spec section 3), so the alpha rows of M are
         diagonal and the kernels rely on it.
     """
-    n, nm, i_th, i_q, length, phi_l, dphi_l, gram, hub, mp, M0, K, D, B = P
+    n, nm, i_th, i_q = P.n, P.nm, P.i_theta, P.i_q
+    length, phi_l, dphi_l, gram, hub = P.length, P.phi_l, P.dphi_l, P.gram, P.hub
+    mp = P.payload_mass
+    M0, K, D, B = P.M0, P.K, P.D, P.B
     nd = M0.shape[0]
     nf = nd - n * (1 + nm)
-    (nk, nd, nx, o_len, o_phi, o_dphi, o_gram, o_hub, o_mp, o_m0, o_d, o_b, o_kv,
-     i_perm, i_kptr, i_kcol) = _layout(n, nm, nf)[:16]
+    L = _layout(n, nm, nf)
+    nk, nd, o_len, o_phi, o_dphi, o_gram, o_hub, o_mp, o_m0, o_d, o_b, o_kv = (
+        L.nk, L.nd, L.o_len, L.o_phi, L.o_dphi, L.o_gram, L.o_hub, L.o_mp, L.o_m0, L.o_d,
+        L.o_b, L.o_kv)
+    i_perm, i_kptr, i_kcol = L.i_perm, L.i_kptr, L.i_kcol
     s1 = 1 + nm
     k = 2 + nm
     perm = np.empty(nd, dtype=np.int64)
@@ -194,16 +229,19 @@ def compact(P):
     return prm, ix
 
 
+@interface
 def sizes(n, nm, nf):
     """The size tag ``((0,) * n, (0,) * nm, (0,) * nf)`` the kernels take (see above)."""
     return ((0,) * int(n), (0,) * int(nm), (0,) * int(nf))
 
 
+@kernel
 def work(sz):
     """Work array ``wf`` (float64) for the kernels of structure ``sz``."""
-    return np.zeros(_layout(len(sz[0]), len(sz[1]), len(sz[2]))[28])
+    return np.zeros(_layout(len(sz[0]), len(sz[1]), len(sz[2])).w_size)
 
 
+@interface
 def prepare(P):
     """``(prm, ix, sz)`` for the parameter tuple P (see :func:`compact`, :func:`sizes`).
 
@@ -214,8 +252,8 @@ def prepare(P):
     if hit is not None and hit[0] is P:
         return hit[1]
     prm, ix = compact(P)
-    nd = P[10].shape[0]
-    out = (prm, ix, sizes(P[0], P[1], nd - P[0] * (1 + P[1])))
+    nd = P.M0.shape[0]
+    out = (prm, ix, sizes(P.n, P.nm, nd - P.n * (1 + P.nm)))
     with _prepared_lock:            # threads (flexrun.batch.sample_batch) share the cache
         while len(_prepared) >= _PREPARED_MAX:
             _prepared.pop(next(iter(_prepared)))
@@ -224,6 +262,7 @@ def prepare(P):
 
 
 # ---------------------------------------------------------------- kernels
+@kernel
 def mass_bias_into(Q, Qd, prm, ix, wf, sz):
     """Lower triangle of ``M(Q)`` and ``h(Q, Q_dot)`` into ``wf``, all in internal order.
 
@@ -239,9 +278,10 @@ def mass_bias_into(Q, Qd, prm, ix, wf, sz):
     """
     n, nm, nf = len(sz[0]), len(sz[1]), len(sz[2])
     L = _layout(n, nm, nf)
-    nk, nd = L[0], L[1]
-    o_len, o_phi, o_dphi, o_gram, o_hub, o_mp, o_m0 = L[3], L[4], L[5], L[6], L[7], L[8], L[9]
-    oM, oh, ogq, oA, oGA, oJ = L[17], L[18], L[21], L[22], L[23], L[24]
+    nk, nd = L.nk, L.nd
+    o_len, o_phi, o_dphi, o_gram = L.o_len, L.o_phi, L.o_dphi, L.o_gram
+    o_hub, o_mp, o_m0 = L.o_hub, L.o_mp, L.o_m0
+    oM, oh, ogq, oA, oGA, oJ = L.w_m, L.w_h, L.w_gq, L.w_a, L.w_ga, L.w_j
     s1 = 1 + nm
     k = 2 + nm
     mp = prm[o_mp]
@@ -401,6 +441,7 @@ def mass_bias_into(Q, Qd, prm, ix, wf, sz):
         cr, ci = cr - ci * s, cr * s + ci
 
 
+@kernel
 def chol_solve_into(M, o, w, m, idg, ob, x):
     """Solve ``A y = b`` by Cholesky for the SPD matrix ``A[a, c] = M[o + a * w + c]``, (m, m).
 
@@ -440,6 +481,7 @@ def chol_solve_into(M, o, w, m, idg, ob, x):
     return True
 
 
+@kernel
 def _solve_blocks(M, o, nd, nk, idg, ob, x):
     """Solve ``M y = b`` for ``M = blockdiag(A, diag(J))``, A the leading (nk, nk) block.
 
@@ -450,6 +492,7 @@ def _solve_blocks(M, o, nd, nk, idg, ob, x):
         x[a] = M[ob + a] / M[o + a * nd + a] if ok else np.nan
 
 
+@kernel
 def rhs_into(x, tau, prm, ix, wf, sz, dx):
     """Derivative of the augmented state ``x = (Q, Q_dot, W_in, W_d)`` into ``dx``.
 
@@ -458,8 +501,8 @@ def rhs_into(x, tau, prm, ix, wf, sz, dx):
     """
     n, nm, nf = len(sz[0]), len(sz[1]), len(sz[2])
     L = _layout(n, nm, nf)
-    nk, nd, o_d, o_b, o_kv, i_kptr, i_kcol = L[0], L[1], L[10], L[11], L[12], L[14], L[15]
-    oM, oh, oF, oidg = L[17], L[18], L[19], L[20]
+    nk, nd, o_d, o_b, o_kv, i_kptr, i_kcol = L.nk, L.nd, L.o_d, L.o_b, L.o_kv, L.i_kptr, L.i_kcol
+    oM, oh, oF, oidg = L.w_m, L.w_h, L.w_f, L.w_idg
     Q = x[:nd]
     Qd = x[nd:2 * nd]
     mass_bias_into(Q, Qd, prm, ix, wf, sz)
@@ -482,6 +525,7 @@ def rhs_into(x, tau, prm, ix, wf, sz, dx):
     dx[2 * nd + 1] = dissipated
 
 
+@kernel
 def to_internal(x, ix, out):
     """Augmented state (or derivative) from Q order to internal order (ix starts with perm)."""
     nd = (x.shape[0] - 2) // 2
@@ -493,6 +537,7 @@ def to_internal(x, ix, out):
     out[2 * nd + 1] = x[2 * nd + 1]
 
 
+@kernel
 def from_internal(x, ix, out):
     """Augmented state (or derivative) from internal order to Q order."""
     nd = (x.shape[0] - 2) // 2
@@ -504,11 +549,12 @@ def from_internal(x, ix, out):
     out[2 * nd + 1] = x[2 * nd + 1]
 
 
+@kernel
 def kinetic_into(x, prm, ix, wf, sz):
     """Kinetic energy ``1/2 Q_dot^T M(Q) Q_dot`` [J] of the internal-order state x."""
     n, nm, nf = len(sz[0]), len(sz[1]), len(sz[2])
     L = _layout(n, nm, nf)
-    nd, oM, oz = L[1], L[17], L[27]
+    nd, oM, oz = L.nd, L.w_m, L.w_zero
     mass_bias_into(x[:nd], wf[oz:oz + nd], prm, ix, wf, sz)
     e = 0.0
     for a in range(nd):
@@ -520,6 +566,7 @@ def kinetic_into(x, prm, ix, wf, sz):
 
 
 # ---------------------------------------------------------------- inputs
+@kernel
 def compact_input(inp, width):
     """Flat input array from ``inp = (knots, left, right, counts)`` (rows per joint).
 
@@ -540,6 +587,7 @@ def compact_input(inp, width):
     return sig
 
 
+@kernel
 def input_value(sig, j, t, side, tol):
     """Torque of joint j at t from the flat signal, evaluated one-sidedly.
 
@@ -575,6 +623,7 @@ def input_value(sig, j, t, side, tol):
     return sig[orr + lo] + u * (sig[ol + hi] - sig[orr + lo])
 
 
+@kernel
 def input_into(sig, t, side, tol, tau):
     """All joint torques at t into ``tau`` (n,)."""
     for j in range(tau.shape[0]):
@@ -582,6 +631,7 @@ def input_into(sig, t, side, tol, tau):
 
 
 # ---------------------------------------------------------------- RK4
+@kernel
 def rk4_step_into(x, t, dt, prm, ix, sig, tol, wf, sz, xn):
     """One classical RK4 step with one-sided input sampling (spec section 6) into ``xn``.
 
@@ -590,7 +640,7 @@ def rk4_step_into(x, t, dt, prm, ix, sig, tol, wf, sz, xn):
     """
     n, nm, nf = len(sz[0]), len(sz[1]), len(sz[2])
     L = _layout(n, nm, nf)
-    nx, o, ot = L[2], L[25], L[26]
+    nx, o, ot = L.nx, L.w_stage, L.w_tau
     k1 = wf[o:o + nx]
     k2 = wf[o + nx:o + 2 * nx]
     k3 = wf[o + 2 * nx:o + 3 * nx]
@@ -614,6 +664,7 @@ def rk4_step_into(x, t, dt, prm, ix, sig, tol, wf, sz, xn):
         xn[a] = x[a] + (dt / 6.0) * (k1[a] + 2.0 * k2[a] + 2.0 * k3[a] + k4[a])
 
 
+@kernel
 def rk4_integrate_into(x0, t0, dt, n_steps, t_out, prm, ix, sig, wf, sz, X):
     """Fixed-step RK4 from t0 over n_steps, sampled at ``t_out`` into X (rows must be NaN).
 
@@ -631,7 +682,7 @@ def rk4_integrate_into(x0, t0, dt, n_steps, t_out, prm, ix, sig, wf, sz, X):
     """
     n, nm, nf = len(sz[0]), len(sz[1]), len(sz[2])
     L = _layout(n, nm, nf)
-    nx, o, ot = L[2], L[25], L[26]
+    nx, o, ot = L.nx, L.w_stage, L.w_tau
     nout = t_out.shape[0]
     tol = 1e-6 * dt
     x = np.empty(nx)
@@ -677,6 +728,7 @@ def rk4_integrate_into(x0, t0, dt, n_steps, t_out, prm, ix, sig, wf, sz, X):
     return jo, n_steps, nfev
 
 
+@kernel
 def rk4_integrate_batch(X0, t0, dt, n_steps, t_out, prm, ix, sig, sz, X, info):
     """:func:`rk4_integrate_into` for each member of a batch of same-structure models.
 
@@ -701,6 +753,7 @@ def rk4_integrate_batch(X0, t0, dt, n_steps, t_out, prm, ix, sig, sz, X, info):
         info[b, 2] = nfev
 
 
+@kernel
 def sample_into(X, prm, ix, wf, sz, P, kin, ee):
     """Kinetic energy ``kin`` (N,) and end effector ``ee`` (N, 2) of the Q-order states X."""
     xi = np.empty(X.shape[1])
@@ -712,9 +765,11 @@ def sample_into(X, prm, ix, wf, sz, P, kin, ee):
         ee[r, 1] = p.imag
 
 
+@kernel
 def tip_position(Q, P):
     """End-effector position ``p_{n+1}`` as a complex number ``x + i y`` [m] (Q order)."""
-    n, nm, i_th, i_q, length, phi_l, dphi_l = P[:7]
+    n, nm, i_th, i_q = P.n, P.nm, P.i_theta, P.i_q
+    length, phi_l, dphi_l = P.length, P.phi_l, P.dphi_l
     c = 1.0 + 0.0j
     p = 0.0 + 0.0j
     for i in range(n):
@@ -729,6 +784,7 @@ def tip_position(Q, P):
     return p
 
 
+@kernel
 def path_accel_into(th, thd, thdd, q, qd, prm, ix, wf, sz, pidx, Kw, Dq, Qi, Qdi, S, out):
     """Modal accelerations with the link angles prescribed (planning.py's modal rows):
     ``M_qq q_dd = -(M_q,theta theta_dd + h_q + K_w q + D q_dot)``, the rotors turning with
@@ -752,7 +808,7 @@ def path_accel_into(th, thd, thdd, q, qd, prm, ix, wf, sz, pidx, Kw, Dq, Qi, Qdi
         Qdi[pidx[n + nq + k]] = thd[j]
     mass_bias_into(Qi, Qdi, prm, ix, wf, sz)
     L = _layout(len(sz[0]), len(sz[1]), len(sz[2]))
-    nd, oM, oh = L[1], L[17], L[18]
+    nd, oM, oh = L.nd, L.w_m, L.w_h
     ob = nq * nq
     for r in range(nq):
         a = pidx[n + r]
@@ -767,6 +823,7 @@ def path_accel_into(th, thd, thdd, q, qd, prm, ix, wf, sz, pidx, Kw, Dq, Qi, Qdi
     chol_solve_into(S, 0, nq, nq, ob + nq, ob, out)
 
 
+@kernel
 def path_motion_into(TH, THD, THDD, h, prm, ix, wf, sz, pidx, Kw, Dq, q, qd, qdd):
     """RK4 of the modal rows along a prescribed path, from rest.
 
@@ -774,7 +831,7 @@ def path_motion_into(TH, THD, THDD, h, prm, ix, wf, sz, pidx, Kw, Dq, q, qd, qdd
     the motion at the full steps.
     """
     nq = q.shape[1]
-    nd = _layout(len(sz[0]), len(sz[1]), len(sz[2]))[1]
+    nd = _layout(len(sz[0]), len(sz[1]), len(sz[2])).nd
     Qi = np.zeros(nd)
     Qdi = np.zeros(nd)
     S = np.zeros(nq * nq + 2 * nq)
@@ -825,10 +882,11 @@ def path_motion_into(TH, THD, THDD, h, prm, ix, wf, sz, pidx, Kw, Dq, q, qd, qdd
 
 
 # ---------------------------------------------------------------- interface (Q order, P)
+@interface
 def mass_bias(Q, Qd, P):
     """Mass matrix ``M(Q)`` (n_dof, n_dof) and velocity terms ``h(Q, Q_dot)`` (n_dof,)."""
     prm, ix, sz = prepare(P)
-    nd = P[10].shape[0]
+    nd = P.M0.shape[0]
     wf = work(sz)
     x = np.zeros(2 * nd + 2)
     x[:nd] = Q
@@ -838,15 +896,16 @@ def mass_bias(Q, Qd, P):
     mass_bias_into(xi[:nd], xi[nd:2 * nd], prm, ix, wf, sz)
     L = _layout(len(sz[0]), len(sz[1]), len(sz[2]))
     perm = ix[:nd]
-    Mi = wf[L[17]:L[17] + nd * nd].reshape(nd, nd)
+    Mi = wf[L.w_m:L.w_m + nd * nd].reshape(nd, nd)
     Mi = np.tril(Mi) + np.tril(Mi, -1).T
     M = np.empty((nd, nd))
     M[np.ix_(perm, perm)] = Mi
     h = np.empty(nd)
-    h[perm] = wf[L[18]:L[18] + nd]
+    h[perm] = wf[L.w_h:L.w_h + nd]
     return M, h
 
 
+@interface
 def chol_solve(M, b):
     """Solve ``M x = b`` for symmetric positive definite M (n, n) by Cholesky.
 
@@ -860,6 +919,7 @@ def chol_solve(M, b):
     return x
 
 
+@interface
 def rhs(x, tau, P):
     """Time derivative of the augmented state ``x = (Q, Q_dot, W_in, W_d)``.
 
@@ -886,6 +946,7 @@ def rhs(x, tau, P):
     return dx
 
 
+@interface
 def input_vector(inp, t, side, tol):
     """All joint torques at t. ``inp = (knots, left, right, counts)`` with rows per joint."""
     tau = np.empty(inp[3].shape[0])
@@ -893,6 +954,7 @@ def input_vector(inp, t, side, tol):
     return tau
 
 
+@interface
 def _step(x, t, dt, P, sig, tol):
     prm, ix, sz = prepare(P)
     wf = work(sz)
@@ -904,11 +966,12 @@ def _step(x, t, dt, P, sig, tol):
     out = np.empty(nx)
     k1 = np.empty(nx)
     from_internal(xn, ix, out)
-    o = _layout(len(sz[0]), len(sz[1]), len(sz[2]))[25]
+    o = _layout(len(sz[0]), len(sz[1]), len(sz[2])).w_stage
     from_internal(wf[o:o + nx], ix, k1)
     return out, k1
 
 
+@interface
 def rk4_step(x, t, dt, P, inp, tol):
     """One classical RK4 step with one-sided input sampling (spec section 6).
 
@@ -917,6 +980,7 @@ def rk4_step(x, t, dt, P, inp, tol):
     return _step(x, t, dt, P, compact_input(inp, inp[0].shape[1]), tol)
 
 
+@interface
 def rk4_step_held(x, dt, tau, P):
     """One RK4 step with the torque held constant over the step (zero-order hold)."""
     held = np.asarray(tau, dtype=float).reshape(-1, 1)
@@ -926,6 +990,7 @@ def rk4_step_held(x, dt, tau, P):
     return _step(x, 0.0, dt, P, sig, 0.0)[0]
 
 
+@interface
 def rk4_integrate(x0, t0, dt, n_steps, t_out, P, inp):
     """Fixed-step RK4 from t0 over n_steps, sampled at the times ``t_out``.
 
@@ -947,6 +1012,7 @@ def rk4_integrate(x0, t0, dt, n_steps, t_out, P, inp):
     return X, filled, steps, nfev
 
 
+@interface
 def sample_outputs(X, P):
     """Kinetic energy and end effector at each stored state.
 
@@ -967,6 +1033,7 @@ def sample_outputs(X, P):
     return kin, ee
 
 
+@interface
 def path_motion(P, TH, THD, THDD, h, Kw, Dq, Q_idx):
     """Modal motion along a prescribed link path (RK4 from rest, see
     :func:`path_motion_into`): ``(q, q_dot, q_dd)``, each (N + 1, nq).
@@ -975,7 +1042,7 @@ def path_motion(P, TH, THD, THDD, h, Kw, Dq, Q_idx):
     flexible joints' rotors (nf), then the joint index of each flexible joint (nf).
     """
     prm, ix, sz = prepare(P)
-    nd = P[10].shape[0]
+    nd = P.M0.shape[0]
     wf = work(sz)
     where = np.empty(nd, dtype=np.int64)      # internal index of each Q index
     where[ix[:nd]] = np.arange(nd)

@@ -223,15 +223,18 @@ class Chain:
         self.K_w = np.diag(K)[self.n_flex + n:]
 
     @cached_property
-    def kernel_params(self) -> tuple:
-        """The parameter tuple ``P`` of :mod:`flexrun.models._kernels`."""
+    def kernel_params(self) -> _kernels.KernelParams:
+        """The parameter tuple ``P`` of :mod:`flexrun.models._kernels` (a namedtuple)."""
         hub = np.array([j.hub_mass for j in self.params.joints] + [0.0])
         hub[0] = 0.0
         length = np.array([lk.length for lk in self.params.links])
-        return (np.int64(self.n), np.int64(self.n_modes), self.i_theta, self.i_q, length,
-                np.ascontiguousarray(self.phi_tip), np.ascontiguousarray(self.phi_tip_slope),
-                np.ascontiguousarray(self.gram), hub, float(self.params.payload.mass),
-                self.M0, self.K, self.D, self.B)
+        return _kernels.KernelParams(
+            n=np.int64(self.n), nm=np.int64(self.n_modes), i_theta=self.i_theta, i_q=self.i_q,
+            length=length, phi_l=np.ascontiguousarray(self.phi_tip),
+            dphi_l=np.ascontiguousarray(self.phi_tip_slope),
+            gram=np.ascontiguousarray(self.gram), hub=hub,
+            payload_mass=float(self.params.payload.mass), M0=self.M0, K=self.K, D=self.D,
+            B=self.B)
 
     # ------------------------------------------------------------------ state helpers
     @property

@@ -76,12 +76,16 @@ def test_cholesky_solves_and_flags_indefinite():
 
 
 def test_layout_blocks_do_not_overlap():
+    fields = _kernels.Layout._fields
     for n, nm, nf in [(1, 1, 0), (2, 2, 2), (3, 3, 1), (5, 6, 5)]:
         L = _kernels._layout(n, nm, nf)
-        nk, nd, nx = L[0], L[1], L[2]
+        nk, nd, nx = L.nk, L.nd, L.nx
+        assert (nk, nd, nx) == (n * (1 + nm), n * (1 + nm) + nf, 2 * (n * (1 + nm) + nf) + 2)
         k = 2 + nm
+        prm = fields[fields.index("o_len"):fields.index("o_kv") + 1]
         prm_sizes = [n, n * nm, n * nm, n * k * k, n + 1, 1, nd * nd, nd, nd * n]
-        assert list(np.diff(L[3:13])) == prm_sizes
+        assert list(np.diff([getattr(L, f) for f in prm])) == prm_sizes
+        wf = fields[fields.index("w_m"):]
         wf_sizes = [nd * nd, nd, nd, nd, nm, 2 * nm, 2 * k, 6 * nk, 6 * nx, n, nd]
-        assert list(np.diff(L[17:29])) == wf_sizes
-        assert L[13:16] == (0, nd, 2 * nd + 1)
+        assert list(np.diff([getattr(L, f) for f in wf])) == wf_sizes
+        assert (L.i_perm, L.i_kptr, L.i_kcol) == (0, nd, 2 * nd + 1)
