@@ -19,6 +19,7 @@ from flexrun.compare.outcome import Comparison, RunComparison
 from flexrun.compare.tolerance import DEFAULT_ATOL, DEFAULT_RTOL, ToleranceTable, as_tolerance
 from flexrun.errors import StoreError
 from flexrun.io.hdf5 import read_attrs
+from flexrun.io.manifest import Manifest
 from flexrun.io.store import result_files
 from flexrun.util.tomlvalues import parse_stored_config
 
@@ -33,8 +34,6 @@ def manifest_files(path: str | Path) -> list[Path]:
     StoreError
         The manifest cannot be read.
     """
-    from flexrun.io.store import Manifest
-
     _, files = Manifest.read(path)
     return [f for f in files if f.exists()]
 

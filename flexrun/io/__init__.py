@@ -3,6 +3,7 @@
 - :mod:`flexrun.io.hdf5`: the result file layout, the one writer (:func:`write_file`) and
   readers (:func:`read_result`, :func:`read_attrs`); the only module that opens result files;
 - :mod:`flexrun.io.store`: the result store (files, locks, run states, the run table);
+- :mod:`flexrun.io.manifest`: sweep manifests (``STORE/sweeps/<sweep_id>.json``);
 - :mod:`flexrun.io.query`: the ``--where`` filter language of the run table;
 - :mod:`flexrun.io.baseline`: golden baselines (down-sampled compressed copies);
 - :mod:`flexrun.io.atomic`: atomic file writes.
@@ -17,7 +18,8 @@ from flexrun.io.hdf5 import (
     write_file,
     write_result,
 )
-from flexrun.io.store import Manifest, RunState, Store, load_runs, result_files
+from flexrun.io.manifest import Manifest
+from flexrun.io.store import RunState, Store, load_runs, result_files
 
 __all__ = ["UNITS", "ResultFile", "read_result", "read_attrs", "write_result", "write_file",
            "write_baseline", "Store", "Manifest", "RunState", "load_runs", "result_files"]

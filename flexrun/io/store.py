@@ -3,14 +3,18 @@
 Layout (``results/`` by default)::
 
     results/
-      <run_id>.h5            one HDF5 file per run (spec section 10), written atomically
-      sweeps/<sweep_id>.json manifest of a sweep (definition, points, run ids, status, metrics)
+      <run_id>.h5            one result file per run (:mod:`flexrun.io.hdf5`), written atomically
+      sweeps/<sweep_id>.json manifest of a sweep (:mod:`flexrun.io.manifest`)
       .index.json            cache of the rows of :meth:`Store.runs` (rebuilt when stale)
       .locks/                file locks (one per run id being computed, one per manifest)
 
 Files are only ever replaced by atomic renames, and every read-modify-write is under a file
 lock (:mod:`filelock`), so several sweeps can write to one store at once. A file in the store
 that is not a readable flexrun result is reported (:attr:`Store.problems`) and skipped.
+
+The store knows where files go, their locks and the state of each run; what a file holds is
+:mod:`flexrun.io.hdf5`'s business, what a manifest holds :mod:`flexrun.io.manifest`'s, and
+the ``where`` language :mod:`flexrun.io.query`'s.
 
 Python API::
 
@@ -23,30 +27,23 @@ from __future__ import annotations
 import contextlib
 import json
 import re
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from flexrun.errors import StoreError
-from flexrun.io.atomic import atomic_path
+from flexrun.io.atomic import atomic_write_text
 from flexrun.io.hdf5 import read_attrs, write_result
+from flexrun.io.manifest import Manifest
 from flexrun.util.dotted import flatten
 from flexrun.util.jsonsafe import json_safe
-from flexrun.util.timestamps import utc_timestamp
 from flexrun.util.tomlvalues import parse_stored_config
 
-__all__ = ["Store", "RunState", "Manifest", "Problem", "load_runs", "failed_result",
-           "result_files"]
+__all__ = ["Store", "RunState", "Problem", "load_runs", "failed_result", "result_files"]
 
 _RUN_FILE = re.compile(r"[0-9a-f]{16}\.h5")
 _INDEX_VERSION = 1
-_MANIFEST_VERSION = 1
 _META = ("run_id", "status", "error", "label", "created_utc", "wall_time_s", "file")
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    with atomic_path(path) as tmp:
-        tmp.write_text(text, encoding="utf-8")
 
 
 @dataclass
@@ -81,82 +78,6 @@ class Problem:
 
     def __str__(self) -> str:
         return f"{self.path}: {self.reason}"
-
-
-@dataclass
-class Manifest:
-    """The record of one sweep in the store (``sweeps/<sweep_id>.json``).
-
-    Attributes
-    ----------
-    sweep_id : str
-    source : str
-        The config file the sweep came from.
-    identity : dict
-        ``definition`` (method, params, ...), ``base`` (the flattened base config) and
-        ``model_version``: what must be unchanged to resume the sweep.
-    command : str
-        The command line that (re)runs the sweep.
-    points : list of dict
-        Per point: ``index``, ``params``, ``run_id``, ``delta`` (the point's config against
-        the base, flattened), ``status`` (``pending``, ``ok``, ``failed``), ``error`` (first
-        line), ``metrics``, ``wall_time_s``, ``computed`` (false when found done).
-    """
-
-    sweep_id: str
-    source: str
-    identity: dict
-    command: str = ""
-    points: list[dict] = field(default_factory=list)
-    created_utc: str = field(default_factory=utc_timestamp)
-    updated_utc: str = field(default_factory=utc_timestamp)
-    state: str = "pending"
-    manifest_version: int = _MANIFEST_VERSION
-
-    def counts(self) -> dict[str, int]:
-        out: dict[str, int] = {}
-        for p in self.points:
-            out[p.get("status", "pending")] = out.get(p.get("status", "pending"), 0) + 1
-        return out
-
-    def point_flat(self, point: dict) -> dict[str, Any]:
-        """The flattened resolved config of a point (base with the point's delta)."""
-        flat = dict(self.identity.get("base", {}))
-        for k, v in point.get("delta", {}).items():
-            if v is None:
-                flat.pop(k, None)
-            else:
-                flat[k] = v
-        return flat
-
-    def to_json(self) -> str:
-        return json.dumps(json_safe(asdict(self)), indent=1, allow_nan=False)
-
-    @classmethod
-    def from_json(cls, text: str, where: str) -> Manifest:
-        try:
-            data = json.loads(text)
-            if data.get("manifest_version") != _MANIFEST_VERSION:
-                raise ValueError(f"manifest version {data.get('manifest_version')!r}")
-            return cls(**data)
-        except (ValueError, TypeError, AttributeError) as exc:
-            raise StoreError(f"{where}: not a readable sweep manifest ({exc})") from None
-
-    @classmethod
-    def read(cls, path: str | Path) -> tuple[Manifest, list[Path]]:
-        """Read ``STORE/sweeps/<id>.json``: the manifest and its points' result paths.
-
-        The paths are where the results belong (``STORE/<run_id>.h5``), whether or not
-        they exist yet.
-        """
-        path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise StoreError(f"{path}: {exc.strerror or exc}") from None
-        manifest = cls.from_json(text, str(path))
-        root = path.parent.parent
-        return manifest, [root / f"{pt['run_id']}.h5" for pt in manifest.points]
 
 
 class Store:
@@ -321,7 +242,7 @@ class Store:
         if changed or len(fresh) != len(index):
             with contextlib.suppress(OSError, StoreError):
                 with self._lock("index", timeout=10):
-                    _atomic_write_text(index_path, json.dumps(
+                    atomic_write_text(index_path, json.dumps(
                         {"version": _INDEX_VERSION, "files": fresh}, allow_nan=False))
         return rows
 
@@ -357,26 +278,16 @@ class Store:
         StoreError
             The manifest exists but cannot be read.
         """
-        path = self.manifest_path(sweep_id)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            return None
-        except OSError as exc:
-            raise StoreError(f"{path}: {exc}") from None
-        return Manifest.from_json(text, str(path))
+        return Manifest.load(self.manifest_path(sweep_id), missing_ok=True)
 
     def save_manifest(self, manifest: Manifest) -> Path:
         """Write a manifest atomically (under its lock)."""
-        manifest.updated_utc = utc_timestamp()
         path = self.manifest_path(manifest.sweep_id)
-        text = manifest.to_json()
         try:
             with self._lock(f"manifest-{manifest.sweep_id}", timeout=60):
-                _atomic_write_text(path, text)
+                return manifest.write(path)
         except OSError as exc:
             raise StoreError(f"cannot write {path}: {exc}") from None
-        return path
 
     # ------------------------------------------------------------------ queries
     def runs(self, sweep: str | None = None, where: str | None = None):

@@ -197,7 +197,7 @@ def resolve_input(item: str | Path, store: str | Path = "results") -> Source:
 
 
 def _sweep_source(path: Path) -> Source:
-    from flexrun.io.store import Manifest
+    from flexrun.io.manifest import Manifest
 
     m, files = Manifest.read(path)
     root = path.parent.parent

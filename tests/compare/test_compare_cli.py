@@ -121,7 +121,8 @@ def test_directory_compare_reports_missing_run_as_failure(model1, simulate_case,
 
 
 def test_sweep_manifests_compare_run_by_run(model1, simulate_case, tmp_path):
-    from flexrun.io.store import Manifest, Store
+    from flexrun.io.manifest import Manifest
+    from flexrun.io.store import Store
 
     other = simulate_case("model2_bangbang", "solver.t_end=1.0")
     stores = []

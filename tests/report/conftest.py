@@ -47,7 +47,8 @@ def mass_sweep(simulate_case, tmp_path):
 def sweep_store(mass_sweep, tmp_path):
     """A result store holding the mass sweep with a manifest (one point has no result)."""
     from flexrun.io.hdf5 import read_result
-    from flexrun.io.store import Manifest, Store
+    from flexrun.io.manifest import Manifest
+    from flexrun.io.store import Store
 
     store = Store(tmp_path / "store")
     store.root.mkdir()
