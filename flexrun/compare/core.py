@@ -77,9 +77,10 @@ def _judge(name: str, kind: str, err: np.ndarray, scale: np.ndarray, tol: Tolera
     t_worst = None
     if t is not None:
         t_worst = float(t[int(np.argmax(err[:, c]))])
-    return Row(name, kind, float(max_c[c]), float(rms_c[c]), float(rel_max[c]),
-               float(rel_rms[c]), float(scale[c]), t_worst, index, tol.rtol, tol.atol,
-               bool(np.all(passed_c)))
+    return Row(name=name, kind=kind, max_abs=float(max_c[c]), rms_abs=float(rms_c[c]),
+               max_rel=float(rel_max[c]), rms_rel=float(rel_rms[c]), scale=float(scale[c]),
+               t_worst=t_worst, index=index, rtol=tol.rtol, atol=tol.atol,
+               passed=bool(np.all(passed_c)))
 
 
 #: Metrics that are snapshots of a time series: judged against that series' range.

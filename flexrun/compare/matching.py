@@ -131,12 +131,13 @@ def compare_paths(baseline: str | Path, new: str | Path, rtol: float = DEFAULT_R
     for pb, pn, how in pairs:
         if pn is None:
             ident = _identity(pb)
-            runs.append(RunComparison(pb, None, ident["run_id"], ident["label"], "missing",
-                                      [f"no run in {new} matches {pb.name}"],
+            runs.append(RunComparison(pb, None, run_id=ident["run_id"], label=ident["label"],
+                                      status="missing",
+                                      reasons=[f"no run in {new} matches {pb.name}"],
                                       matched_by=""))
             continue
         rc = compare_results(pb, pn, tolerances=table, window=window, norm=norm)
         rc.matched_by = how
         runs.append(rc)
-    return Comparison(baseline, new, runs, extra, settings)
+    return Comparison(baseline, new, runs, extra=extra, settings=settings)
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import KW_ONLY, asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +24,7 @@ EXIT_CODES = {"pass": 0, "regression": 1, "missing": 1, "incomparable": 2}
 _SEVERITY = ("pass", "regression", "missing", "incomparable")
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Row:
     """The comparison of one dataset or metric.
 
@@ -95,6 +95,7 @@ class RunComparison:
 
     baseline: Path | None
     new: Path | None
+    _: KW_ONLY
     run_id: str = ""
     label: str = ""
     status: str = "pass"
@@ -137,6 +138,7 @@ class Comparison:
     baseline: Path
     new: Path
     runs: list[RunComparison]
+    _: KW_ONLY
     extra: list[Path] = field(default_factory=list)
     settings: dict[str, Any] = field(default_factory=dict)
 

@@ -1,4 +1,4 @@
-"""flexrun.compare: alignment, range-relative errors, tolerances, outcomes."""
+"""flexrun.compare.core: alignment, range-relative errors, norms, verdicts of one run."""
 
 from __future__ import annotations
 
@@ -7,13 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from flexrun.compare import (
-    ToleranceTable,
-    compare_paths,
-    compare_results,
-    parse_tolerance,
-    parse_window,
-)
+from flexrun.compare import compare_results
 from flexrun.io.hdf5 import read_result
 
 SPEC_SERIES = ["inputs/torque", "states/theta", "states/theta_dot", "states/alpha",
@@ -194,70 +188,3 @@ def test_metrics_are_compared(model1, edited, tmp_path):
     new = edited(model1, tmp_path / "f.h5", attrs={"metrics/final_tip_deflection": final
                                                    + shift})
     assert compare_results(model1, new, rtol=1e-3).row("metrics/final_tip_deflection").passed
-
-
-def test_tolerance_table_precedence():
-    table = ToleranceTable(1e-6, 0.0, [("states/*", (1e-3, 0)), ("states/q", (1e-2, 0)),
-                                       ("states/*_dot", (1e-1, 0))])
-    assert table("states/q").rtol == 1e-2            # exact name beats patterns
-    assert table("states/q_dot").rtol == 1e-1        # later pattern beats earlier
-    assert table("states/theta").rtol == 1e-3
-    assert table("outputs/tip_deflection").rtol == 1e-6
-    assert table("/states/theta").rtol == 1e-3       # leading slash ignored
-    assert table("metrics/energy_residual").rtol == 0.1     # built-in default
-    assert table.unused(["states/q", "states/q_dot"]) == []
-    assert table.unused(["states/q"]) == ["states/*_dot"]
-    assert ToleranceTable(overrides=[("statse/q", (1, 0))]).unused(["states/q"]) == [
-        "statse/q"]
-
-
-def test_parsers():
-    name, tol = parse_tolerance("states/q=1e-4,1e-9")
-    assert name == "states/q" and (tol.rtol, tol.atol) == (1e-4, 1e-9)
-    assert parse_tolerance("/metrics/*=0.1")[1].atol == 0.0
-    for bad in ("states/q", "=1,2", "states/q=a,b", "states/q=1,2,3", "x=-1"):
-        with pytest.raises(ValueError):
-            parse_tolerance(bad)
-    assert parse_window("1:2") == (1.0, 2.0)
-    assert parse_window("1.5:") == (1.5, math.inf)
-    assert parse_window(":3") == (-math.inf, 3.0)
-    assert parse_window(None) is None
-    for bad in ("3", "2:1", "a:b"):
-        with pytest.raises(ValueError):
-            parse_window(bad)
-
-
-def _cfg(preset: str, method: str) -> str:
-    return f'preset = "{preset}"\nname = "x"\n[solver]\nmethod = "{method}"\n'
-
-
-def test_directories_match_runs_and_report_missing_and_extra(synthetic, tmp_path):
-    t = np.linspace(0, 1, 11)
-    s = {"states/theta": np.sin(t)[:, None]}
-    synthetic(tmp_path / "base/a.h5", t, s, run_id="a" * 16, config_toml=_cfg("I", "rk4"))
-    synthetic(tmp_path / "base/b.h5", t, s, run_id="b" * 16, config_toml=_cfg("II", "rk4"))
-    synthetic(tmp_path / "base/c.h5", t, s, run_id="c" * 16, config_toml=_cfg("III", "rk4"))
-    # a: same run id under another file name; c: other solver (matched by parameters);
-    # b: missing; d: extra
-    synthetic(tmp_path / "new/renamed.h5", t, s, run_id="a" * 16, config_toml=_cfg("I", "rk4"))
-    synthetic(tmp_path / "new/sub/c2.h5", t, s, run_id="e" * 16,
-              config_toml=_cfg("III", "DOP853"))
-    synthetic(tmp_path / "new/d.h5", t, s, run_id="d" * 16, config_toml=_cfg("IV", "rk4"))
-    cmp = compare_paths(tmp_path / "base", tmp_path / "new")
-    by_id = {r.run_id: r for r in cmp.runs}
-    assert by_id["a" * 16].status == "pass" and by_id["a" * 16].matched_by == "run_id"
-    assert by_id["c" * 16].status == "pass" and by_id["c" * 16].matched_by == "parameters"
-    assert by_id["b" * 16].status == "missing" and by_id["b" * 16].new is None
-    assert [p.name for p in cmp.extra] == ["d.h5"]
-    assert cmp.status == "regression" and cmp.exit_code == 1
-    d = cmp.to_dict()
-    assert d["n_missing"] == 1 and d["exit_code"] == 1
-
-
-def test_directory_against_file_is_an_error(model1, tmp_path):
-    from flexrun.errors import StoreError
-
-    with pytest.raises(StoreError, match="cannot compare a set of runs"):
-        compare_paths(model1.parent, model1)
-    with pytest.raises(StoreError, match="no such file"):
-        compare_paths(tmp_path / "nope.h5", model1)
