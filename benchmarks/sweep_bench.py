@@ -31,9 +31,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from flexrun.executors import DaskPool, LocalPool, warm_up  # noqa: E402
-from flexrun.sweep import build_sweep  # noqa: E402
-from flexrun.sweep_runner import run_sweep  # noqa: E402
+from flexrun.sweeps import DaskPool, LocalPool, build_sweep, run_sweep  # noqa: E402
+from flexrun.sweeps.executors import warm_up  # noqa: E402
 
 
 def sweep_data(n: int, t_end: float) -> dict:
@@ -93,10 +92,11 @@ def pool_start(method: str, repeat: int = 3) -> float:
         pool.start()
         if method != "fork":  # wait until the workers have warmed up: a no-op job each
             from flexrun.config import parse_config
-            from flexrun.executors import Job
+            from flexrun.sweeps.executors import Job
 
             cfg = parse_config({"preset": "III", "solver": {"t_end": 0.002}})
-            handles = [pool.submit(Job(i, "0" * 16, cfg, tempfile.gettempdir(), False))
+            handles = [pool.submit(Job(index=i, run_id="0" * 16, config=cfg,
+                                           store=tempfile.gettempdir()))
                        for i in range(2)]
             got = 0
             while got < 2:

@@ -109,7 +109,7 @@ def ls(store: Path, sweep_id, where, columns) -> None:
 
 
 def _show_sweep(st, m) -> None:
-    from flexrun.sweep import format_value
+    from flexrun.sweeps.grammar import format_value
 
     click.echo(f"sweep {m.sweep_id}  ({st.manifest_path(m.sweep_id)})")
     click.echo(f"  source        {m.source}")

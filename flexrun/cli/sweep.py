@@ -82,7 +82,7 @@ class _Progress:
             click.echo(text, err=True)
 
     def finished(self, point, outcome) -> None:
-        from flexrun.sweep_runner import describe_point
+        from flexrun.sweeps.build import describe_point
 
         self.done += 1
         if not outcome.ok:
@@ -105,32 +105,32 @@ class _Progress:
 
 
 def _print_plan(report, store) -> None:
-    from flexrun.sweep import format_value
+    from flexrun.sweeps.grammar import format_value
+    from flexrun.sweeps.planner import Action, format_diff
 
     sweep = report.sweep
-    n_cached = report.count("cached")
-    n_run = report.count("run")
+    n_cached = report.count(Action.CACHED)
+    n_run = report.count(Action.RUN)
     click.echo(f"sweep {sweep.id} ({sweep.spec.describe()}), store {store}: "
                f"{len(sweep.points)} points, {n_cached} in store, {n_run} to run")
     if report.changed:
         click.echo("the definition differs from the manifest in the store (needs --update):")
-        from flexrun.sweep import format_diff
-
         for line in format_diff(report.changed, limit=10):
             click.echo(f"  {line}")
     keys = list(sweep.spec.params)
     rows = []
     for e in report.plan:
-        state = {"cached": "in store", "run": "will run", "duplicate": "duplicate",
-                 "skip": "not selected"}[e.action]
-        why = "" if e.action == "cached" else e.reason
+        state = {Action.CACHED: "in store", Action.RUN: "will run",
+                 Action.DUPLICATE: "duplicate", Action.SKIP: "not selected"}[e.action]
+        why = "" if e.action == Action.CACHED else e.reason
         rows.append([e.point.index, *(format_value(e.point.params[k]) for k in keys),
                      e.point.run_id, state, why])
     click.echo(_table(rows, ["point", *keys, "run id", "state", "why"]))
 
 
 def _print_summary(report, progress, rerun: str, quiet: bool) -> int:
-    from flexrun.sweep import format_value
+    from flexrun.sweeps.grammar import format_value
+    from flexrun.sweeps.planner import Action
 
     ex = report.execution
     n = len(report.sweep.points)
@@ -140,7 +140,7 @@ def _print_summary(report, progress, rerun: str, quiet: bool) -> int:
     if not quiet:
         click.echo(f"sweep {report.sweep.id}: {n} points: {counts.get('ok', 0)} ok, "
                    f"{counts.get('failed', 0)} failed, {counts.get('pending', 0)} not run; "
-                   f"{computed} computed now, {report.count('cached')} were in store{wall}")
+                   f"{computed} computed now, {report.count(Action.CACHED)} were in store{wall}")
     failed = report.failed
     if failed:
         keys = list(report.sweep.spec.params)
@@ -172,7 +172,7 @@ def _summarise_large(config, params, overrides, allow_large) -> bool:
     """
     from flexrun.config import read_config_data
     from flexrun.limits import check_sweep_points
-    from flexrun.sweep import sweep_size
+    from flexrun.sweeps.build import sweep_size
 
     _, spec, n = sweep_size(read_config_data(config), str(config), list(params),
                             list(overrides))
@@ -227,8 +227,7 @@ def sweep(config: Path, params, overrides, jobs, executor, scheduler, store: Pat
     config or point (nothing is run then), 130 when interrupted.
     """
     from flexrun.io.store import Store
-    from flexrun.sweep import load_sweep
-    from flexrun.sweep_runner import parse_points, run_sweep
+    from flexrun.sweeps import Action, SweepEvent, load_sweep, parse_points, run_sweep
 
     executor = executor or ("dask" if scheduler else "local")
     if scheduler and executor != "dask":
@@ -244,7 +243,7 @@ def sweep(config: Path, params, overrides, jobs, executor, scheduler, store: Pat
 
     backend = None
     if not dry_run:
-        from flexrun.executors import DaskPool, LocalPool
+        from flexrun.sweeps.executors import DaskPool, LocalPool
 
         if executor == "dask":
             try:
@@ -259,21 +258,21 @@ def sweep(config: Path, params, overrides, jobs, executor, scheduler, store: Pat
     state: dict = {}
 
     def on_event(kind, payload):
-        if kind == "plan":
+        if kind == SweepEvent.PLAN:
             if dry_run:
                 _print_plan(payload, store)
                 return
-            n_run = payload.count("run")
+            n_run = payload.count(Action.RUN)
             if not quiet:
                 click.echo(f"sweep {payload.sweep.id} ({payload.sweep.spec.describe()}): "
-                           f"{len(payload.sweep.points)} points, {payload.count('cached')} in "
+                           f"{len(payload.sweep.points)} points, {payload.count(Action.CACHED)} in "
                            f"store, {n_run} to run"
                            + (f" on {backend.describe()}" if n_run and backend else ""))
             state["progress"] = _Progress(n_run, quiet, payload.sweep.id)
-        elif kind == "retry":
+        elif kind == SweepEvent.RETRY:
             point, msg = payload
             state["progress"].message(f"retrying point {point.index} ({msg})")
-        elif kind == "done":
+        elif kind == SweepEvent.DONE:
             state["progress"].finished(*payload)
 
     try:

@@ -6,11 +6,11 @@ import pytest
 
 distributed = pytest.importorskip("distributed")
 
-from flexrun.executors import DaskPool  # noqa: E402
+pytestmark = pytest.mark.dask
+
 from flexrun.io.hdf5 import read_result  # noqa: E402
 from flexrun.io.store import Store  # noqa: E402
-from flexrun.sweep import build_sweep  # noqa: E402
-from flexrun.sweep_runner import run_sweep  # noqa: E402
+from flexrun.sweeps import DaskPool, SweepEvent, build_sweep, run_sweep  # noqa: E402
 
 DATA = {"preset": "III", "input": {"type": "bang-bang", "amplitude": 0.2, "duration": 0.1},
         "solver": {"t_end": 0.2, "output_dt": 0.04, "check_step": False},
@@ -45,7 +45,7 @@ def test_sweep_on_a_local_cluster(client, tmp_path):
         assert o.ok == (p.params["solver.dt"] == 0.001)
         if not o.ok:
             assert "non-finite" in o.error
-    assert seen.count("done") == 6
+    assert seen.count(SweepEvent.DONE) == 6
     m = Store(tmp_path).load_manifest("dask")
     assert m.state == "failed" and m.counts() == {"ok": 3, "failed": 3}
     # the cluster is left running for its owner; a second run redoes only the failed points

@@ -1,6 +1,6 @@
 """The local process pool: results, exceptions, a worker that dies, a job that hangs.
 
-The job functions below stand in for :func:`flexrun.executors.run_job` so that worker deaths
+The job functions below stand in for :func:`flexrun.sweeps.executors.run_job` so that worker deaths
 and hangs can be provoked on purpose; one test runs the real job function.
 """
 
@@ -14,9 +14,9 @@ from pathlib import Path
 import pytest
 
 from flexrun.config import parse_config, run_id
-from flexrun.executors import Job, LocalPool, Outcome, execute, run_job
 from flexrun.io.hdf5 import read_result
 from flexrun.io.store import Store
+from flexrun.sweeps.executors import Job, JobEvent, LocalPool, Outcome, execute, run_job
 
 BASE = {"preset": "III", "input": {"type": "bang-bang", "amplitude": 0.2, "duration": 0.1},
         "solver": {"t_end": 0.05, "output_dt": 0.01}}
@@ -26,7 +26,7 @@ def make_jobs(store: Path, masses) -> list[Job]:
     jobs = []
     for i, m in enumerate(masses):
         cfg = parse_config({**BASE, "payload": {"mass": m}})
-        jobs.append(Job(i, run_id(cfg), cfg, str(store)))
+        jobs.append(Job(index=i, run_id=run_id(cfg), config=cfg, store=str(store)))
     return jobs
 
 
@@ -40,7 +40,8 @@ def fake_job(job: Job) -> Outcome:
         time.sleep(60)
     if job.index == 4:
         raise RuntimeError("broken job function")
-    return Outcome(job.index, job.run_id, "ok", worker=str(os.getpid()), attempts=job.attempt + 1)
+    return Outcome(index=job.index, run_id=job.run_id, status="ok", worker=str(os.getpid()),
+                   attempts=job.attempt + 1)
 
 
 def test_deaths_hangs_and_errors_are_contained(tmp_path):
@@ -55,7 +56,8 @@ def test_deaths_hangs_and_errors_are_contained(tmp_path):
     assert not by[2].ok and "killed by SIGKILL" in by[2].error and "2 times" in by[2].error
     assert not by[3].ok and "timed out after 2 s" in by[3].error
     assert not by[4].ok and "broken job function" in by[4].error
-    retries = sorted(i for kind, i, _ in events if kind == "retry")
+    assert all(isinstance(kind, JobEvent) for kind, _, _ in events)
+    retries = sorted(i for kind, i, _ in events if kind == JobEvent.RETRY)
     assert retries == [1, 2]
     # the driver recorded the failures it saw in the store, as failed results
     st = Store(tmp_path)
@@ -115,7 +117,7 @@ def test_real_jobs_write_results_and_a_second_run_finds_them(tmp_path, method):
 ])
 def test_a_failing_simulation_is_a_failed_result_with_its_reason(tmp_path, override):
     cfg = parse_config({**BASE, **override})
-    out = run_job(Job(0, run_id(cfg), cfg, str(tmp_path)))
+    out = run_job(Job(index=0, run_id=run_id(cfg), config=cfg, store=str(tmp_path)))
     assert not out.ok and out.error
     r = read_result(tmp_path / f"{out.run_id}.h5")
     assert r.status == "failed" and r.attrs["error"].splitlines()[0] == out.error.splitlines()[0]

@@ -9,7 +9,7 @@ import pytest
 
 from flexrun.config import parse_config, run_id
 from flexrun.errors import ConfigError
-from flexrun.sweep import build_sweep, parse_param, parse_spec, parse_values
+from flexrun.sweeps import build_sweep, parse_param, parse_spec, parse_values
 
 BASE = {"preset": "III", "input": {"type": "bang-bang", "amplitude": 0.2},
         "solver": {"t_end": 0.2}}

@@ -9,9 +9,7 @@ import pytest
 from click.testing import CliRunner
 
 from flexrun.cli import main
-from flexrun.executors import LocalPool
-from flexrun.sweep import build_sweep
-from flexrun.sweep_runner import run_sweep
+from flexrun.sweeps import LocalPool, build_sweep, run_sweep
 
 DATA = {"name": "runs test", "preset": "III",
         "input": {"type": "bang-bang", "amplitude": 0.2, "duration": 0.1},

@@ -1,0 +1,203 @@
+"""Building a sweep: the base config and one validated config per point.
+
+A sweep is a base config plus a set of swept keys (:mod:`flexrun.sweeps.spec`). Every point
+is one resolved :class:`~flexrun.config.Config` built by :func:`flexrun.config.parse_config`
+with the point's values as overrides, so all points are validated (and their model and
+controller looked up) before a single job starts.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from flexrun.config import Config, parse_config, read_config_data, run_id
+from flexrun.errors import ConfigError, UnknownPlugin
+from flexrun.limits import check_run, check_sweep_points
+from flexrun.sweeps.grammar import params_text
+from flexrun.sweeps.spec import SweepSpec, parse_spec
+from flexrun.util.dotted import diff_flat, flatten
+from flexrun.util.tomlvalues import format_literal
+from flexrun.version import MODEL_VERSION
+
+__all__ = ["Point", "Sweep", "build_sweep", "load_sweep", "sweep_size", "sweep_id_for",
+           "describe_point"]
+
+
+@dataclass(kw_only=True)
+class Point:
+    """One point of a sweep: a resolved, validated config.
+
+    Attributes
+    ----------
+    index : int
+        Position in the sweep (stable for a given definition).
+    params : dict
+        The swept keys and their values here.
+    config : Config
+    run_id : str
+    delta : dict
+        The point's resolved config against the sweep's base, flattened:
+        ``{dotted key: value}``, ``None`` for keys the point removes.
+    """
+
+    index: int
+    params: dict[str, Any]
+    config: Config
+    run_id: str
+    delta: dict[str, Any]
+
+    def label(self) -> str:
+        return params_text(self.params)
+
+
+@dataclass(kw_only=True)
+class Sweep:
+    """A sweep expanded into validated points.
+
+    Attributes
+    ----------
+    id : str
+        Sweep id (manifest name in the store).
+    source : str
+        The config file (for messages and the rerun command).
+    spec : SweepSpec
+    base : Config
+        The config without the sweep (what the file runs as a single run).
+    overrides : list of str
+        ``--set`` overrides applied to the base.
+    points : list of Point
+    """
+
+    id: str
+    source: str
+    spec: SweepSpec
+    base: Config
+    overrides: list[str]
+    points: list[Point]
+
+    def base_flat(self) -> dict[str, Any]:
+        data = self.base.resolved()
+        data.pop("sweep", None)
+        data.pop("name", None)
+        return flatten(data)
+
+    def identity(self) -> dict:
+        """What must not change for a sweep to be resumed: definition, base, model version."""
+        return {"definition": self.spec.definition(), "base": self.base_flat(),
+                "model_version": MODEL_VERSION}
+
+
+def sweep_id_for(source: str, spec: SweepSpec) -> str:
+    """Default sweep id: ``[sweep] name``, else the config file's stem."""
+    if spec.name:
+        base = spec.name
+    else:
+        base = Path(source).stem or "sweep"
+    return re.sub(r"[^\w.-]+", "_", base).strip("._") or "sweep"
+
+
+def sweep_size(data: dict, source: str = "config", params: list[str] = (),
+               overrides: list[str] = ()) -> tuple[Config, SweepSpec, int]:
+    """The base config, the sweep definition and its number of points, no point built.
+
+    Raises
+    ------
+    ConfigError
+        A bad base config or definition, or nothing to sweep.
+    """
+    base = parse_config(data, source=source, overrides=list(overrides))
+    spec = parse_spec(base.sweep, source, list(params))
+    if not spec.params:
+        raise ConfigError("nothing to sweep: add a [sweep.params] table or --param KEY=VALUES",
+                          source=source, field="sweep")
+    return base, spec, spec.size(source)
+
+
+def build_sweep(data: dict, source: str = "config", params: list[str] = (),
+                overrides: list[str] = (), sweep_id: str | None = None, *,
+                allow_large: bool = False) -> Sweep:
+    """Expand config data with a ``[sweep]`` table into validated points.
+
+    Parameters
+    ----------
+    data : dict
+        Config data as read from TOML.
+    source : str
+        File name, for messages.
+    params : list of str
+        ``--param key=values`` texts.
+    overrides : list of str
+        ``--set key=value`` texts for the base config (``sweep.*`` keys included).
+    sweep_id : str, optional
+        Defaults to :func:`sweep_id_for`.
+    allow_large : bool
+        Skip the limits of :mod:`flexrun.limits` (sweep points, and each point's size).
+
+    Raises
+    ------
+    ConfigError
+        A bad definition or any bad point (the message names the point); nothing is run.
+        :class:`~flexrun.errors.LimitError` for too many points (counted before any is
+        built) or a point over the run limits.
+    """
+    base, spec, size = sweep_size(data, source, params, overrides)
+    check_sweep_points(size, source, allow_large)
+    combos = spec.expand(source)
+    base_data = base.resolved()
+    base_data.pop("sweep", None)
+    label = base.label
+    base_flat = flatten({k: v for k, v in base_data.items() if k != "name"})
+    points = []
+    for i, combo in enumerate(combos):
+        text = params_text(combo)
+        ov = list(overrides) + [f"{k}={format_literal(v)}" for k, v in combo.items()]
+        cfg = parse_config(data, source=f"{source} (sweep point {i}: {text})", overrides=ov)
+        cfg.name = f"{label} [{text}]"
+        cfg.sweep = None  # each point is a single run
+        check_run(cfg, allow_large)
+        resolved = cfg.resolved()
+        resolved.pop("sweep", None)
+        resolved.pop("name", None)
+        delta = {k: b for k, (_, b) in diff_flat(base_flat, flatten(resolved)).items()}
+        points.append(Point(index=i, params=dict(combo), config=cfg, run_id=run_id(cfg),
+                            delta=delta))
+    _check_plugins(points, source)
+    sid = sweep_id or sweep_id_for(source, spec)
+    return Sweep(id=sid, source=source, spec=spec, base=base, overrides=list(overrides),
+                 points=points)
+
+
+def _check_plugins(points: list[Point], source: str) -> None:
+    """Every point names a registered model and controller (cheap, before anything runs)."""
+    import flexrun  # noqa: F401  (registers the built-ins)
+    from flexrun.registry import controller_registry, model_registry
+
+    seen: set[tuple[str, str]] = set()
+    for p in points:
+        names = (p.config.model, p.config.controller.name)
+        if names in seen:
+            continue
+        seen.add(names)
+        for reg, name, fld in ((model_registry, names[0], "model"),
+                               (controller_registry, names[1], "controller.name")):
+            try:
+                reg.get(name)
+            except UnknownPlugin as exc:
+                raise ConfigError(str(exc), source=f"{source} (sweep point {p.index})",
+                                  field=fld) from None
+
+
+def load_sweep(path: str | Path, params: list[str] = (), overrides: list[str] = (),
+               sweep_id: str | None = None, *, allow_large: bool = False) -> Sweep:
+    """Read a TOML config and expand its sweep (see :func:`build_sweep`)."""
+    path = Path(path)
+    data = read_config_data(path)
+    return build_sweep(data, str(path), params, overrides, sweep_id, allow_large=allow_large)
+
+
+def describe_point(point: Point) -> str:
+    """``point 3 (payload.mass=0.15)``."""
+    return f"point {point.index} ({point.label()})"

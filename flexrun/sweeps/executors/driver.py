@@ -1,0 +1,205 @@
+"""The driver: one loop that runs jobs on any backend and handles their failures.
+
+:func:`execute` keeps the backend's slots full, collects outcomes and handles failures the
+same way for every backend (:mod:`~flexrun.sweeps.executors.base`): an exception or a
+non-finite state inside a job is a failed result with its traceback (written by the job); a
+job whose worker died is retried once, then recorded as failed; a job over the timeout is
+stopped and recorded as failed. Ctrl-C (or fail-fast) stops the workers; results already
+written stay, and no partial file is left under a final name (writes are atomic; the
+temporaries of stopped jobs are removed).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import signal
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from enum import StrEnum
+from typing import Any
+
+from flexrun.io.store import Store
+from flexrun.sweeps.executors.base import Backend, BackendEvent
+from flexrun.sweeps.executors.jobs import Job, Outcome, record_failure
+
+__all__ = ["execute", "Execution", "JobEvent"]
+
+
+class JobEvent(StrEnum):
+    """What :func:`execute` reports to its ``on_event`` callback."""
+
+    #: A job finished (ok or failed); the payload is its :class:`~.jobs.Outcome`.
+    DONE = "done"
+    #: A job's worker died and the job runs again; the payload says why.
+    RETRY = "retry"
+
+
+@dataclass(kw_only=True)
+class Execution:
+    """Result of :func:`execute`.
+
+    Attributes
+    ----------
+    outcomes : list of Outcome
+        In the order they finished.
+    not_run : list of Job
+        Jobs that did not finish (interrupted, or stopped by fail-fast).
+    interrupted : bool
+        Ctrl-C.
+    stopped : bool
+        Fail-fast stopped at a failure.
+    start_time_s, wall_time_s : float
+        Backend start-up and total time [s].
+    """
+
+    outcomes: list[Outcome]
+    not_run: list[Job]
+    interrupted: bool = False
+    stopped: bool = False
+    start_time_s: float = 0.0
+    wall_time_s: float = 0.0
+
+
+def execute(jobs: list[Job], backend: Backend, *, timeout: float | None = None,
+            fail_fast: bool = False, retries: int = 1, on_event: Callable | None = None,
+            poll: float = 0.2) -> Execution:
+    """Run ``jobs`` on ``backend`` (a :class:`~.base.Backend`: local pool, Dask).
+
+    Parameters
+    ----------
+    jobs : list of Job
+    backend : Backend
+        Started here and closed at the end.
+    timeout : float, optional
+        Per-job limit [s]; a job over it is stopped and recorded as failed.
+    fail_fast : bool
+        Stop at the first failed job (running jobs are stopped, the rest not started).
+    retries : int
+        How often a job whose worker died is run again before it is recorded as failed.
+    on_event : callable, optional
+        ``on_event(kind, job, outcome_or_message)`` with a :class:`JobEvent` kind; called in
+        the driver as things happen.
+    poll : float
+        How often the loop looks at timeouts and Ctrl-C [s].
+
+    Returns
+    -------
+    Execution
+
+    Notes
+    -----
+    Ctrl-C (SIGINT) while the jobs run does not raise ``KeyboardInterrupt`` at an arbitrary
+    point: in the main thread, the loop takes it as a request (within ``poll`` seconds)
+    and stops the backend; a second Ctrl-C while it stops is ignored, so stopping is never
+    cut short. Ctrl-C while the backend starts raises as usual and ends the same way.
+    """
+    def emit(kind, job, payload):
+        if on_event is not None:
+            on_event(kind, job, payload)
+
+    pending = deque(jobs)
+    running: dict[Any, tuple[Job, float]] = {}
+    outcomes: list[Outcome] = []
+    interrupted = stopped = False
+    t0 = time.perf_counter()
+    start_time = 0.0
+    ctrl_c = _InterruptFlag()
+    try:
+        backend.start()
+        start_time = backend.start_time_s
+        ctrl_c.install()
+        while (pending and not stopped) or running:
+            if ctrl_c.hit:
+                interrupted = True
+                break
+            while pending and not stopped and len(running) < backend.slots:
+                job = pending.popleft()
+                handle = backend.submit(job)
+                if handle is None:  # no worker can take it until wait() has seen a death
+                    pending.appendleft(job)
+                    break
+                running[handle] = (job, time.monotonic())
+            for handle, kind, payload in backend.wait(list(running), poll):
+                job, _ = running.pop(handle)
+                if kind == BackendEvent.REQUEUE:  # was waiting on a worker that died: not its fault
+                    pending.appendleft(job)
+                    continue
+                if kind == BackendEvent.DONE:
+                    outcome = payload
+                elif kind == BackendEvent.DIED and job.attempt < retries:
+                    emit(JobEvent.RETRY, job, f"{payload}; retrying")
+                    pending.appendleft(dataclasses.replace(job, attempt=job.attempt + 1))
+                    continue
+                elif kind == BackendEvent.DIED:
+                    outcome = record_failure(job, f"{payload} (tried {job.attempt + 1} times)")
+                else:
+                    outcome = record_failure(job, f"job raised on the worker: {payload}")
+                outcomes.append(outcome)
+                emit(JobEvent.DONE, job, outcome)
+                if fail_fast and not outcome.ok:
+                    stopped = True
+            if timeout:
+                now = time.monotonic()
+                for handle, (job, submitted) in list(running.items()):
+                    started = backend.started(handle, submitted)
+                    if started is not None and now - started > timeout:
+                        for other in backend.kill(handle):
+                            pending.appendleft(running.pop(other)[0])
+                        running.pop(handle)
+                        outcome = record_failure(
+                            job, f"timed out after {timeout:g} s (job stopped)")
+                        outcomes.append(outcome)
+                        emit(JobEvent.DONE, job, outcome)
+                        if fail_fast:
+                            stopped = True
+            if stopped:
+                break
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        ctrl_c.install()  # also while stopping: a second Ctrl-C must not cut it short
+        left = [job for job, _ in running.values()]
+        try:
+            backend.close()
+        except KeyboardInterrupt:
+            interrupted = True
+        if left:  # the stopped jobs' temporaries, now that their workers are gone
+            with contextlib.suppress(Exception):
+                Store(left[0].store).clean_tmp([j.run_id for j in left])
+        ctrl_c.restore()
+        interrupted = interrupted or ctrl_c.hit
+    return Execution(outcomes=outcomes, not_run=left + list(pending), interrupted=interrupted,
+                     stopped=stopped, start_time_s=start_time,
+                     wall_time_s=time.perf_counter() - t0)
+
+
+class _InterruptFlag:
+    """SIGINT as a flag instead of a ``KeyboardInterrupt`` raised between any two bytecodes.
+
+    A ``KeyboardInterrupt`` raised inside a weakref callback or a finalizer is printed
+    ("Exception ignored in ...") and swallowed. Installed only in the main thread, and only
+    over Python's default handler (a handler of the embedding program is left alone).
+    """
+
+    def __init__(self):
+        self.hit = False
+        self._old = None
+
+    def _handler(self, signum, frame):
+        self.hit = True
+
+    def install(self) -> None:
+        if self._old is not None or threading.current_thread() is not threading.main_thread():
+            return
+        if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+            return
+        self._old = signal.signal(signal.SIGINT, self._handler)
+
+    def restore(self) -> None:
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+            self._old = None

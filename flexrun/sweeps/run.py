@@ -1,0 +1,222 @@
+"""Running a sweep: refuse a changed definition, keep the manifest, execute, record.
+
+:func:`run_sweep` refuses a sweep whose definition changed since its manifest was written
+(unless ``update``), holds the sweep's lock, writes the manifest, runs the jobs the plan
+(:func:`~flexrun.sweeps.planner.plan_sweep`) says must run through
+:func:`flexrun.sweeps.executors.execute` and records every outcome in the manifest.
+
+Python API::
+
+    from flexrun.sweeps import load_sweep, run_sweep
+    report = run_sweep(load_sweep("experiments/sweeps/model3_payload.toml"), "results")
+    report.failed                      # [(Point, Outcome), ...]
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from enum import StrEnum
+from pathlib import Path
+from typing import Any
+
+from flexrun.errors import StoreError, SweepChanged
+from flexrun.io.manifest import Manifest
+from flexrun.io.store import Store
+from flexrun.sweeps.build import Point, Sweep
+from flexrun.sweeps.executors import Backend, Job, JobEvent, LocalPool, execute
+from flexrun.sweeps.planner import PlanEntry, definition_diff, first_line, format_diff, plan_sweep
+from flexrun.util.jsonsafe import json_safe
+
+__all__ = ["SweepReport", "SweepEvent", "run_sweep"]
+
+
+class SweepEvent(StrEnum):
+    """What :func:`run_sweep` reports to its ``on_event(kind, payload)`` callback."""
+
+    #: Before anything runs; the payload is the :class:`SweepReport` with its plan.
+    PLAN = "plan"
+    #: A point finished; the payload is ``(point, outcome)``.
+    DONE = "done"
+    #: A point's worker died and it runs again; the payload is ``(point, message)``.
+    RETRY = "retry"
+
+
+@dataclass(kw_only=True)
+class SweepReport:
+    """The result of :func:`run_sweep`.
+
+    Attributes
+    ----------
+    sweep : Sweep
+    plan : list of PlanEntry
+    manifest : Manifest
+    execution : flexrun.sweeps.executors.Execution or None
+        ``None`` for a dry run or when nothing had to run.
+    changed : dict
+        Definition differences against the earlier manifest (``{key: (old, new)}``).
+    outcomes : dict of int to Outcome
+        By point index (duplicates share their outcome).
+    """
+
+    sweep: Sweep
+    plan: list[PlanEntry]
+    manifest: Manifest
+    execution: Any = None
+    changed: dict = field(default_factory=dict)
+    outcomes: dict = field(default_factory=dict)
+
+    @property
+    def failed(self) -> list[tuple[Point, Any]]:
+        """Points whose job failed in this run, with their outcomes."""
+        return [(e.point, self.outcomes[e.point.index]) for e in self.plan
+                if e.point.index in self.outcomes and not self.outcomes[e.point.index].ok]
+
+    @property
+    def interrupted(self) -> bool:
+        return bool(self.execution and self.execution.interrupted)
+
+    def count(self, action: str) -> int:
+        return sum(e.action == action for e in self.plan)
+
+
+def _new_manifest(sweep: Sweep, plan: list[PlanEntry], command: str) -> Manifest:
+    points = []
+    for e in plan:
+        st = e.state
+        status = {"ok": "ok", "failed": "failed"}.get(st.state, "pending")
+        points.append({"index": e.point.index, "params": json_safe(e.point.params),
+                       "run_id": e.point.run_id, "delta": json_safe(e.point.delta),
+                       "status": status, "error": first_line(st.error) or None,
+                       "metrics": st.metrics, "wall_time_s": None, "computed": None})
+    return Manifest(sweep_id=sweep.id, source=sweep.source, identity=json_safe(sweep.identity()),
+                    command=command, points=points)
+
+
+def _final_state(manifest: Manifest, execution) -> str:
+    counts = manifest.counts()
+    if execution is not None and execution.interrupted:
+        return "interrupted"
+    if execution is not None and execution.stopped:
+        return "stopped"
+    if counts.get("failed"):
+        return "failed"
+    if counts.get("pending"):
+        return "incomplete"
+    return "complete"
+
+
+def run_sweep(sweep: Sweep, store: str | Path | Store = "results",
+              backend: Backend | None = None, *,
+              force: bool = False, update: bool = False, points: set[int] | None = None,
+              fail_fast: bool = False, timeout: float | None = None, dry_run: bool = False,
+              on_event: Callable | None = None, command: str = "",
+              save_interval: float = 1.0) -> SweepReport:
+    """Run the points of ``sweep`` that have no good result in ``store``.
+
+    Parameters
+    ----------
+    sweep : Sweep
+        From :func:`~flexrun.sweeps.build.load_sweep` (all points already validated).
+    store : path or Store
+    backend : Backend, optional
+        Where the jobs run (:mod:`flexrun.sweeps.executors`). Default: a
+        :class:`~flexrun.sweeps.executors.LocalPool` on all cores.
+    force : bool
+        Rerun points that have a good result.
+    update : bool
+        Accept a definition that differs from the sweep's manifest (replacing it).
+    points : set of int, optional
+        Run only these point indices.
+    fail_fast : bool
+        Stop at the first failure.
+    timeout : float, optional
+        Per-job limit [s].
+    dry_run : bool
+        Plan only: nothing runs and nothing is written.
+    on_event : callable, optional
+        ``on_event(kind, payload)`` with a :class:`SweepEvent` kind: ``PLAN`` (the report)
+        before running, then ``DONE`` ``(point, outcome)`` and ``RETRY`` ``(point, message)``
+        as they happen.
+    command : str
+        The command line, stored in the manifest.
+
+    Raises
+    ------
+    SweepChanged
+        The definition changed since the manifest was written and ``update`` is false.
+    StoreError
+        The store cannot be written, or the same sweep is running in another process.
+    """
+    store = store if isinstance(store, Store) else Store(store)
+    try:
+        previous = store.load_manifest(sweep.id)
+    except StoreError:
+        if not (update or dry_run):
+            raise
+        previous = None
+    identity = json_safe(sweep.identity())
+    changed = definition_diff(previous.identity, identity) if previous else {}
+    if changed and not (update or dry_run):
+        lines = "\n  ".join(format_diff(changed, limit=10))
+        raise SweepChanged(
+            f"sweep {sweep.id!r} in {store.root} was defined differently; it changed in:\n  "
+            f"{lines}\nuse --update to redefine it (points already in the store are reused), "
+            f"or --sweep-id NAME to start another sweep")
+    plan = plan_sweep(sweep, store, force=force, previous=previous, points=points)
+    manifest = _new_manifest(sweep, plan, command)
+    report = SweepReport(sweep=sweep, plan=plan, manifest=manifest, changed=changed)
+
+    def emit(kind, payload):
+        if on_event is not None:
+            on_event(kind, payload)
+
+    emit(SweepEvent.PLAN, report)
+    if dry_run:
+        return report
+    to_run = [e.point for e in plan if e.action == "run"]
+    by_run: dict[str, list[dict]] = {}
+    for p in manifest.points:
+        by_run.setdefault(p["run_id"], []).append(p)
+    points_by_index = {p.index: p for p in sweep.points}
+    root = str(Path(store.root).resolve())
+    last_save = [0.0]
+
+    def save(final: bool = False):
+        if final or time.monotonic() - last_save[0] >= save_interval:
+            store.save_manifest(manifest)
+            last_save[0] = time.monotonic()
+
+    def on_job(kind, job, payload):
+        point = points_by_index[job.index]
+        if kind == JobEvent.RETRY:
+            emit(SweepEvent.RETRY, (point, payload))
+            return
+        outcome = payload
+        for dup in by_run.get(job.run_id, []):
+            dup.update(status=outcome.status, error=first_line(outcome.error) or None,
+                       metrics=json_safe(outcome.metrics), wall_time_s=outcome.sim_time_s,
+                       computed=outcome.computed)
+            report.outcomes[dup["index"]] = outcome
+        emit(SweepEvent.DONE, (point, outcome))
+        save()
+
+    with store.sweep_lock(sweep.id):
+        store.clean_tmp([p.run_id for p in sweep.points])
+        manifest.state = "running" if to_run else _final_state(manifest, None)
+        save(final=True)
+        if to_run:
+            if backend is None:
+                backend = LocalPool()
+            if backend.warm_config is None:
+                backend.warm_config = to_run[0].config
+            jobs = [Job(index=p.index, run_id=p.run_id, config=p.config, store=root, force=force)
+                    for p in to_run]
+            try:
+                report.execution = execute(jobs, backend, timeout=timeout,
+                                           fail_fast=fail_fast, on_event=on_job)
+            finally:  # also when the backend cannot start
+                manifest.state = _final_state(manifest, report.execution)
+                save(final=True)
+    return report
