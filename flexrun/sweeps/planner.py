@@ -43,7 +43,9 @@ class PlanEntry:
     Attributes
     ----------
     point : Point
+        The point, with its config and run id.
     action : Action
+        What happens to it.
     reason : str
         Why it runs, or where its result is.
     state : RunState
@@ -54,7 +56,6 @@ class PlanEntry:
     action: Action
     reason: str
     state: RunState
-
 
 
 def _short(v: Any) -> str:

@@ -32,17 +32,6 @@ from flexrun.util.jsonsafe import json_safe
 __all__ = ["SweepReport", "SweepEvent", "run_sweep"]
 
 
-class SweepEvent(StrEnum):
-    """What :func:`run_sweep` reports to its ``on_event(kind, payload)`` callback."""
-
-    #: Before anything runs; the payload is the :class:`SweepReport` with its plan.
-    PLAN = "plan"
-    #: A point finished; the payload is ``(point, outcome)``.
-    DONE = "done"
-    #: A point's worker died and it runs again; the payload is ``(point, message)``.
-    RETRY = "retry"
-
-
 @dataclass(kw_only=True)
 class SweepReport:
     """The result of :func:`run_sweep`.
@@ -79,6 +68,17 @@ class SweepReport:
 
     def count(self, action: str) -> int:
         return sum(e.action == action for e in self.plan)
+
+
+class SweepEvent(StrEnum):
+    """What :func:`run_sweep` reports to its ``on_event(kind, payload)`` callback."""
+
+    #: Before anything runs; the payload is the :class:`SweepReport` with its plan.
+    PLAN = "plan"
+    #: A point finished; the payload is ``(point, outcome)``.
+    DONE = "done"
+    #: A point's worker died and it runs again; the payload is ``(point, message)``.
+    RETRY = "retry"
 
 
 def _new_manifest(sweep: Sweep, plan: list[PlanEntry], command: str) -> Manifest:

@@ -121,3 +121,41 @@ def test_a_failing_simulation_is_a_failed_result_with_its_reason(tmp_path, overr
     assert not out.ok and out.error
     r = read_result(tmp_path / f"{out.run_id}.h5")
     assert r.status == "failed" and r.attrs["error"].splitlines()[0] == out.error.splitlines()[0]
+
+
+def churn_weakrefs(job: Job) -> Outcome:
+    """Spend most of the time inside weakref callbacks, until stopped."""
+    import weakref
+
+    class Value:
+        pass
+
+    d = weakref.WeakValueDictionary()
+    i = 0
+    while True:
+        v = Value()
+        d[i] = v
+        del v  # runs WeakValueDictionary's remove callback
+        i += 1
+
+
+def test_a_stopped_worker_exits_at_once_whatever_it_was_running(tmp_path, capfd):
+    # A SIGTERM handler that raises SystemExit inside a weakref callback printed
+    # "Exception ignored in: <function WeakValueDictionary...>" and the worker carried on
+    # (in about a third of the tries); the handler must end the worker at once, silently.
+    (job,) = make_jobs(tmp_path, [0.0])
+    for _ in range(8):
+        pool = LocalPool(1, fn=churn_weakrefs, warm=False, start_method="fork")
+        pool.start()
+        ticket = pool.submit(job)
+        deadline = time.monotonic() + 10
+        while pool.started(ticket, 0.0) is None and time.monotonic() < deadline:
+            pool.wait([ticket], 0.05)
+        time.sleep(0.05)
+        (worker,) = pool.workers
+        t0 = time.monotonic()
+        pool.close(grace=5.0)
+        assert worker.process.exitcode == 128 + signal.SIGTERM
+        assert time.monotonic() - t0 < 2.0
+    err = capfd.readouterr().err
+    assert "Exception ignored" not in err and "Traceback" not in err

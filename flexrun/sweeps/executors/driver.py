@@ -29,15 +29,6 @@ from flexrun.sweeps.executors.jobs import Job, Outcome, record_failure
 __all__ = ["execute", "Execution", "JobEvent"]
 
 
-class JobEvent(StrEnum):
-    """What :func:`execute` reports to its ``on_event`` callback."""
-
-    #: A job finished (ok or failed); the payload is its :class:`~.jobs.Outcome`.
-    DONE = "done"
-    #: A job's worker died and the job runs again; the payload says why.
-    RETRY = "retry"
-
-
 @dataclass(kw_only=True)
 class Execution:
     """Result of :func:`execute`.
@@ -62,6 +53,15 @@ class Execution:
     stopped: bool = False
     start_time_s: float = 0.0
     wall_time_s: float = 0.0
+
+
+class JobEvent(StrEnum):
+    """What :func:`execute` reports to its ``on_event`` callback."""
+
+    #: A job finished (ok or failed); the payload is its :class:`~.jobs.Outcome`.
+    DONE = "done"
+    #: A job's worker died and the job runs again; the payload says why.
+    RETRY = "retry"
 
 
 def execute(jobs: list[Job], backend: Backend, *, timeout: float | None = None,
