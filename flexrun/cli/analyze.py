@@ -86,7 +86,7 @@ def analyze(config: Path, overrides: tuple[str, ...], at: tuple[str, ...],
     thetas = [parse_at(a) for a in at] or None
     sweep = None
     if sweep_at:
-        from flexrun.sweep import parse_param
+        from flexrun.sweeps.grammar import parse_param
 
         axis = parse_param(sweep_at)
         if not axis.discrete:
