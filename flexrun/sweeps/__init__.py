@@ -18,7 +18,7 @@ Python API::
     report.failed                      # [(Point, Outcome), ...]
 """
 
-from flexrun.sweeps.build import Point, Sweep, build_sweep, describe_point, load_sweep
+from flexrun.sweeps.build import Point, Sweep, build_sweep, describe_point, load_sweep, sweep_size
 from flexrun.sweeps.executors import (
     Backend,
     BackendEvent,
@@ -48,7 +48,7 @@ __all__ = [
     "Axis", "parse_values", "parse_param", "format_value", "params_text",
     "SweepSpec", "parse_spec", "METHODS",
     # build
-    "Point", "Sweep", "build_sweep", "load_sweep", "describe_point",
+    "Point", "Sweep", "build_sweep", "load_sweep", "sweep_size", "describe_point",
     # planning and running
     "Action", "PlanEntry", "plan_sweep", "parse_points", "definition_diff", "format_diff",
     "SweepReport", "SweepEvent", "run_sweep",

@@ -22,8 +22,7 @@ from flexrun.util.dotted import diff_flat, flatten
 from flexrun.util.tomlvalues import format_literal
 from flexrun.version import MODEL_VERSION
 
-__all__ = ["Point", "Sweep", "build_sweep", "load_sweep", "sweep_size", "sweep_id_for",
-           "describe_point"]
+__all__ = ["Point", "Sweep", "build_sweep", "load_sweep", "sweep_size", "describe_point"]
 
 
 @dataclass(kw_only=True)
