@@ -4,12 +4,22 @@ One file per run::
 
     /            attrs: schema = 1, flexrun_version, run_id, config_hash, config_toml (the
                  resolved config as TOML text), model, label, controller, status ("ok" or
-                 "failed"), error, created_utc, wall_time_s, python, numpy, scipy, solver,
-                 solver_nfev / solver_n_steps / solver_message, git_commit when known
+                 "failed"), error, created_utc, wall_time_s, solver, solver_nfev /
+                 solver_n_steps / solver_message, and the provenance of
+                 :func:`flexrun.provenance.provenance` (git_commit, git_dirty, config_file,
+                 config_git_commit, config_git_dirty, platform, python, numpy, scipy, numba,
+                 h5py)
     /time        (N,) s, an HDF5 dimension scale attached to the first axis of every series
-    /inputs, /states, /outputs, /reference   time series (N, ...), each with ``units``
-    /modes       beta, omega, phi_tip, phi_tip_slope (n, n_m), no time axis
-    /metrics     attrs: scalar or per-link summaries (arrays as float, booleans as 0/1)
+    /link, /joint, /mode, /xy   coordinates (1..n, 1..n, 1..n_m, "x"/"y"), dimension scales
+    /inputs, /states, /outputs, /reference   time series (N, ...), each with ``units`` and
+                 ``long_name``, every axis on a named dimension (:mod:`flexrun.io.layout`)
+    /modes       beta, omega, phi_tip, phi_tip_slope (link, mode), no time axis
+    /metrics     attrs: scalar or per-link summaries (arrays as float, booleans as 0/1);
+                 the same values as datasets with ``units`` (scalars, or on link/joint)
+
+Each group also holds its own copies of the coordinates it uses (``/states/time``, ...), so
+that netCDF readers (``xarray.open_dataset(path, engine="h5netcdf", group="states")``) see
+coordinate values; see :mod:`flexrun.io.layout`.
 
 Everything that reads or writes these files goes through here: :func:`write_file` (the one
 writer: results through :func:`write_result`, golden baselines through
@@ -22,8 +32,6 @@ renamed into place, so an interrupted run never leaves a partial file under the 
 
 from __future__ import annotations
 
-import platform
-import subprocess
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -32,47 +40,28 @@ import numpy as np
 
 from flexrun.errors import StoreError
 from flexrun.io.atomic import atomic_path
+from flexrun.io.layout import VARIABLES, is_dimension_path, write_datasets
+from flexrun.provenance import flexrun_git, provenance
 from flexrun.util.timestamps import utc_timestamp
 from flexrun.util.tomlvalues import parse_stored_config
-from flexrun.version import SCHEMA, __version__
+from flexrun.version import SCHEMA
 
 __all__ = ["UNITS", "write_result", "write_file", "result_attrs", "read_result", "read_attrs",
            "ResultFile", "git_commit"]
 
-#: Units of every dataset of the layout.
-UNITS = {
-    "time": "s",
-    "inputs/torque": "N m",
-    "states/theta": "rad", "states/theta_dot": "rad/s",
-    "states/alpha": "rad", "states/alpha_dot": "rad/s",
-    "states/q": "m", "states/q_dot": "m/s",
-    "outputs/tip_deflection": "m",
-    "outputs/joint_deflection": "rad",
-    "outputs/end_effector": "m",
-    "outputs/energy/kinetic": "J", "outputs/energy/potential": "J",
-    "outputs/energy/input_work": "J", "outputs/energy/dissipated": "J",
-    "reference/theta_d": "rad", "reference/theta_dot_d": "rad/s",
-    "reference/end_effector_d": "m",
-    "reference/theta_plan": "rad", "reference/theta_dot_plan": "rad/s",
-    "modes/beta": "1/m", "modes/omega": "rad/s", "modes/phi_tip": "-",
-    "modes/phi_tip_slope": "1/m",
-}
-
-_GIT: str | None | bool = False
+#: Units of every dataset of the layout (from :data:`flexrun.io.layout.VARIABLES`).
+UNITS = {path: var.units for path, var in VARIABLES.items()}
 
 
 def git_commit() -> str | None:
     """Commit of the flexrun source tree, when it is a git checkout."""
-    global _GIT
-    if _GIT is False:
-        try:
-            here = Path(__file__).resolve().parent
-            out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True,
-                                 text=True, timeout=5)
-            _GIT = out.stdout.strip() if out.returncode == 0 else None
-        except (OSError, subprocess.SubprocessError):
-            _GIT = None
-    return _GIT
+    state = flexrun_git()
+    return state.commit if state else None
+
+
+def _number(v: Any) -> Any:
+    """A count or measure as a numpy number (ints stay ints), never as text."""
+    return np.int64(v) if isinstance(v, int | np.integer) else np.float64(v)
 
 
 def _attr_value(v: Any) -> Any:
@@ -88,13 +77,10 @@ def _attr_value(v: Any) -> Any:
 
 def result_attrs(result) -> dict[str, Any]:
     """The root attributes of the result file of a :class:`flexrun.runner.RunResult`."""
-    import scipy
-
     from flexrun.config import to_toml
 
     a: dict[str, Any] = {
         "schema": SCHEMA,
-        "flexrun_version": __version__,
         "run_id": result.run_id,
         "config_hash": result.config_hash,
         "config_toml": to_toml(result.config),
@@ -105,17 +91,13 @@ def result_attrs(result) -> dict[str, Any]:
         "error": result.error or "",
         "created_utc": utc_timestamp(),
         "wall_time_s": float(result.info.get("wall_time_s", 0.0)),
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "scipy": scipy.__version__,
         "solver": result.config.solver.method,
     }
     for k in ("nfev", "n_steps", "message"):
         if k in result.info:
-            a[f"solver_{k}"] = result.info[k]
-    commit = git_commit()
-    if commit:
-        a["git_commit"] = commit
+            v = result.info[k]
+            a[f"solver_{k}"] = v if isinstance(v, str) else _number(v)
+    a.update(provenance(result.config.source))
     return a
 
 
@@ -150,13 +132,17 @@ def write_file(path: str | Path, attrs: Mapping[str, Any], time: np.ndarray,
         Datasets without a time axis (``modes/omega``, ...).
     metrics : mapping, optional
         Attributes of ``/metrics`` (arrays stored as float, booleans as 0/1, None as
-        ``"none"``).
+        ``"none"``), and the same as datasets ``/metrics/<name>`` with units (strings and
+        None only as attributes).
     units : mapping of str to str, optional
         The ``units`` attribute of each dataset (default :data:`UNITS`; ``""`` for a
         dataset it does not name).
     compact : bool
         gzip-compress (level 9, shuffled) every non-scalar dataset, for files kept in a
         repository (golden baselines).
+
+    Every axis gets a named dimension (:func:`flexrun.io.layout.write_datasets`); the
+    numbers of links and modes (the coordinates) come from ``attrs["config_toml"]``.
 
     Returns
     -------
@@ -180,22 +166,32 @@ def write_file(path: str | Path, attrs: Mapping[str, Any], time: np.ndarray,
     with atomic_path(path, ".h5.tmp") as tmp, h5py.File(tmp, "w", **file_opts) as f:
         for k, v in attrs.items():
             f.attrs[k] = v
-        tds = f.create_dataset("time", data=np.asarray(time, float), **opts)
-        tds.attrs["units"] = "s"
-        tds.make_scale("time")
-        for key, arr in series.items():
-            ds = f.create_dataset(key, data=np.asarray(arr), **opts)
-            ds.attrs["units"] = units.get(key, "")
-            ds.dims[0].attach_scale(tds)
-            ds.dims[0].label = "time"
-        for key, arr in (static or {}).items():
-            arr = np.asarray(arr)
-            ds = f.create_dataset(key, data=arr, **(opts if arr.ndim else {}))
-            ds.attrs["units"] = units.get(key, "")
-        g = f.create_group("metrics")
+        n, n_modes = _sizes(attrs, static or {}, series)
+        numeric = {k: v for k, v in (metrics or {}).items()
+                   if v is not None and not isinstance(v, str | bytes)}
+        write_datasets(f, time, series, static or {}, numeric, n, n_modes, units, **opts)
+        g = f.require_group("metrics")
         for k, v in (metrics or {}).items():
             g.attrs[k] = _attr_value(v)
     return path
+
+
+def _sizes(attrs: Mapping[str, Any], static: Mapping[str, Any], series: Mapping[str, Any],
+           ) -> tuple[int, int]:
+    """Links and modes per link: from the stored config, else from the mode data."""
+    try:
+        cfg = parse_stored_config(attrs.get("config_toml", ""), where="attrs")
+        return len(cfg["links"]), int(cfg["n_modes"])
+    except (StoreError, KeyError, TypeError, ValueError):
+        pass
+    for key in ("modes/omega",):
+        if key in static:
+            n, m = np.shape(static[key])
+            return int(n), int(m)
+    if "states/q" in series:
+        _, n, m = np.shape(series["states/q"])
+        return int(n), int(m)
+    return 0, 0
 
 
 def read_attrs(path: str | Path, validate: bool = True) -> tuple[dict, dict]:
@@ -247,11 +243,15 @@ class ResultFile:
         Root attributes.
     time : ndarray, shape (N,)
     data : dict of str to ndarray
-        Every dataset by path (``"states/theta"``, ``"modes/omega"``, ...).
+        Every dataset of the layout by path (``"time"``, ``"states/theta"``,
+        ``"modes/omega"``, ...), without the coordinates and the metric datasets.
     units : dict of str to str
-        The ``units`` attribute of every dataset (``""`` when it has none).
+        The ``units`` attribute of every dataset in ``data`` (``""`` when it has none).
+    coords : dict of str to ndarray
+        The root coordinates (``link``, ``joint``, ``mode``, ``xy``); empty for a file of
+        the first layout, which has none.
     metrics : dict
-        Attributes of ``/metrics``.
+        Attributes of ``/metrics`` (and any metric stored only as a dataset).
     """
 
     def __init__(self, path: str | Path):
@@ -263,6 +263,7 @@ class ResultFile:
                 self.attrs, self.metrics = _attrs(f)
                 self.data: dict[str, np.ndarray] = {}
                 self.units: dict[str, str] = {}
+                self.coords: dict[str, np.ndarray] = {}
                 f.visititems(self._visit)
         except (OSError, KeyError) as exc:
             raise StoreError(f"{self.path}: not a readable flexrun result ({exc})") from None
@@ -273,7 +274,14 @@ class ResultFile:
     def _visit(self, name, obj):
         import h5py
 
-        if isinstance(obj, h5py.Dataset):
+        if not isinstance(obj, h5py.Dataset):
+            return
+        if is_dimension_path(name):
+            if "/" not in name:
+                self.coords[name] = _plain_array(obj[()])
+        elif name.startswith("metrics/"):
+            self.metrics.setdefault(name.split("/", 1)[1], _plain(_plain_array(obj[()])))
+        else:
             self.data[name] = obj[()]
             self.units[name] = _plain(obj.attrs.get("units", ""))
 
@@ -309,6 +317,14 @@ class ResultFile:
         return sorted(k for k, v in self.data.items()
                       if k != "time" and not k.startswith("modes/") and v.ndim >= 1
                       and v.shape[0] == n)
+
+
+def _plain_array(v):
+    """A string dataset's values as ``str``."""
+    if isinstance(v, np.ndarray) and v.dtype.kind in "OS":
+        return np.array([x.decode() if isinstance(x, bytes) else x for x in v.ravel()],
+                        dtype=object).reshape(v.shape)
+    return v
 
 
 def _plain(v):

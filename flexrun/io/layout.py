@@ -1,0 +1,294 @@
+"""The result file layout (schema 1) as data: every dataset's dimensions, unit and long name.
+
+One table describes the layout for the writer (:mod:`flexrun.io.hdf5`), the in-memory
+xarray conversion (:mod:`flexrun.results`) and the series export, so that a netCDF tool,
+``xarray.open_datatree(path, engine="h5netcdf")`` and flexrun's own readers all see the
+same named axes::
+
+    /time   (time,)  s          dimension scale, coordinate variable
+    /link   (link,)  1..n       dimension scale, coordinate variable
+    /joint  (joint,) 1..n
+    /mode   (mode,)  1..n_m
+    /xy     (xy,)    "x", "y"
+    /states/q  (time, link, mode) m        ... every other dataset: see :data:`VARIABLES`
+
+netCDF-4 conventions followed (what netCDF-C and h5netcdf read): a dimension is an HDF5
+dimension scale whose ``NAME`` is the dimension name, with an ``_Netcdf4Dimid`` attribute
+(int32) giving its order; a variable names its dimensions by attaching the scales to each
+axis (``DIMENSION_LIST``); every axis of every dataset has a scale (a mix of labelled and
+unlabelled axes is what netCDF readers refuse). Dimension scales live in the root group,
+so every group sees them (netCDF dimension scoping looks up the parent groups).
+
+:func:`create_variable` is the one place where datasets of a result file are created.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = ["DIMENSIONS", "Variable", "VARIABLES", "variable_info", "metric_info",
+           "coordinate_values", "is_dimension_path", "create_variable", "write_datasets"]
+
+#: The named axes of a result: name -> (long name, unit of its coordinate values).
+DIMENSIONS: dict[str, tuple[str, str]] = {
+    "time": ("time", "s"),
+    "link": ("link number, 1..n from the base", "-"),
+    "joint": ("joint number, 1..n from the base (joint i drives link i)", "-"),
+    "mode": ("assumed-mode number, 1..n_m per link", "-"),
+    "xy": ("Cartesian component in the base frame", ""),
+}
+#: NAME of a netCDF dimension without coordinate values (netCDF-C's own marker text).
+_NOT_A_VARIABLE = "This is a netCDF dimension but not a netCDF variable."
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One dataset of the layout.
+
+    Attributes
+    ----------
+    dims : tuple of str
+        Dimension names of its axes, in order.
+    units : str
+        ``"-"`` for a dimensionless quantity.
+    long_name : str
+    """
+
+    dims: tuple[str, ...]
+    units: str
+    long_name: str
+
+
+def _v(dims: str, units: str, long_name: str) -> Variable:
+    return Variable(tuple(dims.split()), units, long_name)
+
+
+#: Every dataset of the layout by path (spec: paths, shapes and units are the contract).
+VARIABLES: dict[str, Variable] = {
+    "time": _v("time", "s", "time"),
+    "inputs/torque": _v("time joint", "N m", "torque applied at joint i (on the rotor angle "
+                        "alpha_i)"),
+    "states/theta": _v("time link", "rad", "link angle theta_i, relative to the previous "
+                       "link's tip frame"),
+    "states/theta_dot": _v("time link", "rad/s", "link angle rate d(theta_i)/dt"),
+    "states/alpha": _v("time joint", "rad", "rotor angle alpha_i reflected to the link side "
+                       "(= theta_i for a rigid joint)"),
+    "states/alpha_dot": _v("time joint", "rad/s", "rotor angle rate d(alpha_i)/dt"),
+    "states/q": _v("time link mode", "m", "modal coordinate q_ij of link i, mode j"),
+    "states/q_dot": _v("time link mode", "m/s", "modal coordinate rate d(q_ij)/dt"),
+    "outputs/tip_deflection": _v("time link", "m", "elastic tip deflection w_i(l_i) of link "
+                                 "i"),
+    "outputs/joint_deflection": _v("time joint", "rad", "joint deflection alpha_i - theta_i"),
+    "outputs/end_effector": _v("time xy", "m", "end-effector position (x, y) in the base "
+                               "frame"),
+    "outputs/energy/kinetic": _v("time", "J", "kinetic energy T"),
+    "outputs/energy/potential": _v("time", "J", "potential (elastic) energy U"),
+    "outputs/energy/input_work": _v("time", "J", "cumulative work of the joint torques"),
+    "outputs/energy/dissipated": _v("time", "J", "cumulative work dissipated by damping"),
+    "reference/theta_d": _v("time link", "rad", "reference link angle theta_d,i"),
+    "reference/theta_dot_d": _v("time link", "rad/s", "reference link angle rate"),
+    "reference/theta_plan": _v("time link", "rad", "planned rest-to-rest link angle path"),
+    "reference/theta_dot_plan": _v("time link", "rad/s", "planned link angle rate"),
+    "reference/end_effector_d": _v("time xy", "m", "rigid-arm end-effector position at the "
+                                   "reference angles"),
+    "modes/beta": _v("link mode", "1/m", "mode wavenumber beta_ij"),
+    "modes/omega": _v("link mode", "rad/s", "natural frequency omega_ij of the clamped link"),
+    "modes/phi_tip": _v("link mode", "-", "mode shape at the tip phi_ij(l_i)"),
+    "modes/phi_tip_slope": _v("link mode", "1/m", "mode slope at the tip phi_ij'(l_i)"),
+}
+
+
+def variable_info(path: str, shape: tuple[int, ...] | None = None, n: int | None = None,
+                  n_modes: int | None = None) -> Variable:
+    """The layout entry of ``path``; for a dataset the layout does not list, a fallback.
+
+    The fallback (a plugin's extra series, or a listed path of another rank) takes its
+    dimensions from the shape: ``time`` first under ``inputs/``, ``states/``, ``outputs/``
+    and ``reference/``, then ``link`` for an axis of length ``n``, ``mode`` for length
+    ``n_modes``, ``xy`` for a last axis of length 2, else ``dim<k>`` (a dimension of
+    length k without coordinates). Its unit is ``""`` (unknown).
+    """
+    info = VARIABLES.get(path.strip("/"))
+    if info is not None and (shape is None or len(info.dims) == len(shape)):
+        return info
+    dims: list[str] = []
+    timed = path.strip("/").split("/", 1)[0] in ("inputs", "states", "outputs", "reference")
+    shape = tuple(shape or ())
+    for axis, size in enumerate(shape):
+        if axis == 0 and timed:
+            name = "time"
+        elif size == n and "link" not in dims:
+            name = "link"
+        elif size == n_modes and "mode" not in dims:
+            name = "mode"
+        elif size == 2 and axis == len(shape) - 1 and "xy" not in dims:
+            name = "xy"
+        else:
+            name = f"dim{size}"
+        dims.append(name)
+    long_name = info.long_name if info else path.rsplit("/", 1)[-1].replace("_", " ")
+    return Variable(tuple(dims), info.units if info else "", long_name)
+
+
+def metric_info(name: str, value: Any) -> Variable:
+    """Dimensions, unit and long name of metric ``name`` holding ``value``.
+
+    Units and the link/joint axis come from the metric catalogue
+    (:func:`flexrun.catalogue.metric_info`); a vector metric it does not list is per link.
+    """
+    from flexrun.catalogue import metric_info as _catalogue
+
+    info = _catalogue(name, value)
+    if isinstance(value, str | bytes) or np.ndim(value) == 0:
+        dims: tuple[str, ...] = ()
+    else:
+        dims = (info.per if info.per in ("link", "joint") else "link",)
+        dims += tuple(f"dim{s}" for s in np.shape(value)[1:])
+    return Variable(dims, info.unit, info.description)
+
+
+def coordinate_values(name: str, n: int, n_modes: int) -> np.ndarray | None:
+    """Coordinate values of dimension ``name`` (``None`` for time and ``dim<k>``)."""
+    if name in ("link", "joint"):
+        return np.arange(1, n + 1, dtype=np.int32)
+    if name == "mode":
+        return np.arange(1, n_modes + 1, dtype=np.int32)
+    if name == "xy":
+        return np.array(["x", "y"], dtype=object)
+    return None
+
+
+def is_dimension_path(path: str) -> bool:
+    """Whether ``path`` is a coordinate dataset other than ``/time``.
+
+    These are ``/link``, ``/joint``, ``/mode``, ``/xy`` and each group's own copies
+    (``/states/time``, ``/states/link``, ...), and ``dim<k>`` dimensions.
+    """
+    path = path.strip("/")
+    name = path.rsplit("/", 1)[-1]
+    return path != "time" and (name in DIMENSIONS or re.fullmatch(r"dim\d+", name) is not None)
+
+
+# ---------------------------------------------------------------------------- writing
+def create_variable(parent, path: str, data, *, units: str | None = None,
+                    long_name: str | None = None, **options):
+    """Create dataset ``path`` under ``parent`` (an open h5py file or group).
+
+    The one place where the datasets of a result file are made: creation options
+    (compression, checksums, ...) are passed on to ``create_dataset`` for arrays of
+    numbers. Strings are stored as variable-length UTF-8, booleans as int8 (netCDF has
+    no boolean type).
+
+    Returns
+    -------
+    h5py.Dataset
+    """
+    import h5py
+
+    arr = np.asarray(data)
+    if arr.dtype.kind in "OUS":
+        arr = np.asarray(arr, dtype=h5py.string_dtype())
+        options = {}
+    elif arr.dtype.kind == "b":
+        arr = arr.astype(np.int8)
+    if arr.ndim == 0 or arr.size == 0:
+        options = {}
+    ds = parent.create_dataset(path, data=arr, **options)
+    if units is not None:
+        ds.attrs["units"] = units
+    if long_name is not None:
+        ds.attrs["long_name"] = long_name
+    return ds
+
+
+def write_datasets(f, time, series: Mapping[str, Any], static: Mapping[str, Any],
+                   metrics: Mapping[str, Any], n: int, n_modes: int,
+                   units: Mapping[str, str] | None = None, **options) -> None:
+    """Write the datasets of a result, every axis on a named dimension scale.
+
+    Parameters
+    ----------
+    f : h5py.File
+        Open for writing, empty of datasets.
+    time : array_like, shape (N,)
+        Output times [s].
+    series : dict
+        Time series by path (``"states/theta"`` -> (N, n), ...).
+    static : dict
+        Datasets without a time axis by path (``"modes/omega"`` -> (n, n_m), ...).
+    metrics : dict
+        Numbers and arrays, written as datasets ``/metrics/<name>`` (scalars or
+        per-link/per-joint vectors); the caller writes them as attributes of ``/metrics``.
+    n, n_modes : int
+        Links and modes per link (the coordinate values of ``link``, ``joint``, ``mode``).
+    units : dict, optional
+        Units by path, used where the layout table has none (a plugin's series, or units
+        kept from a source file).
+    **options
+        Creation options of the numeric datasets (see :func:`create_variable`).
+    """
+    units = units or {}
+    items: list[tuple[str, np.ndarray, Variable]] = []
+    for key, arr in series.items():
+        arr = np.asarray(arr)
+        items.append((key, arr, variable_info(key, arr.shape, n, n_modes)))
+    for key, arr in static.items():
+        arr = np.asarray(arr)
+        items.append((key, arr, variable_info(key, arr.shape, n, n_modes)))
+    for key, value in metrics.items():
+        value = value if isinstance(value, str) else np.asarray(value)
+        items.append((f"metrics/{key}", value, metric_info(key, value)))
+    time = np.asarray(time, float)
+    ids = iter(range(1 << 30))
+    root = _write_scales(f, f, list(DIMENSIONS), time, n, n_modes, ids, options)
+    groups: dict[str, list[str]] = {}
+    for key, _, var in items:
+        parent = key.rsplit("/", 1)[0] if "/" in key else ""
+        used = groups.setdefault(parent, [])
+        used += [d for d in var.dims if d not in used]
+    local = {"": root}
+    for parent, dims in groups.items():
+        if parent:
+            g = f.require_group(parent)
+            local[parent] = _write_scales(f, g, dims, time, n, n_modes, ids, options)
+    for key, arr, var in items:
+        scales = local[key.rsplit("/", 1)[0] if "/" in key else ""]
+        unit = var.units or units.get(key, "")
+        ds = create_variable(f, key, arr, units=unit, long_name=var.long_name, **options)
+        for axis, name in enumerate(var.dims):
+            if name == "time":  # the layout's promise: /time is attached to every time axis
+                ds.dims[axis].attach_scale(root["time"])
+            if scales.get(name) is not root.get(name):
+                ds.dims[axis].attach_scale(scales[name])
+            ds.dims[axis].label = name
+
+
+def _write_scales(f, group, dims, time: np.ndarray, n: int, n_modes: int, ids,
+                  options: dict) -> dict[str, Any]:
+    """Dimension scales ``dims`` in ``group``, by name, numbered by ``_Netcdf4Dimid``.
+
+    Each group that holds variables gets its own coordinate variables (``/states/time``,
+    ``/states/link``, ...), so ``xarray.open_dataset(path, group=G)`` has coordinates; a
+    variable's axis carries the root scale first and its group's scale last (netCDF
+    readers use the last one).
+    """
+    scales: dict[str, Any] = {}
+    for name in dims:
+        if name.startswith("dim"):
+            size = int(name[3:])
+            ds = group.create_dataset(name, data=np.zeros(size, np.float32))
+            ds.make_scale(f"{_NOT_A_VARIABLE}{size:10d}")
+        else:
+            long_name, unit = DIMENSIONS[name]
+            values = time if name == "time" else coordinate_values(name, n, n_modes)
+            ds = create_variable(group, name, values, units=unit or None,
+                                 long_name=long_name, **options)
+            ds.make_scale(name)
+        ds.attrs["_Netcdf4Dimid"] = np.int32(next(ids))
+        scales[name] = ds
+    return scales
