@@ -20,6 +20,8 @@ from flexrun.errors import ConfigError, FlexrunError, ModelError, SimulationErro
 from flexrun.inputs import InputSignal, PiecewiseLinear, Quintic, bang_bang, constant, step, table
 from flexrun.integrators import IntegrationResult, integrate, rk4_max_stable_step
 from flexrun.io.hdf5 import ResultFile, read_result, write_result
+from flexrun.io.store import load_runs
+from flexrun.io.views import open_result
 from flexrun.models.chain import Chain, ChainParams, Joint, Link, Payload
 from flexrun.models.chain_model import ChainModel
 from flexrun.models.modes import LinkModes, TipBody, link_modes
@@ -37,6 +39,6 @@ __all__ = [
     "model_registry", "controller_registry", "input_registry", "Controller", "OpenLoop",
     "Config", "load_config", "parse_config",
     "RunResult", "simulate", "run_to_store",
-    "ResultFile", "read_result", "write_result",
+    "ResultFile", "read_result", "write_result", "open_result", "load_runs",
     "linearize", "analyze",
 ]

@@ -181,26 +181,53 @@ def show(ident: str, store: Path) -> None:
 
 
 @runs.command("export")
-@click.option("--format", "fmt", type=click.Choice(["csv", "parquet"]), default="csv",
-              show_default=True)
+@click.option("--format", "fmt", type=click.Choice(["csv", "parquet", "mat"]), default="csv",
+              show_default=True, help="mat (MATLAB, one struct per run) needs --series.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path),
-              help="Output file (default: standard output).")
+              help="Output file (default: standard output; required for mat).")
+@click.option("--series", is_flag=True,
+              help="The time series of the selected runs instead of the runs table.")
+@click.option("--signals", metavar="A,B,...",
+              help="With --series: only these series (paths, globs or groups, e.g. "
+                   "'states/theta,outputs/*').")
+@click.option("--wide", is_flag=True,
+              help="With --series (csv, parquet): one column per signal element instead of "
+                   "the long form run_id, time, signal, index, value.")
 @store_option
 @sweep_option
 @where_option
 @handle_errors
-def export(fmt: str, output: Path | None, store: Path, sweep_id, where) -> None:
-    """All runs as a table: one row per run, parameters and metrics as columns."""
+def export(fmt: str, output: Path | None, series: bool, signals: str | None, wide: bool,
+           store: Path, sweep_id, where) -> None:
+    """The selected runs as a table (one row per run, parameters and metrics as columns),
+    or with --series their time series."""
     import io
-    import os
-    import tempfile
 
     from flexrun.errors import StoreError
     from flexrun.io.store import Store
 
+    if not series and (fmt == "mat" or signals or wide):
+        raise click.UsageError("--format mat, --signals and --wide need --series")
+    if fmt == "mat" and output is None:
+        raise click.UsageError("--format mat writes a file: use -o FILE")
     st = Store(store)
     df = st.runs(sweep=sweep_id, where=where)
     _warn_problems(st)
+    if series:
+        paths = [st.root / f for f in df["file"].dropna()] if "file" in df.columns else []
+        patterns = [x.strip() for x in signals.split(",") if x.strip()] if signals else None
+        if fmt == "mat":
+            from flexrun.io.export import series_mat
+
+            series_mat(paths, output, patterns)
+            click.echo(f"{len(paths)} runs -> {output}", err=True)
+            return
+        from flexrun.io.export import series_table
+
+        df = series_table(paths, patterns, form="wide" if wide else "long")
+        what = f"{len(paths)} runs, {len(df)} rows"
+    else:
+        what = f"{len(df)} runs"
     if fmt == "csv":
         data = df.to_csv(index=False).encode()
     else:
@@ -219,16 +246,8 @@ def export(fmt: str, output: Path | None, store: Path, sweep_id, where) -> None:
         sys.stdout.buffer.write(data)
         sys.stdout.flush()
         return
-    output.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{output.name}.", dir=output.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(tmp, 0o666 & ~mask)
-        os.replace(tmp, output)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    click.echo(f"{len(df)} runs -> {output}", err=True)
+    from flexrun.io.atomic import atomic_path
+
+    with atomic_path(output) as tmp:
+        tmp.write_bytes(data)
+    click.echo(f"{what} -> {output}", err=True)

@@ -311,6 +311,20 @@ class ResultFile:
         """The resolved config stored in the file, as a dict."""
         return parse_stored_config(self.attrs.get("config_toml", ""), where=str(self.path))
 
+    def to_xarray(self, flat: bool = False):
+        """The result as an xarray DataTree (or one Dataset with ``flat``); see
+        :func:`flexrun.io.views.to_xarray`."""
+        from flexrun.io.views import to_xarray
+
+        return to_xarray(self, flat=flat)
+
+    def to_dataframe(self, signals=None, form: str = "long"):
+        """The time series as a pandas DataFrame, ``long`` (time, signal, index, value) or
+        ``wide``; see :func:`flexrun.io.views.to_dataframe`."""
+        from flexrun.io.views import to_dataframe
+
+        return to_dataframe(self, signals=signals, form=form)
+
     def series_keys(self) -> list[str]:
         """Paths of all time series (datasets whose first axis is time)."""
         n = len(self.time)

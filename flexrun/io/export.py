@@ -1,0 +1,155 @@
+"""Time series of several runs in one file: CSV, parquet or MATLAB ``.mat``.
+
+This is ``flexrun runs export --series``::
+
+    from flexrun.io.export import series_table, series_mat
+    df = series_table(paths, signals=["states/theta"])       # run_id, time, signal, index, value
+    series_mat(paths, "runs.mat")                             # one struct per run
+
+CSV and parquet hold one table, long (``run_id``, ``time``, ``signal``, ``index``,
+``value``) or wide (``run_id``, ``time`` and a column per signal element). A ``.mat`` file
+(:func:`scipy.io.savemat`, MATLAB 5 format) holds one struct ``run_<run id>`` per run:
+``run_id``, ``label``, ``status``, ``error``, ``config`` (the resolved config as a nested
+struct), ``config_toml``, ``time`` (N x 1), the series nested by group
+(``states.theta`` is N x n, ``states.q`` N x n x n_m), ``units`` (the same nesting, text),
+``metrics`` and ``modes``; and ``run_ids``, a cell array of the run ids in order.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flexrun.io.atomic import atomic_path
+from flexrun.io.hdf5 import read_result
+from flexrun.io.views import select_signals
+
+__all__ = ["series_table", "series_mat", "mat_struct", "FORMATS"]
+
+#: File formats of the series export.
+FORMATS = ("csv", "parquet", "mat")
+
+
+def _check_signals(results, signals) -> None:
+    """Every pattern selects a series of at least one run (else ConfigError)."""
+    if not signals:
+        return
+    keys = sorted({k for r in results for k in r.series_keys()})
+    select_signals(keys, signals)
+
+
+def series_table(paths: Sequence[str | Path], signals=None, form: str = "long"):
+    """The time series of the result files ``paths`` as one DataFrame.
+
+    Parameters
+    ----------
+    paths : sequence of path
+    signals : list of str, optional
+        Paths, globs or groups (see :func:`flexrun.io.views.select_signals`); a run
+        without a selected series contributes no rows.
+    form : {"long", "wide"}
+        See :meth:`flexrun.io.hdf5.ResultFile.to_dataframe`; a ``run_id`` column comes
+        first.
+
+    Raises
+    ------
+    ConfigError
+        A pattern that matches no series of any run.
+    """
+    import pandas as pd
+
+    results = [read_result(p) for p in paths]
+    _check_signals(results, signals)
+    frames = []
+    for r in results:
+        chosen = select_signals(r.series_keys(), signals, strict=False)
+        if not chosen or len(r.time) == 0:
+            continue
+        df = r.to_dataframe(signals=chosen, form=form)
+        df.insert(0, "run_id", r.run_id)
+        frames.append(df)
+    if not frames:
+        cols = ["run_id", "time"] + (["signal", "index", "value"] if form == "long" else [])
+        return pd.DataFrame({c: [] for c in cols})
+    return pd.concat(frames, ignore_index=True)
+
+
+_BAD = re.compile(r"\W")
+
+
+def _field(name: str) -> str:
+    """A MATLAB field name: letters, digits and underscores, starting with a letter."""
+    name = _BAD.sub("_", str(name))
+    return name if name[:1].isalpha() else f"x{name}"
+
+
+def _mat_value(v: Any) -> Any:
+    if isinstance(v, dict):
+        return {_field(k): _mat_value(x) for k, x in v.items()}
+    if isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
+        return [_mat_value(x) for x in v]
+    if isinstance(v, list):
+        try:
+            return np.asarray(v, dtype=float)
+        except (TypeError, ValueError):
+            return np.asarray([str(x) for x in v], dtype=object)
+    if isinstance(v, bool | np.bool_):
+        return int(v)
+    if v is None:
+        return np.empty((0, 0))
+    return v
+
+
+def _nest(flat: dict[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in flat.items():
+        node = out
+        parts = [_field(p) for p in key.split("/")]
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+        node[parts[-1]] = value
+    return out
+
+
+def mat_struct(result, signals=None) -> dict[str, Any]:
+    """The ``.mat`` struct of one result (a dict that :func:`scipy.io.savemat` stores)."""
+    keys = select_signals(result.series_keys(), signals, strict=False)
+    data = {k: np.asarray(result.data[k]) for k in keys}
+    return {
+        "run_id": result.run_id, "label": result.label, "status": result.status,
+        "error": str(result.attrs.get("error", "")),
+        "config": _mat_value(result.config_data()),
+        "config_toml": str(result.attrs.get("config_toml", "")),
+        "time": np.asarray(result.time, float),
+        **_nest(data),
+        "units": _nest({k: result.units.get(k, "") for k in keys}),
+        "metrics": {_field(k): _mat_value(v.tolist() if hasattr(v, "tolist") else v)
+                    for k, v in result.metrics.items()},
+        "modes": {_field(k.split("/", 1)[1]): np.asarray(v) for k, v in result.data.items()
+                  if k.startswith("modes/")},
+    }
+
+
+def series_mat(paths: Sequence[str | Path], output: str | Path, signals=None) -> Path:
+    """Write the runs of ``paths`` to the MATLAB file ``output`` (atomically).
+
+    Raises
+    ------
+    ConfigError
+        A pattern that matches no series of any run.
+    """
+    import scipy.io
+
+    results = [read_result(p) for p in paths]
+    _check_signals(results, signals)
+    content: dict[str, Any] = {f"run_{r.run_id}": mat_struct(r, signals) for r in results}
+    content["run_ids"] = np.asarray([r.run_id for r in results], dtype=object)
+    output = Path(output)
+    with atomic_path(output, ".mat.tmp") as tmp:
+        with open(tmp, "wb") as fh:
+            scipy.io.savemat(fh, content, oned_as="column", do_compression=True)
+    return output
