@@ -227,12 +227,12 @@ def write_datasets(f, time, series: Mapping[str, Any], static: Mapping[str, Any]
     n, n_modes : int
         Links and modes per link (the coordinate values of ``link``, ``joint``, ``mode``).
     units : dict, optional
-        Units by path, used where the layout table has none (a plugin's series, or units
-        kept from a source file).
+        The ``units`` of the series and static datasets by path (``""`` for a path it
+        does not name); default: the layout table's. Metrics take theirs from the metric
+        catalogue.
     **options
         Creation options of the numeric datasets (see :func:`create_variable`).
     """
-    units = units or {}
     items: list[tuple[str, np.ndarray, Variable]] = []
     for key, arr in series.items():
         arr = np.asarray(arr)
@@ -258,7 +258,8 @@ def write_datasets(f, time, series: Mapping[str, Any], static: Mapping[str, Any]
             local[parent] = _write_scales(f, g, dims, time, n, n_modes, ids, options)
     for key, arr, var in items:
         scales = local[key.rsplit("/", 1)[0] if "/" in key else ""]
-        unit = var.units or units.get(key, "")
+        unit = var.units if units is None or key.startswith("metrics/") else units.get(
+            key, "")
         ds = create_variable(f, key, arr, units=unit, long_name=var.long_name, **options)
         for axis, name in enumerate(var.dims):
             if name == "time":  # the layout's promise: /time is attached to every time axis

@@ -158,5 +158,5 @@ def test_write_file_round_trips_and_compacts(tmp_path):
     with h5py.File(path) as f:
         assert f["states/theta"].compression == "gzip"
         assert f["states/theta"].dims[0][0].name == "/time"
-        assert not f["modes/omega"].dims[0].keys()
+        assert [d.label for d in f["modes/omega"].dims] == ["link", "mode"]
     assert [p.name for p in (tmp_path / "sub").iterdir()] == ["r.h5"]
