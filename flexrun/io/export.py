@@ -34,12 +34,13 @@ __all__ = ["series_table", "series_mat", "mat_struct", "FORMATS"]
 FORMATS = ("csv", "parquet", "mat")
 
 
-def _check_signals(results, signals) -> None:
-    """Every pattern selects a series of at least one run (else ConfigError)."""
-    if not signals:
-        return
-    keys = sorted({k for r in results for k in r.series_keys()})
-    select_signals(keys, signals)
+def _read(paths, signals) -> list:
+    """The results of ``paths``, after checking that every pattern selects a series of at
+    least one of them (else :class:`ConfigError`)."""
+    results = [read_result(p) for p in paths]
+    if signals:
+        select_signals(sorted({k for r in results for k in r.series_keys()}), signals)
+    return results
 
 
 def series_table(paths: Sequence[str | Path], signals=None, form: str = "long"):
@@ -62,8 +63,7 @@ def series_table(paths: Sequence[str | Path], signals=None, form: str = "long"):
     """
     import pandas as pd
 
-    results = [read_result(p) for p in paths]
-    _check_signals(results, signals)
+    results = _read(paths, signals)
     frames = []
     for r in results:
         chosen = select_signals(r.series_keys(), signals, strict=False)
@@ -135,17 +135,11 @@ def mat_struct(result, signals=None) -> dict[str, Any]:
 
 
 def series_mat(paths: Sequence[str | Path], output: str | Path, signals=None) -> Path:
-    """Write the runs of ``paths`` to the MATLAB file ``output`` (atomically).
-
-    Raises
-    ------
-    ConfigError
-        A pattern that matches no series of any run.
-    """
+    """Write the runs of ``paths`` to the MATLAB file ``output`` (atomically); ``signals``
+    and errors as for :func:`series_table`."""
     import scipy.io
 
-    results = [read_result(p) for p in paths]
-    _check_signals(results, signals)
+    results = _read(paths, signals)
     content: dict[str, Any] = {f"run_{r.run_id}": mat_struct(r, signals) for r in results}
     content["run_ids"] = np.asarray([r.run_id for r in results], dtype=object)
     output = Path(output)

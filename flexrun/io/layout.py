@@ -69,37 +69,32 @@ def _v(dims: str, units: str, long_name: str) -> Variable:
 
 
 #: Every dataset of the layout by path (spec: paths, shapes and units are the contract).
+#: Long names are short (axis labels); the meaning of each quantity: docs/model.md.
 VARIABLES: dict[str, Variable] = {
     "time": _v("time", "s", "time"),
-    "inputs/torque": _v("time joint", "N m", "torque applied at joint i (on the rotor angle "
-                        "alpha_i)"),
-    "states/theta": _v("time link", "rad", "link angle theta_i, relative to the previous "
-                       "link's tip frame"),
-    "states/theta_dot": _v("time link", "rad/s", "link angle rate d(theta_i)/dt"),
-    "states/alpha": _v("time joint", "rad", "rotor angle alpha_i reflected to the link side "
-                       "(= theta_i for a rigid joint)"),
-    "states/alpha_dot": _v("time joint", "rad/s", "rotor angle rate d(alpha_i)/dt"),
-    "states/q": _v("time link mode", "m", "modal coordinate q_ij of link i, mode j"),
-    "states/q_dot": _v("time link mode", "m/s", "modal coordinate rate d(q_ij)/dt"),
-    "outputs/tip_deflection": _v("time link", "m", "elastic tip deflection w_i(l_i) of link "
-                                 "i"),
-    "outputs/joint_deflection": _v("time joint", "rad", "joint deflection alpha_i - theta_i"),
-    "outputs/end_effector": _v("time xy", "m", "end-effector position (x, y) in the base "
-                               "frame"),
-    "outputs/energy/kinetic": _v("time", "J", "kinetic energy T"),
-    "outputs/energy/potential": _v("time", "J", "potential (elastic) energy U"),
-    "outputs/energy/input_work": _v("time", "J", "cumulative work of the joint torques"),
-    "outputs/energy/dissipated": _v("time", "J", "cumulative work dissipated by damping"),
-    "reference/theta_d": _v("time link", "rad", "reference link angle theta_d,i"),
+    "inputs/torque": _v("time joint", "N m", "joint torque"),
+    "states/theta": _v("time link", "rad", "link angle"),
+    "states/theta_dot": _v("time link", "rad/s", "link angle rate"),
+    "states/alpha": _v("time joint", "rad", "rotor angle"),
+    "states/alpha_dot": _v("time joint", "rad/s", "rotor angle rate"),
+    "states/q": _v("time link mode", "m", "modal coordinate"),
+    "states/q_dot": _v("time link mode", "m/s", "modal coordinate rate"),
+    "outputs/tip_deflection": _v("time link", "m", "tip deflection"),
+    "outputs/joint_deflection": _v("time joint", "rad", "joint deflection"),
+    "outputs/end_effector": _v("time xy", "m", "end-effector position"),
+    "outputs/energy/kinetic": _v("time", "J", "kinetic energy"),
+    "outputs/energy/potential": _v("time", "J", "potential energy"),
+    "outputs/energy/input_work": _v("time", "J", "input work"),
+    "outputs/energy/dissipated": _v("time", "J", "dissipated work"),
+    "reference/theta_d": _v("time link", "rad", "reference link angle"),
     "reference/theta_dot_d": _v("time link", "rad/s", "reference link angle rate"),
-    "reference/theta_plan": _v("time link", "rad", "planned rest-to-rest link angle path"),
+    "reference/theta_plan": _v("time link", "rad", "planned link angle"),
     "reference/theta_dot_plan": _v("time link", "rad/s", "planned link angle rate"),
-    "reference/end_effector_d": _v("time xy", "m", "rigid-arm end-effector position at the "
-                                   "reference angles"),
-    "modes/beta": _v("link mode", "1/m", "mode wavenumber beta_ij"),
-    "modes/omega": _v("link mode", "rad/s", "natural frequency omega_ij of the clamped link"),
-    "modes/phi_tip": _v("link mode", "-", "mode shape at the tip phi_ij(l_i)"),
-    "modes/phi_tip_slope": _v("link mode", "1/m", "mode slope at the tip phi_ij'(l_i)"),
+    "reference/end_effector_d": _v("time xy", "m", "reference end-effector position"),
+    "modes/beta": _v("link mode", "1/m", "mode wavenumber"),
+    "modes/omega": _v("link mode", "rad/s", "natural frequency"),
+    "modes/phi_tip": _v("link mode", "-", "mode shape at the tip"),
+    "modes/phi_tip_slope": _v("link mode", "1/m", "mode slope at the tip"),
 }
 
 
