@@ -111,6 +111,15 @@ METRICS: dict[str, MetricInfo] = dict([
     _m("path_residual_energy", "-", "energy left in the planned modes at the path's end, "
        "relative to the base path's"),
     _m("path_iterations", "-", "Newton iterations of the path planner"),
+    # flexrun.analysis (controlled runs: the loop linearised about the final configuration)
+    _m("final_loop_max_real", "1/s", "largest real part of the closed-loop poles: the full "
+       "chain linearised with the controller about the final configuration",
+       title="final-configuration loop max Re λ"),
+    _m("gain_margin", "dB", "gain margin of the loop broken at torque input i (inf: no "
+       "phase crossover)", "joint"),
+    _m("phase_margin", "deg", "phase margin of the loop broken at torque input i", "joint"),
+    _m("loop_bandwidth", "rad/s", "-3 dB bandwidth of L_i / (1 + L_i) for the loop broken "
+       "at torque input i", "joint"),
     # store bookkeeping (runs ls columns)
     _m("wall_time_s", "s", "wall-clock time of the run", title="wall time"),
 ])

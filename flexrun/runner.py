@@ -157,6 +157,19 @@ def _series(model, integ, reference, lengths) -> dict[str, np.ndarray]:
     return data
 
 
+def _closed_loop_metrics(config: Config, model, controller, reference) -> dict[str, Any]:
+    """Poles and margins of a controlled run's loop about its final configuration
+    (docs/analysis.md); empty for open loop or when the linearisation cannot be formed."""
+    if controller.is_open_loop:
+        return {}
+    from flexrun.analysis.api import closed_loop_metrics, closed_loop_of
+
+    try:
+        return closed_loop_metrics(closed_loop_of(config, model, controller, reference))
+    except (FlexrunError, ArithmeticError, np.linalg.LinAlgError, ValueError):
+        return {}
+
+
 def simulate(config: Config | str | Path, overrides=(), *, allow_large: bool = False
              ) -> RunResult:
     """Run one configuration.
@@ -224,6 +237,7 @@ def simulate(config: Config | str | Path, overrides=(), *, allow_large: bool = F
     metrics = run_metrics(t, data, t_settle, lengths, band) if len(t) else {}
     if len(t):
         metrics.update(controller.metrics(data))
+        metrics.update(_closed_loop_metrics(config, model, controller, reference))
     info["wall_time_s"] = time.perf_counter() - start
     return RunResult(config, run_id(config), config_hash(config),
                      "ok" if error is None else "failed", error, t, data, modes, metrics, info)

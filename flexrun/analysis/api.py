@@ -20,7 +20,8 @@ from flexrun.config import Config, load_config, parse_config
 from flexrun.errors import ConfigError, ModelError
 from flexrun.runner import build_model
 
-__all__ = ["linearize", "analyze", "model_of", "initial_theta", "parse_at", "THETA_KEY"]
+__all__ = ["linearize", "analyze", "model_of", "initial_theta", "parse_at", "THETA_KEY",
+           "closed_loop_of", "closed_loop_dict", "closed_loop_metrics"]
 
 #: ``--sweep-at theta.K=...`` varies link angle K (0-based, as ``initial.theta.K``).
 THETA_KEY = "theta"
@@ -83,6 +84,54 @@ def linearize(config: Config | str | Path, theta: Sequence[float] | None = None,
         return linearize_model(model, th, inputs, outputs, damping)
     except ModelError as exc:
         raise ConfigError(str(exc), source=cfg.source, field="inputs/outputs") from None
+
+
+def _finite(v: float | None) -> float | None:
+    return None if v is None or not np.isfinite(v) else float(v)
+
+
+def closed_loop_of(config: Config, model, controller=None, reference=None):
+    """The linearised closed loop of a controlled config about the reference's final
+    configuration, at ``t = solver.t_end``; ``None`` for an open-loop config."""
+    from flexrun.analysis.margins import closed_loop
+    from flexrun.runner import build_controller, build_reference
+
+    if reference is None:
+        reference = build_reference(config)
+    if controller is None:
+        controller = build_controller(config, model, reference)
+    if controller.is_open_loop:
+        return None
+    theta_f = (np.asarray(reference.thetaf, float) if reference is not None
+               else initial_theta(config, model.n))
+    t = max(config.solver.t_end, reference.t_d if reference is not None else 0.0)
+    return closed_loop(model, controller, theta_f, t)
+
+
+def closed_loop_dict(cl, controller_name: str) -> dict:
+    """The ``closed_loop`` entry of the JSON (infinite margins as ``null``)."""
+    from flexrun.analysis.summary import complex_pairs
+
+    return {"controller": controller_name, "theta": [float(v) for v in cl.theta],
+            "t": cl.t, "poles": complex_pairs(cl.poles), "max_real": cl.max_real,
+            "stable": cl.stable, "tau_at_equilibrium": [float(v) for v in cl.tau0],
+            "loops": [{"input": m.input, "gain_margin": _finite(m.gain_margin),
+                       "gain_margin_db": _finite(m.gain_margin_db),
+                       "phase_margin_deg": _finite(m.phase_margin_deg),
+                       "phase_crossover": m.phase_crossover,
+                       "gain_crossover": m.gain_crossover, "bandwidth": m.bandwidth}
+                      for m in cl.loops]}
+
+
+def closed_loop_metrics(cl) -> dict[str, Any]:
+    """Result-file metrics of a closed loop: ``final_loop_max_real`` [1/s], and per torque
+    input (n,) ``gain_margin`` [dB], ``phase_margin`` [deg] and ``loop_bandwidth`` [rad/s]
+    (infinite margins as inf, no bandwidth as nan)."""
+    return {"final_loop_max_real": cl.max_real,
+            "gain_margin": np.array([m.gain_margin_db for m in cl.loops]),
+            "phase_margin": np.array([m.phase_margin_deg for m in cl.loops]),
+            "loop_bandwidth": np.array([np.nan if m.bandwidth is None else m.bandwidth
+                                        for m in cl.loops])}
 
 
 def parse_at(text: str) -> list[float]:
@@ -161,4 +210,8 @@ def analyze(config: Config | str | Path, at: Sequence[Sequence[float]] | None = 
             if params:
                 entry["sweep"] = params
             confs.append(entry)
-    return {"configurations": confs}
+    out: dict[str, Any] = {"configurations": confs}
+    cl = closed_loop_of(cfg, model)
+    if cl is not None:
+        out["closed_loop"] = closed_loop_dict(cl, cfg.controller.name)
+    return out

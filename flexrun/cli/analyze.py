@@ -18,6 +18,10 @@ def _c(z) -> str:
     return f"{re_:.4g}{'+' if im >= 0 else '-'}{abs(im):.4g}j"
 
 
+def _rigid(k: int) -> str:
+    return f"{k} rigid mode{'' if k == 1 else 's'}"
+
+
 def _zeros_text(zs: list) -> str:
     shown = [z for z in zs if z[1] >= 0 or abs(z[1]) <= 1e-9 * abs(z[0])]   # one per pair
     return ", ".join(_c(z) + (" (pair)" if abs(z[1]) > 1e-9 * abs(z[0]) else "")
@@ -34,11 +38,11 @@ def _print_text(result: dict) -> None:
         click.echo(head)
         p, c = conf["pinned"], conf["clamped"]
         click.echo(f"  pinned  [rad/s]   {', '.join(f'{w:.4g}' for w in p['omega_undamped'])}"
-                   f"   ({p['rigid_modes']} rigid modes removed)")
+                   f"   ({_rigid(p['rigid_modes'])} removed)")
         click.echo("          damped    " + ", ".join(
             f"{w:.4g} (zeta {z:.3g})" for w, z in zip(p["omega"], p["zeta"], strict=True)))
         click.echo(f"  clamped [rad/s]   {', '.join(f'{w:.4g}' for w in c['omega_undamped'])}"
-                   + (f"   ({c['rigid_modes']} rigid modes removed)" if c["rigid_modes"] else ""))
+                   + (f"   ({_rigid(c['rigid_modes'])} removed)" if c["rigid_modes"] else ""))
         for t in conf["transfer"]:
             dc = "none (pole at 0)" if t["dc_gain"] is None else f"{t['dc_gain']:.4g}"
             flag = "NON-MINIMUM PHASE" if t["nonminimum_phase"] else "minimum phase"
@@ -74,15 +78,24 @@ def _print_text(result: dict) -> None:
                    "0-based) or a config field, e.g. 'theta.1=linspace(0,3.14,31)' or "
                    "'payload.mass=linspace(0,0.5,6)'.")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+@click.option("-o", "--output", type=click.Path(path_type=Path),
+              help="Write report pages: a .pdf file, or a directory with --format png.")
+@click.option("--format", "fmt", type=click.Choice(["pdf", "png"]), default=None,
+              help="Page format (default: pdf for a .pdf name, else png into a directory).")
 @handle_errors
 def analyze(config: Path, overrides: tuple[str, ...], at: tuple[str, ...],
-            pairs: tuple[str, ...], sweep_at: str | None, as_json: bool) -> None:
+            pairs: tuple[str, ...], sweep_at: str | None, as_json: bool,
+            output: Path | None, fmt: str | None) -> None:
     """Linear analysis of CONFIG: pinned and clamped natural frequencies, poles and zeros of
     the torque-to-output transfer functions (non-minimum phase flagged), and for a
     controlled config the closed-loop poles and margins (docs/analysis.md)."""
     from flexrun.analysis.api import analyze as run_analysis
     from flexrun.analysis.api import parse_at
 
+    if output is not None:
+        from flexrun.analysis.pages import output_format
+
+        fmt = output_format(output, fmt)       # refuse a bad -o before any work
     thetas = [parse_at(a) for a in at] or None
     sweep = None
     if sweep_at:
@@ -100,4 +113,9 @@ def analyze(config: Path, overrides: tuple[str, ...], at: tuple[str, ...],
         click.echo(json.dumps(result, indent=1, allow_nan=False))
     else:
         _print_text(result)
+    if output is not None:
+        from flexrun.analysis.pages import write_report
+
+        written = write_report(config, overrides, result, output, fmt)
+        click.echo(f"report: {written}", err=as_json)
 

@@ -43,7 +43,7 @@ def test_text_and_default_pairs():
     r = run("analyze", M1)
     assert r.exit_code == 0, r.output
     for s in ("pinned  [rad/s]", "clamped [rad/s]", "tau1 -> theta1", "tau1 -> tip1",
-              "tau1 -> ee_y", "NON-MINIMUM PHASE", "(1 rigid modes removed)"):
+              "tau1 -> ee_y", "NON-MINIMUM PHASE", "(1 rigid mode removed)"):
         assert s in r.output
 
 
@@ -80,3 +80,23 @@ def test_linearize_from_a_config():
     assert sys.output_labels == ["ee_y", "tip2"]
     default = flexrun.linearize(M4, overrides=["initial.theta=[0.0, 0.5]"])
     np.testing.assert_array_equal(default.A, sys.A)
+
+
+def test_report_pages_pdf_and_png(tmp_path):
+    pdf = tmp_path / "a.pdf"
+    r = run("analyze", ROOT / "experiments/paper/model4_pd.toml", "--pair", "tau1:ee_y",
+            "--sweep-at", "theta.1=0,1,2", "-o", pdf)
+    assert r.exit_code == 0, r.output
+    data = pdf.read_bytes()
+    assert data.startswith(b"%PDF") and data.count(b"/Type /Page\n") + data.count(
+        b"/Type /Page ") + data.count(b"/Type /Page>") >= 1
+    png = tmp_path / "pages"
+    r = run("analyze", M1, "--pair", "tau1:ee_y", "-o", png, "--format", "png")
+    assert r.exit_code == 0, r.output
+    names = sorted(p.name for p in png.iterdir())
+    assert names == ["01_frequencies.png", "02_bode_1.png", "03_pole_zero_1.png",
+                     "04_mode_shapes.png"]
+    r = run("analyze", M1, "-o", png)          # not a .pdf name: png; four default pairs
+    assert r.exit_code == 0 and sorted(p.name for p in png.iterdir()) == names
+    r = run("analyze", M1, "-o", png, "--format", "pdf")
+    assert r.exit_code == 2 and r.output.startswith("error: ")
