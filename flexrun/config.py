@@ -70,6 +70,13 @@ def check_label(value: str) -> str:
 
 Label = Annotated[str, AfterValidator(check_label)]
 
+def _field(*default: Any, description: str, unit: str | None = None, **kw: Any) -> Any:
+    """A config field with its description and unit (``unit`` goes to the JSON schema:
+    an SI unit, ``"-"`` for a dimensionless number; none for text and switches)."""
+    extra = {"unit": unit} if unit is not None else None
+    return Field(*default, description=description, json_schema_extra=extra, **kw)
+
+
 Positive = Annotated[float, Field(gt=0)]
 NonNegative = Annotated[float, Field(ge=0)]
 FloatOrList = float | list[float]
@@ -85,21 +92,28 @@ class _Strict(BaseModel):
 class LinkConfig(_Strict):
     """One link: ``length`` [m], ``rho`` [kg/m], ``EI`` [N m^2], modal ``damping`` [N m s]."""
 
-    length: Positive
-    rho: Positive
-    EI: Positive
-    damping: list[NonNegative] = Field(default_factory=lambda: [0.0], min_length=1)
+    length: Positive = _field(description="link length l_i", unit="m")
+    rho: Positive = _field(description="linear mass density rho_i", unit="kg/m")
+    EI: Positive = _field(description="flexural rigidity EI_i", unit="N m^2")
+    damping: list[NonNegative] = _field(
+        default_factory=lambda: [0.0], min_length=1, unit="N m s",
+        description="modal damping of the link's modes (one value for all, or one per mode)")
 
 
 class JointConfig(_Strict):
     """One joint: ``type``, rotor inertia ``Ir`` [kg m^2], gear ratio ``G``, stiffness ``ks``
     [N m/rad] (flexible joints), ``hub_mass`` [kg] at the joint."""
 
-    type: Literal["rigid", "flexible"] = "rigid"
-    Ir: NonNegative = 0.0
-    G: Positive = 1.0
-    ks: Positive | None = None
-    hub_mass: NonNegative = 0.0
+    type: Literal["rigid", "flexible"] = _field(
+        "rigid", description="rigid joint (alpha = theta) or flexible joint (torsional spring ks "
+        "between rotor and link)")
+    Ir: NonNegative = _field(0.0, description="rotor inertia Ir_i (seen on the link side as "
+                             "G^2 Ir)", unit="kg m^2")
+    G: Positive = _field(1.0, description="gear ratio G_i", unit="-")
+    ks: Positive | None = _field(None, description="joint stiffness ks_i (flexible joints)",
+                                 unit="N m/rad")
+    hub_mass: NonNegative = _field(0.0, description="hub mass m_h,i at the joint (i >= 2)",
+                                   unit="kg")
 
     @model_validator(mode="after")
     def _ks_for_flexible(self):
@@ -111,8 +125,9 @@ class JointConfig(_Strict):
 class PayloadConfig(_Strict):
     """Tip payload ``mass`` [kg] and ``inertia`` about its centre [kg m^2]."""
 
-    mass: NonNegative = 0.0
-    inertia: NonNegative = 0.0
+    mass: NonNegative = _field(0.0, description="tip payload mass M_P", unit="kg")
+    inertia: NonNegative = _field(0.0, description="payload rotational inertia I_P about its "
+                                  "centre", unit="kg m^2")
 
 
 class InputConfig(_Strict):
@@ -125,13 +140,20 @@ class InputConfig(_Strict):
     - ``table``: ``t`` (k,) [s] and ``tau`` (k, n) [N m], linear, held outside.
     """
 
-    type: Literal["none", "bang-bang", "step", "constant", "table"] = "none"
-    amplitude: FloatOrList = 0.0
-    duration: Annotated[FloatOrList, Field()] = 0.5
-    t0: FloatOrList = 0.0
-    switch: FloatOrList = 0.5
-    t: list[float] | None = None
-    tau: list[list[float]] | list[float] | None = None
+    type: Literal["none", "bang-bang", "step", "constant", "table"] = _field(
+        "none", description="input shape: none, bang-bang, step, constant or table")
+    amplitude: FloatOrList = _field(0.0, description="torque amplitude (one for all joints, "
+                                    "or one per joint)", unit="N m")
+    duration: Annotated[FloatOrList, Field()] = _field(
+        0.5, description="bang-bang duration T (per joint where a list)", unit="s")
+    t0: FloatOrList = _field(0.0, description="start time of the bang-bang or step", unit="s")
+    switch: FloatOrList = _field(0.5, description="bang-bang switch point as a fraction of "
+                                 "the duration, in [0, 1]", unit="-")
+    t: list[float] | None = _field(None, description="table times (k,), strictly increasing",
+                                   unit="s")
+    tau: list[list[float]] | list[float] | None = _field(
+        None, description="table torques (k, n), interpolated linearly, held outside",
+        unit="N m")
 
     @model_validator(mode="after")
     def _check(self):
@@ -161,14 +183,23 @@ class SolverConfig(_Strict):
     (default: ``dt``); ``check_step`` refuses an RK4 step outside the stability region.
     """
 
-    method: Literal[METHODS] = "rk4"  # type: ignore[valid-type]
-    dt: Positive = 1e-3
-    t_end: Positive = 5.0
-    output_dt: Positive | None = None
-    rtol: Positive = 1e-8
-    atol: Positive = 1e-10
-    check_step: bool = True
-    max_steps: Annotated[int, Field(ge=1)] | None = None
+    method: Literal[METHODS] = _field(  # type: ignore[valid-type]
+        "rk4", description="rk4 (fixed step dt) or a scipy solve_ivp method (adaptive, "
+        "rtol/atol)")
+    dt: Positive = _field(1e-3, description="RK4 step (adaptive methods: the first step "
+                          "bound)", unit="s")
+    t_end: Positive = _field(5.0, description="horizon: the run covers [0, t_end]", unit="s")
+    output_dt: Positive | None = _field(None, description="spacing of the stored samples "
+                                        "(default: dt)", unit="s")
+    rtol: Positive = _field(1e-8, description="relative tolerance of the adaptive methods",
+                            unit="-")
+    atol: Positive = _field(1e-10, description="absolute tolerance of the adaptive methods "
+                            "(on the state: rad, m and their rates)", unit="-")
+    check_step: bool = _field(True, description="refuse an RK4 step outside the stability "
+                              "region of the model's fastest mode")
+    max_steps: Annotated[int, Field(ge=1)] | None = _field(
+        None, description="largest number of integration steps allowed (default: the "
+        "built-in limit)", unit="-")
 
     @field_validator("dt", "output_dt")
     @classmethod
@@ -212,27 +243,35 @@ class SolverConfig(_Strict):
 class InitialConfig(_Strict):
     """Initial state; omitted parts are zero and ``alpha`` defaults to ``theta``."""
 
-    theta: list[float] | None = None
-    alpha: list[float] | None = None
-    theta_dot: list[float] | None = None
-    alpha_dot: list[float] | None = None
-    q: list[list[float]] | None = None
-    q_dot: list[list[float]] | None = None
+    theta: list[float] | None = _field(None, description="link angles theta_i (n)",
+                                       unit="rad")
+    alpha: list[float] | None = _field(None, description="rotor angles alpha_i (n; default "
+                                       "theta)", unit="rad")
+    theta_dot: list[float] | None = _field(None, description="link angle rates (n)",
+                                           unit="rad/s")
+    alpha_dot: list[float] | None = _field(None, description="rotor angle rates (n)",
+                                           unit="rad/s")
+    q: list[list[float]] | None = _field(None, description="modal coordinates (n, n_modes)",
+                                         unit="m")
+    q_dot: list[list[float]] | None = _field(None, description="modal coordinate rates "
+                                             "(n, n_modes)", unit="m/s")
 
 
 class ReferenceConfig(_Strict):
     """Quintic reference of eq 112: ``theta0`` -> ``thetaf`` [rad] in ``t_d`` [s]."""
 
-    type: Literal["quintic"] = "quintic"
-    theta0: list[float]
-    thetaf: list[float]
-    t_d: Positive
+    type: Literal["quintic"] = _field("quintic", description="reference shape (the quintic "
+                                      "of eq 112)")
+    theta0: list[float] = _field(description="start link angles (n)", unit="rad")
+    thetaf: list[float] = _field(description="final link angles (n)", unit="rad")
+    t_d: Positive = _field(description="duration of the move", unit="s")
 
 
 class MetricsConfig(_Strict):
     """Settings of the run's metrics: ``settle_band`` [rad] of the settling time."""
 
-    settle_band: Positive = 1e-3
+    settle_band: Positive = _field(1e-3, description="half-width of the band of the settling "
+                                   "time", unit="rad")
 
 
 class ControllerConfig(BaseModel):
@@ -243,29 +282,47 @@ class ControllerConfig(BaseModel):
 
     model_config = ConfigDict(extra="allow", strict=True, allow_inf_nan=False)
 
-    name: Label = "open-loop"
-    sampling: Literal["zoh", "continuous"] = "zoh"
-    saturation: Positive | list[Positive] | None = None
+    name: Label = _field("open-loop", description="a registered controller (flexrun "
+                         "plugins); its own options sit beside the common ones")
+    sampling: Literal["zoh", "continuous"] = _field(
+        "zoh", description="zoh: feedback held over each integration step; continuous: "
+        "evaluated at every stage")
+    saturation: Positive | list[Positive] | None = _field(
+        None, description="limit on |total torque| (one for all joints, or one per joint)",
+        unit="N m")
 
 
 class Config(_Strict):
     """A complete run configuration. See ``docs/config.md`` for every field."""
 
-    name: Label | None = None
-    model: Label = "chain"
-    preset: Label | None = None
-    basis: Literal["paper", "clamped-mass", "clamped-free"] = "paper"
-    n_modes: Annotated[int, Field(ge=1, le=12)] = 2
-    links: list[LinkConfig] = Field(min_length=1)
-    joints: list[JointConfig] = Field(min_length=1)
-    payload: PayloadConfig = Field(default_factory=PayloadConfig)
-    input: InputConfig = Field(default_factory=InputConfig)
-    reference: ReferenceConfig | None = None
-    controller: ControllerConfig = Field(default_factory=ControllerConfig)
-    solver: SolverConfig = Field(default_factory=SolverConfig)
-    initial: InitialConfig = Field(default_factory=InitialConfig)
-    metrics: MetricsConfig | None = None
-    sweep: dict[str, Any] | None = None
+    name: Label | None = _field(None, description="label of the run (reports, listings); not "
+                                "part of the run id")
+    model: Label = _field("chain", description="a registered model plugin")
+    preset: Label | None = _field(None, description="a paper model (I, II, III, IV) expanded "
+                                  "under this file's values")
+    basis: Literal["paper", "clamped-mass", "clamped-free"] = _field(
+        "paper", description="assumed-mode basis of the links (docs/model.md)")
+    n_modes: Annotated[int, Field(ge=1, le=12)] = _field(2, description="assumed modes per "
+                                                         "link", unit="-")
+    links: list[LinkConfig] = _field(min_length=1, description="the links from the base, one "
+                                     "table each")
+    joints: list[JointConfig] = _field(min_length=1, description="the joints from the base "
+                                       "(joint i drives link i)")
+    payload: PayloadConfig = _field(default_factory=PayloadConfig,
+                                    description="tip payload of the last link")
+    input: InputConfig = _field(default_factory=InputConfig,
+                                description="open-loop torque input")
+    reference: ReferenceConfig | None = _field(None, description="reference trajectory of "
+                                               "the tracking controllers")
+    controller: ControllerConfig = _field(default_factory=ControllerConfig,
+                                          description="feedback controller and its options")
+    solver: SolverConfig = _field(default_factory=SolverConfig,
+                                  description="integration settings")
+    initial: InitialConfig = _field(default_factory=InitialConfig,
+                                    description="initial state (omitted parts are zero)")
+    metrics: MetricsConfig | None = _field(None, description="settings of the run's metrics")
+    sweep: dict[str, Any] | None = _field(None, description="sweep definition (flexrun sweep; "
+                                          "docs/sweeps.md), ignored by simulate")
     _source: str = PrivateAttr(default="config")
 
     @property
@@ -570,5 +627,37 @@ def to_toml(config: Config) -> str:
 
 
 def json_schema() -> dict:
-    """JSON schema of :class:`Config`."""
-    return Config.model_json_schema()
+    """JSON schema of :class:`Config`, with the options of every registered controller.
+
+    Every field has a ``description`` and, for numbers, a ``unit`` (SI; ``"-"``
+    dimensionless). The ``[controller]`` table gets one ``if``/``then`` per controller that
+    declares its options (``Options``): when ``name`` is that controller, its options (each
+    with description, default and unit) and no others are allowed. The option models sit
+    in ``$defs`` as ``<ControllerClass>Options``.
+    """
+    from flexrun.registry import controller_registry
+
+    schema = Config.model_json_schema(ref_template="#/$defs/{model}")
+    defs = schema.setdefault("$defs", {})
+    common = defs["ControllerConfig"]["properties"]
+    rules = []
+    for name in controller_registry.names():
+        try:
+            cls = controller_registry.get(name)
+        except Exception:  # noqa: BLE001 - a broken plugin must not break the schema
+            continue
+        model = getattr(cls, "Options", None)
+        if model is None:
+            continue
+        sub = model.model_json_schema(ref_template="#/$defs/{model}")
+        defs.update(sub.pop("$defs", {}))
+        key = f"{cls.__name__}Options"
+        defs[key] = {**sub, "title": key, "description": f"Options of controller {name!r}"}
+        rules.append({"if": {"properties": {"name": {"const": name}}, "required": ["name"]},
+                      "then": {"properties": {**{k: {} for k in common},
+                                              **{k: {"$ref": f"#/$defs/{key}/properties/{k}"}
+                                                 for k in sub.get("properties", {})}},
+                               "additionalProperties": False}})
+    if rules:
+        defs["ControllerConfig"]["allOf"] = rules
+    return schema

@@ -27,8 +27,8 @@ from flexrun.limits import check_run
 from flexrun.metrics import DEFAULT_SETTLE_BAND, rigid_end_effector, run_metrics
 from flexrun.registry import UnknownPlugin, controller_registry, model_registry
 
-__all__ = ["RunResult", "build_model", "build_signal", "build_reference", "build_controller",
-           "simulate", "run_to_store"]
+__all__ = ["RunResult", "check_controller_options", "build_model", "build_signal",
+           "build_reference", "build_controller", "simulate", "run_to_store"]
 
 
 @dataclass
@@ -99,13 +99,45 @@ def build_reference(config: Config) -> _inputs.Quintic | None:
     return None if r is None else _inputs.Quintic(r.theta0, r.thetaf, r.t_d)
 
 
+def _controller_class(config: Config):
+    try:
+        return controller_registry.get(config.controller.name)
+    except UnknownPlugin as exc:
+        raise ConfigError(str(exc), source=config.source, field="controller.name") from None
+
+
+def _in_config(config: Config, exc: ConfigError) -> ConfigError:
+    """``exc`` with the config file as its source (a controller's errors have none)."""
+    if exc.source is not None:
+        return exc
+    return ConfigError(exc.message, source=config.source, field=exc.field, line=exc.line)
+
+
+def check_controller_options(config: Config) -> None:
+    """Check the ``[controller]`` options against the controller's declared ``Options``
+    model without building it (what ``flexrun validate`` adds to loading the config).
+
+    Raises
+    ------
+    ConfigError
+        Unknown controller, unknown option, or an option of the wrong type or choice.
+    """
+    from flexrun.controllers.options import validate_options
+
+    cls = _controller_class(config)
+    model = getattr(cls, "Options", None)
+    if model is not None:
+        try:
+            validate_options(model, dict(config.controller.model_extra or {}),
+                             config.controller.name)
+        except ConfigError as exc:
+            raise _in_config(config, exc) from None
+
+
 def build_controller(config: Config, model, reference):
     """The controller plugin named by ``config.controller.name``."""
     c = config.controller
-    try:
-        cls = controller_registry.get(c.name)
-    except UnknownPlugin as exc:
-        raise ConfigError(str(exc), source=config.source, field="controller.name") from None
+    cls = _controller_class(config)
     if getattr(cls, "requires_flexible_joints", False) and not np.all(model.flexible):
         raise ConfigError(f"controller {c.name!r} needs flexible joints on every link",
                           source=config.source, field="controller.name")
@@ -113,10 +145,7 @@ def build_controller(config: Config, model, reference):
     try:
         return cls.from_options(model, options, reference)
     except ConfigError as exc:
-        if exc.source is not None:
-            raise
-        raise ConfigError(exc.message, source=config.source, field=exc.field,
-                          line=exc.line) from None
+        raise _in_config(config, exc) from None
 
 
 def _feedback(controller, signal, saturation, n):

@@ -141,9 +141,11 @@ def _show_run(path: Path) -> None:
     attrs, metrics = read_attrs(path)
     click.echo(f"run {attrs.get('run_id')}  ({path})")
     for k in ("label", "status", "model", "controller", "solver", "created_utc", "wall_time_s",
-              "config_hash", "flexrun_version", "python", "numpy", "scipy", "git_commit"):
+              "config_hash", "flexrun_version", "git_commit", "git_dirty", "config_file",
+              "config_git_commit", "config_git_dirty", "platform", "python", "numpy", "scipy",
+              "numba", "h5py"):
         if k in attrs:
-            click.echo(f"  {k:<16}{attrs[k]}")
+            click.echo(f"  {k:<18}{attrs[k]}")
     if attrs.get("error"):
         click.echo("  error:")
         for line in str(attrs["error"]).rstrip().splitlines():

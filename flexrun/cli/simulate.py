@@ -86,8 +86,10 @@ def validate(config: Path, overrides: tuple[str, ...], allow_large: bool) -> Non
     """Check a CONFIG without running it (the limits of ``simulate`` included)."""
     from flexrun.config import load_config, run_id
     from flexrun.limits import check_run
+    from flexrun.runner import check_controller_options
 
     cfg = load_config(config, overrides)
+    check_controller_options(cfg)
     check_run(cfg, allow_large)
     click.echo(f"{config}: ok ({cfg.label}, {len(cfg.links)} links, {cfg.n_modes} modes, "
                f"run id {run_id(cfg)})")

@@ -15,10 +15,11 @@ exit code 2.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
+from flexrun.controllers.options import OptionsModel, validate_options
 from flexrun.registry import controller_registry
 
 __all__ = ["Controller", "OpenLoop"]
@@ -31,6 +32,10 @@ class Controller:
     name: str = ""
     #: True if the controller only makes sense with flexible joints.
     requires_flexible_joints: bool = False
+    #: The options as a pydantic model (:class:`~flexrun.controllers.options.OptionsModel`):
+    #: checked by :meth:`from_options` and ``flexrun validate``, listed by ``flexrun
+    #: schema``. ``None``: a plugin that checks its own options.
+    Options: ClassVar[type[OptionsModel] | None] = None
 
     def __init__(self, model, reference=None, **options: Any):
         self.model = model
@@ -39,6 +44,8 @@ class Controller:
     @classmethod
     def from_options(cls, model, options: dict[str, Any], reference=None) -> Controller:
         """Build the controller; raise ConfigError for bad options."""
+        if cls.Options is not None:
+            validate_options(cls.Options, options, cls.name)
         return cls(model, reference, **options)
 
     def feedback(self, t: float, x: np.ndarray) -> np.ndarray | None:
@@ -64,3 +71,4 @@ class OpenLoop(Controller):
     """No feedback: the configured input signal alone."""
 
     name = "open-loop"
+    Options: ClassVar[type[OptionsModel] | None] = OptionsModel  # no options

@@ -51,11 +51,11 @@ the defaults are in ``docs/controllers.md``.
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 
-from flexrun.controllers.computed_torque import ComputedTorque
+from flexrun.controllers.computed_torque import ComputedTorque, ComputedTorqueOptions
 from flexrun.controllers.linear import (
     fast_subsystem,
     full_linearization,
@@ -64,12 +64,16 @@ from flexrun.controllers.linear import (
     rest_configuration,
 )
 from flexrun.controllers.options import (
+    Gain,
+    OptionsModel,
     as_bool,
     as_choice,
     as_nonnegative,
     as_positive_int,
     as_weight,
     field,
+    option,
+    option_defaults,
 )
 from flexrun.controllers.planning import PlannedPath, plan_rest_to_rest
 from flexrun.controllers.reference import PlannedReference
@@ -83,6 +87,37 @@ def default_fast_weights(n_q: int, n_flex: int) -> list[float]:
     """Default diagonal of ``Q`` on ``(q, delta, q_dot, delta_dot)``: 60, 1.4, 6, 0.12
     (with ``R = 4``), tuned on the paper's case (docs/controllers.md)."""
     return [60.0] * n_q + [1.4] * n_flex + [6.0] * n_q + [0.12] * n_flex
+
+
+class PathOptions(ComputedTorqueOptions):
+    """Options of the composite controllers besides the fast gains: quasi-steady state and
+    planned path (see the module docstring)."""
+
+    quasi_static: Literal["reference", "commanded", "none"] = option(
+        "reference", "quasi-steady state e_bar: along the reference, for the commanded slow "
+        "acceleration, or zero")
+    quasi_static_rates: bool = option(False, "subtract the rate of e_bar from the elastic "
+                                      "rates too")
+    path: Literal["reference", "rest-to-rest"] = option(
+        "reference", "slow part tracks the reference, or a planned rest-to-rest path")
+    path_extend: float = option(0.5, "how much longer the planned path is than the "
+                                "reference", "s", ge=0)
+    path_basis: int = option(8, "basis functions per link of the planned path", "-", ge=1)
+    path_modes: int | None = option(None, "slowest clamped-hub modes left at rest by the "
+                                    "path (default: one per link)", "-", ge=1)
+    path_accel_weight: float = option(0.0, "weight of the accelerations in the path's "
+                                      "deviation measure", "s^4", ge=0)
+
+
+class CompositeOptions(PathOptions):
+    """Options of ``composite-sp``."""
+
+    Q: Gain | None = option(None, "fast LQR weight on (e - e_bar, e_dot - e_bar_dot), size "
+                            "2 n_e (default: default_fast_weights)", "(state units)^-2")
+    R: Gain = option(4.0, "fast LQR torque weight, size n", "1/(N m)^2")
+    schedule: Literal["final", "trajectory"] = option(
+        "final", "fast gain at the final configuration, or scheduled along the reference")
+    schedule_points: int = option(11, "configurations of the trajectory schedule", "-", ge=2)
 
 
 @controller_registry.register("composite-sp")
@@ -99,11 +134,8 @@ class CompositeSP(ComputedTorque):
     """
 
     name = "composite-sp"
-    OPTIONS: ClassVar[dict[str, Any]] = {
-        **ComputedTorque.OPTIONS, "Q": None, "R": 4.0, "schedule": "final",
-        "schedule_points": 11, "quasi_static": "reference", "quasi_static_rates": False,
-        "path": "reference", "path_extend": 0.5, "path_basis": 8, "path_modes": None,
-        "path_accel_weight": 0.0}
+    Options: ClassVar[type[OptionsModel]] = CompositeOptions
+    OPTIONS: ClassVar[dict[str, Any]] = option_defaults(CompositeOptions)
 
     def __init__(self, model, reference=None, **options: Any):
         super().__init__(model, reference, **options)

@@ -16,7 +16,14 @@ from typing import Any, ClassVar
 import numpy as np
 
 from flexrun.controllers._kernels import kernels as ck
-from flexrun.controllers.options import as_bool, as_matrix
+from flexrun.controllers.options import (
+    Gain,
+    OptionsModel,
+    as_bool,
+    as_matrix,
+    option,
+    option_defaults,
+)
 from flexrun.controllers.tracking import TrackingController
 from flexrun.models._jit import kernels
 from flexrun.registry import controller_registry
@@ -28,14 +35,25 @@ PAPER_KPS = 5.0
 PAPER_KVS = 2.0
 
 
+class ComputedTorqueOptions(OptionsModel):
+    """Options of ``computed-torque`` (and of the controllers built on it)."""
+
+    Kps: Gain = option(PAPER_KPS, "slow proportional gain of eq 106 (a number, n values or "
+                       "an n x n matrix)", "1/s^2")
+    Kvs: Gain = option(PAPER_KVS, "slow derivative gain of eq 106 (a number, n values or an "
+                       "n x n matrix)", "1/s")
+    velocity_terms: bool = option(False, "add the rigid-arm velocity terms f1 (eq 106 as "
+                                  "printed leaves them out)")
+
+
 @controller_registry.register("computed-torque")
 class ComputedTorque(TrackingController):
     """Computed-torque slow control (eq 106). Options: ``Kps`` [1/s^2] (default 5),
     ``Kvs`` [1/s] (default 2), ``velocity_terms`` (default false)."""
 
     name = "computed-torque"
-    OPTIONS: ClassVar[dict[str, Any]] = {"Kps": PAPER_KPS, "Kvs": PAPER_KVS,
-                                         "velocity_terms": False}
+    Options: ClassVar[type[OptionsModel]] = ComputedTorqueOptions
+    OPTIONS: ClassVar[dict[str, Any]] = option_defaults(ComputedTorqueOptions)
 
     def __init__(self, model, reference=None, **options: Any):
         super().__init__(model, reference, **options)

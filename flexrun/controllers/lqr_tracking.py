@@ -22,7 +22,14 @@ from typing import Any, ClassVar
 import numpy as np
 
 from flexrun.controllers.linear import full_linearization, lqr_gain, max_real, rest_configuration
-from flexrun.controllers.options import as_bool, as_weight
+from flexrun.controllers.options import (
+    Gain,
+    OptionsModel,
+    as_bool,
+    as_weight,
+    option,
+    option_defaults,
+)
 from flexrun.controllers.tracking import TrackingController
 from flexrun.registry import controller_registry
 
@@ -42,6 +49,19 @@ def default_tracking_weights(chain) -> np.ndarray:
     return w
 
 
+class LQRTrackingOptions(OptionsModel):
+    """Options of ``lqr-tracking``."""
+
+    Q: Gain | None = option(None, "LQR state weight on (alpha_flex, theta, q, alpha_dot_flex, "
+                            "theta_dot, q_dot), size 2 n_dof (default: "
+                            "default_tracking_weights)", "(state units)^-2")
+    R: Gain = option(0.1, "LQR torque weight, size n", "1/(N m)^2")
+    deflection: bool = option(True, "put the quasi-static deflection the trajectory needs "
+                              "into the reference state and the feedforward")
+    velocity_terms: bool = option(True, "add the rigid-arm velocity terms f1 to the "
+                                  "feedforward")
+
+
 @controller_registry.register("lqr-tracking")
 class LQRTracking(TrackingController):
     """Full-state LQR tracking (see the module docstring). Options: ``Q``, ``R`` (a number,
@@ -49,8 +69,8 @@ class LQRTracking(TrackingController):
     feedforward, default true)."""
 
     name = "lqr-tracking"
-    OPTIONS: ClassVar[dict[str, Any]] = {"Q": None, "R": 0.1, "deflection": True,
-                                         "velocity_terms": True}
+    Options: ClassVar[type[OptionsModel]] = LQRTrackingOptions
+    OPTIONS: ClassVar[dict[str, Any]] = option_defaults(LQRTrackingOptions)
 
     def __init__(self, model, reference=None, **options: Any):
         super().__init__(model, reference, **options)

@@ -1,5 +1,12 @@
 """Validation of controller options (the extra keys of the config's ``[controller]`` table).
 
+Each built-in controller declares its options as a pydantic model (:class:`OptionsModel`,
+the class attribute ``Options``): names, types, defaults, a description and a unit per
+option. :func:`validate_options` checks a ``[controller]`` table against it (unknown keys,
+types, choices); the shape checks that need the model (``n``, the number of elastic
+coordinates) are the ``as_*`` helpers below, run when the controller is built.
+:func:`options_schema` is the JSON schema of a controller's options (``flexrun schema``).
+
 Every helper raises :class:`~flexrun.errors.ConfigError` with ``field`` set to the dotted
 path ``controller.<key>``, so that the CLI reports the offending field and exits with
 code 2. Nothing here is evaluated: options are plain numbers, lists and strings.
@@ -11,11 +18,65 @@ from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from flexrun.errors import ConfigError
 
-__all__ = ["field", "check_keys", "as_vector", "as_matrix", "as_weight", "as_choice",
-           "as_bool", "as_nonnegative", "as_positive_int"]
+__all__ = ["OptionsModel", "option", "Gain", "option_defaults", "validate_options",
+           "options_schema", "field", "check_keys", "as_vector", "as_matrix", "as_weight",
+           "as_choice", "as_bool", "as_nonnegative", "as_positive_int"]
+
+
+#: A gain or weight: a number (times the identity), the diagonal, or the full matrix.
+Gain = float | list[float] | list[list[float]]
+
+
+class OptionsModel(BaseModel):
+    """Base of a controller's option model: no unknown keys, no lax coercion, finite."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
+
+
+def option(default: Any, description: str, unit: str | None = None, **kw: Any) -> Any:
+    """One option: its default (``None``: computed by the controller), a description and
+    its unit (``"-"`` dimensionless; none for choices and switches)."""
+    extra = {"unit": unit} if unit is not None else None
+    return Field(default, description=description, json_schema_extra=extra, **kw)
+
+
+def option_defaults(model: type[OptionsModel]) -> dict[str, Any]:
+    """Option name -> default of an option model (the controllers' ``OPTIONS``)."""
+    return {name: f.get_default(call_default_factory=True)
+            for name, f in model.model_fields.items()}
+
+
+def validate_options(model: type[OptionsModel], options: Mapping[str, Any], controller: str,
+                     ) -> dict[str, Any]:
+    """Check ``options`` against ``model``; returns them unchanged.
+
+    Raises
+    ------
+    ConfigError
+        With ``field = controller.<key>``: an unknown option (listing the known ones), a
+        value of the wrong type or outside its choices.
+    """
+    check_keys(options, model.model_fields, controller)
+    try:
+        model.model_validate(dict(options))
+    except ValidationError as err:
+        e = err.errors()[0]
+        key = str(e["loc"][0]) if e["loc"] else ""
+        got = e.get("input")
+        msg = e["msg"].removeprefix("Value error, ")
+        if not isinstance(got, dict | list):
+            msg += f" (got {got!r})"
+        raise ConfigError(msg, field=field(key)) from None
+    return dict(options)
+
+
+def options_schema(model: type[OptionsModel]) -> dict[str, Any]:
+    """JSON schema of a controller's options (``$defs`` inlined by pydantic as needed)."""
+    return model.model_json_schema()
 
 
 def field(key: str) -> str:

@@ -22,12 +22,19 @@ controller must run, not perform. See ``docs/controllers.md`` for what each read
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 
-from flexrun.controllers.composite import CompositeSP
-from flexrun.controllers.options import as_choice, as_matrix, field
+from flexrun.controllers.composite import CompositeSP, PathOptions
+from flexrun.controllers.options import (
+    OptionsModel,
+    as_choice,
+    as_matrix,
+    field,
+    option,
+    option_defaults,
+)
 from flexrun.errors import ConfigError
 from flexrun.registry import controller_registry
 
@@ -40,6 +47,18 @@ PAPER_KVF = [[8.0, -37.2, -1.5, 28.8, 126.0, 58.03],
              [4.0, 0.0, 5.0, -3.0, -8.6, 14.7]]
 
 
+class PaperGainsOptions(PathOptions):
+    """Options of ``paper-gains``."""
+
+    Kpf: list[list[float]] | None = option(None, "fast position gain of eq 107, n x n_e "
+                                           "(default: the paper's)", "N m/m")
+    Kvf: list[list[float]] | None = option(None, "fast rate gain of eq 107, n x n_e "
+                                           "(default: the paper's)", "N m s/m")
+    scaling: Literal["paper", "none"] = option(
+        "paper", "the gains act on the paper's scaled fast variables, or on SI coordinates")
+    sign: int = option(1, "1: eq 107 as printed (tau_f = +K x_f); -1: tau_f = -K x_f", "-")
+
+
 @controller_registry.register("paper-gains")
 class PaperGains(CompositeSP):
     """Composite control with fixed fast gains (see the module docstring). Options:
@@ -49,10 +68,8 @@ class PaperGains(CompositeSP):
 
     name = "paper-gains"
     requires_flexible_joints = True
-    OPTIONS: ClassVar[dict[str, Any]] = {
-        **{k: v for k, v in CompositeSP.OPTIONS.items()
-           if k not in ("Q", "R", "schedule", "schedule_points")},
-        "Kpf": None, "Kvf": None, "scaling": "paper", "sign": 1}
+    Options: ClassVar[type[OptionsModel]] = PaperGainsOptions
+    OPTIONS: ClassVar[dict[str, Any]] = option_defaults(PaperGainsOptions)
 
     def design_gains(self, times: np.ndarray) -> np.ndarray:
         c = self.coords

@@ -10,15 +10,33 @@ For rigid joints alpha is theta, so both choices coincide.
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 
-from flexrun.controllers.options import as_choice, as_matrix
+from flexrun.controllers.options import (
+    Gain,
+    OptionsModel,
+    as_choice,
+    as_matrix,
+    option,
+    option_defaults,
+)
 from flexrun.controllers.tracking import TrackingController
 from flexrun.registry import controller_registry
 
 __all__ = ["PD"]
+
+
+class PDOptions(OptionsModel):
+    """Options of ``pd``."""
+
+    Kp: Gain = option(10.0, "proportional gain per joint (a number, n values or an n x n "
+                      "matrix)", "N m/rad")
+    Kd: Gain = option(4.0, "derivative gain per joint (a number, n values or an n x n "
+                      "matrix)", "N m s/rad")
+    on: Literal["link", "rotor"] = option("link", "feedback of the link angles theta "
+                                          "(non-collocated) or the rotor angles alpha")
 
 
 @controller_registry.register("pd")
@@ -27,7 +45,8 @@ class PD(TrackingController):
     (``"link"``, default, or ``"rotor"``)."""
 
     name = "pd"
-    OPTIONS: ClassVar[dict[str, Any]] = {"Kp": 10.0, "Kd": 4.0, "on": "link"}
+    Options: ClassVar[type[OptionsModel]] = PDOptions
+    OPTIONS: ClassVar[dict[str, Any]] = option_defaults(PDOptions)
 
     def __init__(self, model, reference=None, **options: Any):
         super().__init__(model, reference, **options)

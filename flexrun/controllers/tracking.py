@@ -3,8 +3,9 @@
 :class:`TrackingController` checks that the run has a reference, keeps the index arrays to
 read the augmented state ``x = (Q, Q_dot, W_in, W_d)`` cheaply, the chain's
 :class:`~flexrun.controllers.slow.SlowModel` and the precomputed
-:class:`~flexrun.controllers.reference.Reference`. Subclasses declare their options in
-``OPTIONS`` (name -> default) and parse them in ``__init__``.
+:class:`~flexrun.controllers.reference.Reference`. Subclasses declare their options as a
+pydantic model ``Options`` (:class:`~flexrun.controllers.options.OptionsModel`; ``OPTIONS``
+holds its defaults) and parse them in ``__init__``.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import numpy as np
 
 from flexrun.controllers.base import Controller
 from flexrun.controllers.linear import ElasticCoordinates, elastic_coordinates
-from flexrun.controllers.options import check_keys
+from flexrun.controllers.options import OptionsModel, validate_options
 from flexrun.controllers.reference import Reference
 from flexrun.controllers.slow import SlowModel
 from flexrun.errors import ConfigError
@@ -32,15 +33,17 @@ class TrackingController(Controller):
     reference : Quintic
         Required; a run without ``[reference]`` is a ConfigError.
     **options
-        The controller's own options, checked against ``OPTIONS``.
+        The controller's own options, checked against ``Options``.
     """
 
+    #: The options as a pydantic model (names, types, defaults, descriptions, units).
+    Options: ClassVar[type[OptionsModel] | None] = OptionsModel
     #: Option names and their defaults (``None``: computed by the controller).
     OPTIONS: ClassVar[dict[str, Any]] = {}
 
     def __init__(self, model, reference=None, **options: Any):
         super().__init__(model, reference)
-        check_keys(options, self.OPTIONS, self.name)
+        validate_options(self.Options, options, self.name)
         if reference is None:
             raise ConfigError(f"controller {self.name!r} tracks a reference trajectory; add a "
                               f"[reference] table", field="reference")
