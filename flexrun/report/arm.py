@@ -5,8 +5,10 @@ The model is rebuilt from the config stored in the result (the mode shapes are a
 function of the link data), so a result file is all that is needed. A point of link i is
 ``r_i(x) = p_i + c_i (x + i k v_i(x))`` with ``v_i(x) = sum_j phi_ij(x) q_ij`` and the
 complex frame ``c_i``; the next link's frame turns by the tip slope. ``k`` exaggerates
-the deflection so that it is visible (``k = 1``: true scale); with ``k > 1`` the frames
-turn by ``atan(k v_i'(l_i))`` so the links keep their lengths.
+the deflection so that it is visible (``k = 1``: true scale, the model's frames
+``c_{i+1} = c_i (1 + i v_i'(l_i)) exp(i theta_{i+1})``, so the last point is the stored
+end effector); with ``k != 1`` the frames turn by ``atan(k v_i'(l_i))`` so the links keep
+their lengths.
 """
 
 from __future__ import annotations
@@ -120,7 +122,9 @@ def arm_lines(run: Run, index: np.ndarray, k: float = 1.0, samples: int = 25,
         pts = p[:, None] + c[:, None] * (x[None, :] + 1j * v)
         line[:, i * samples:(i + 1) * samples] = pts
         p = pts[:, -1]
-        c = c * np.exp(1j * np.arctan(s))
+        # true scale: the model's frame (1 + i s), so the tip is the stored end effector;
+        # exaggerated: a pure turn, so the links keep their lengths
+        c = c * ((1.0 + 1j * s) if k == 1.0 else np.exp(1j * np.arctan(s)))
     joints[:, n] = p
     return (np.stack([line.real, line.imag], axis=-1),
             np.stack([joints.real, joints.imag], axis=-1))

@@ -396,9 +396,11 @@ def assign_labels(runs: Sequence[Run]) -> None:
         return
     factors = varied_factors(runs)
     same = len(set(base)) == 1
+    names = _short_names([f.key for f in factors[:3]])
     for i, r in enumerate(runs):
         if base.count(base[i]) > 1 and factors:
-            desc = ", ".join(f"{_short(f.key)}={_fmt_value(f.values[i])}" for f in factors[:3])
+            desc = ", ".join(f"{name}={_fmt_value(f.values[i])}"
+                             for name, f in zip(names, factors, strict=False))
             r.label = desc if same else f"{base[i]} ({desc})"
         else:
             r.label = base[i]
@@ -447,9 +449,14 @@ def common_label(runs: Sequence[Run]) -> str | None:
     return f"{head} ({len(runs)} runs)" if head else None
 
 
-def _short(key: str) -> str:
-    parts = key.split(".")
-    return ".".join(parts[-3:]) if len(parts) > 3 else key
+def _short_names(keys: Sequence[str]) -> list[str]:
+    """The shortest dotted tails that still tell ``keys`` apart (``payload.mass`` ->
+    ``mass``, ``links.0.EI`` -> ``EI``; ``links.0.EI`` and ``links.1.EI`` stay whole)."""
+    for depth in range(1, 4):
+        tails = [".".join(k.split(".")[-depth:]) for k in keys]
+        if len(set(tails)) == len(tails) and not any(t.isdigit() for t in tails):
+            return tails
+    return list(keys)
 
 
 def _fmt_value(v: Any) -> str:
@@ -465,6 +472,9 @@ def sweep_method(runs: Sequence[Run], factors: Sequence[Factor]) -> str:
     combination of the factors' levels occurs (a full factorial), samples otherwise.
     """
     methods = {r.sweep_method for r in runs if r.sweep_method}
+    if not methods:
+        methods = {str(r.config["sweep"].get("method", "")) for r in runs
+                   if isinstance(r.config.get("sweep"), dict)} - {""}
     if methods:
         return "grid" if methods == {"grid"} else "samples"
     if len(factors) < 2:

@@ -14,7 +14,15 @@ import numpy as np
 
 from flexrun.report.arm import arm_lines, exaggeration
 from flexrun.report.runs import Run
-from flexrun.report.style import LETTERS, Overlay, ReportFigure, axis_label, new_figure, shorten
+from flexrun.report.style import (
+    LETTERS,
+    Overlay,
+    ReportFigure,
+    axis_label,
+    compact_ticks,
+    new_figure,
+    shorten,
+)
 
 __all__ = ["snapshot_figures", "snapshot_times"]
 
@@ -38,7 +46,12 @@ def snapshot_figures(runs: Sequence[Run]) -> list[ReportFigure]:
     from matplotlib import colormaps
     from matplotlib.colors import Normalize
 
-    shown = [r for r in runs if arm_lines(r, [0]) is not None][:_MAX_PANELS]
+    shown = []
+    for r in runs:
+        if len(shown) == _MAX_PANELS:
+            break
+        if arm_lines(r, [0]) is not None:
+            shown.append(r)
     if not shown:
         return []
     k = exaggeration(shown)
@@ -67,7 +80,7 @@ def snapshot_figures(runs: Sequence[Run]) -> list[ReportFigure]:
                      pad=8)
         ax.set_xlabel(axis_label("x", "m"), fontsize=9)
         ax.set_ylabel(axis_label("y", "m"), fontsize=9)
-        ax.tick_params(labelsize=8)
+        compact_ticks(ax)
         ax.grid(True, lw=0.3, alpha=0.6)
     for ax in axes[len(shown):]:
         ax.remove()

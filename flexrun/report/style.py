@@ -36,7 +36,7 @@ from flexrun.version import __version__
 
 __all__ = ["PAGE_SIZE", "Signal", "ReportFigure", "Overlay", "overlay_for", "new_figure",
            "draw_signals", "finish", "axis_label", "page_title", "footer_text", "run_digest",
-           "runs_pages", "STYLES", "LETTERS", "MAX_LINES", "PALETTE", "parameter_unit",
+           "runs_pages", "compact_ticks", "STYLES", "LETTERS", "MAX_LINES", "PALETTE", "parameter_unit",
            "shorten"]
 
 #: Page size [in] (A4 landscape).
@@ -61,7 +61,7 @@ _PARAM_UNITS = {
 }
 
 # Page geometry (figure fractions).
-_LEFT, _BOTTOM = 0.07, 0.10
+_LEFT, _BOTTOM = 0.08, 0.10
 _RIGHT_SINGLE, _RIGHT_MULTI = 0.87, 0.72
 _LEGEND_X = 0.835          # the run legend / colour bar column
 
@@ -164,13 +164,19 @@ def _sequential(values: Sequence[float]):
     return Normalize(lo, hi), cmap
 
 
+_FACTORS_CACHE: dict[str, Any] = {}
+
+
 def overlay_for(runs: Sequence[Run]) -> Overlay:
     """The :class:`Overlay` of ``runs`` (see the module notes)."""
     if len(runs) == 1:
         return Overlay("single")
     if len(runs) > MAX_LINES:
         return Overlay("band")
-    factors = varied_factors(runs)
+    key = tuple(id(r) for r in runs)
+    if _FACTORS_CACHE.get("key") != key:       # one flattening of the configs per run set
+        _FACTORS_CACHE.update(key=key, factors=varied_factors(runs), runs=list(runs))
+    factors = _FACTORS_CACHE["factors"]
     if len(factors) == 1 and factors[0].numeric:
         f = factors[0]
         norm, cmap = _sequential(f.values)
@@ -248,7 +254,7 @@ def new_figure(title: str, nrows: int, ncols: int, runs: Sequence[Run],
         y_top = top - 0.45
     if legend and legend[1]:
         handles, labels = legend
-        fig.legend(handles, [shorten(t, 30) for t in labels], loc="upper left",
+        fig.legend(handles, [shorten(t, 26) for t in labels], loc="upper left",
                    bbox_to_anchor=(_LEGEND_X, y_top), fontsize=7, frameon=False,
                    borderaxespad=0.0, handlelength=2.2)
     if caption:
@@ -268,9 +274,9 @@ def _run_legend(runs: Sequence[Run], overlay: Overlay):
                 [r.label for r in runs])
     if overlay.mode == "band":
         return ([Line2D([], [], color="0.2", lw=1.4), Patch(color="0.2", alpha=0.25),
-                 Line2D([], [], color="0.2", lw=0.6, ls="--")],
+                 Line2D([], [], color="0.2", lw=0.6, ls="--"), Line2D([], [], lw=0)],
                 [f"median of {len(runs)} runs", "5–95 % of the runs",
-                 "largest / smallest peak (named in the panel)"])
+                 "runs of largest/smallest peak", "(# = row of the runs page)"])
     return None
 
 
@@ -354,7 +360,8 @@ def _draw_band(ax, runs, signals, f) -> int:
             continue
         Y = f(Y)
         colour = PALETTE[(sig.colour if sig.colour is not None else j) % 10]
-        lo, med, hi = np.nanpercentile(Y, [5, 50, 95], axis=0)
+        pct = np.nanpercentile if np.isnan(Y).any() else np.percentile   # nan*: 20x slower
+        lo, med, hi = pct(Y, [5, 50, 95], axis=0)
         ax.fill_between(t, lo, hi, color=colour, alpha=0.25, lw=0)
         ax.plot(t, med, color=colour, lw=1.3, ls=sig.style)
         entries.append((Line2D([], [], color=colour, lw=1.3, ls=sig.style), sig.name))
@@ -363,9 +370,8 @@ def _draw_band(ax, runs, signals, f) -> int:
             peak = np.nanmax(np.abs(Y), axis=1)
             for which, k in (("max", int(np.nanargmax(peak))), ("min", int(np.nanargmin(peak)))):
                 ax.plot(t, Y[k], color=colour, lw=0.6, ls="--")
-                name = shorten(runs[idx[k]].label, 22)
                 entries.append((Line2D([], [], color=colour, lw=0.6, ls="--"),
-                                f"{which}: {name}"))
+                                f"{which}: run #{idx[k] + 1}"))
                 drawn += 1
     entries.append((Patch(color="0.3", alpha=0.25), "5–95 %"))
     ax.flexrun_legend = entries
@@ -388,7 +394,7 @@ def finish(ax, letter_index: int, title: str, xlabel: str, ylabel: str,
                  pad=8)
     ax.set_xlabel(xlabel, fontsize=9)
     ax.set_ylabel(shorten(ylabel, 34), fontsize=9)
-    ax.tick_params(labelsize=8)
+    compact_ticks(ax)
     ax.grid(True, lw=0.3, alpha=0.6)
     place = dict(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0,
                  fontsize=7, frameon=False, handlelength=2.0)
@@ -407,13 +413,28 @@ def finish(ax, letter_index: int, title: str, xlabel: str, ylabel: str,
         ax.legend(handles, [shorten(s.name, 16) for s in present], **place)
 
 
-def runs_pages(runs: Sequence[Run], per_column: int = 48, columns: int = 2,
-               ) -> list[ReportFigure]:
-    """The last page(s): every run of the report, its id, config hash and label."""
+def compact_ticks(ax, size: float = 8) -> None:
+    """Tick labels of at most about five characters: a power-of-ten offset above the axis
+    for values below 1e-3 or above 1e4 (a log axis keeps its own labels)."""
+    ax.tick_params(labelsize=size)
+    if ax.get_yscale() == "linear":
+        ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 4), useMathText=True)
+    ax.yaxis.get_offset_text().set_fontsize(size - 1)
+
+
+def runs_pages(runs: Sequence[Run], per_column: int = 48) -> list[ReportFigure]:
+    """The last page(s): every run of the report. Up to 96 runs: number, run id, config
+    hash and label in two columns; more: the run ids alone in six columns of 60 (labels and
+    hashes are one ``flexrun runs show`` away), so that 1000 runs take three pages."""
     from matplotlib.figure import Figure
 
-    rows = [f"{i + 1:>4}  {r.run_id}  {r.config_hash[:12]}  {shorten(r.label, 34)}"
-            for i, r in enumerate(runs)]
+    if len(runs) <= 2 * per_column:
+        columns, head = 2, "   #  run id            config hash   label"
+        rows = [f"{i + 1:>4}  {r.run_id}  {r.config_hash[:12]}  {shorten(r.label, 34)}"
+                for i, r in enumerate(runs)]
+    else:
+        columns, per_column, head = 6, 60, "   #  run id"
+        rows = [f"{i + 1:>4}  {r.run_id}" for i, r in enumerate(runs)]
     per_page = per_column * columns
     chunks = [rows[i:i + per_page] for i in range(0, len(rows), per_page)]
     out = []
@@ -422,13 +443,12 @@ def runs_pages(runs: Sequence[Run], per_column: int = 48, columns: int = 2,
         suffix = f" ({p + 1}/{len(chunks)})" if len(chunks) > 1 else ""
         fig.suptitle(f"Runs of this report: {len(runs)}, run-set digest "
                      f"{run_digest(runs)}{suffix}", fontsize=13, y=0.975)
-        head = "   #  run id            config hash   label"
         for c in range(columns):
             part = chunk[c * per_column:(c + 1) * per_column]
             if not part:
                 break
-            fig.text(0.03 + c * 0.49, 0.92, "\n".join([head, *part]), ha="left", va="top",
-                     fontsize=7, family="monospace")
+            fig.text(0.03 + c * 0.96 / columns, 0.92, "\n".join([head, *part]), ha="left",
+                     va="top", fontsize=7 if columns == 2 else 6.5, family="monospace")
         fig.text(0.01, 0.008, footer_text(runs), ha="left", va="bottom", fontsize=6,
                  color="0.35")
         out.append(ReportFigure("runs" + (f"_{p + 1}" if suffix else ""), fig, list(runs),

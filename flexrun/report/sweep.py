@@ -34,6 +34,7 @@ from flexrun.report.style import (
     Overlay,
     ReportFigure,
     axis_label,
+    compact_ticks,
     new_figure,
     parameter_unit,
     shorten,
@@ -227,8 +228,7 @@ def _factor_page(runs, factor: Factor, others: Sequence[Factor], names: Sequence
         ax.set_xlabel(shorten(axis_label(factor.key, parameter_unit(factor.key)), 40),
                       fontsize=8)
         ax.set_ylabel(axis_label("", unit).strip(), fontsize=8)
-        ax.tick_params(labelsize=7)
-        ax.yaxis.get_offset_text().set_fontsize(7)
+        compact_ticks(ax, 7)
         ax.grid(True, lw=0.3, alpha=0.6)
     for ax in axes[len(names):]:
         ax.remove()

@@ -1,0 +1,162 @@
+"""An animation of the deforming arm: ``flexrun animate RESULT... -o arm.gif``.
+
+Each frame draws the arm of every run from the mode shapes along its links
+(:func:`flexrun.report.arm.arm_lines`), the deflection exaggerated by a factor printed
+on the frame, the joints (rotors) as circles, the payload as a square, the reference
+arm (rigid, at theta_d) dashed when the run tracks one, and the time. Several runs are
+overlaid in distinct colours with a legend, for comparing controllers.
+
+GIF is written with Pillow; MP4 with ffmpeg when it is installed.
+"""
+
+from __future__ import annotations
+
+import shutil
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from flexrun.errors import StoreError
+from flexrun.io.atomic import atomic_path
+from flexrun.report.arm import arm_lines, exaggeration, lengths_of
+from flexrun.report.runs import Run
+from flexrun.report.style import PALETTE, shorten
+
+__all__ = ["write_animation", "frame_indices", "FORMATS"]
+
+#: Output suffixes and the writer they need.
+FORMATS = {".gif": "pillow", ".mp4": "ffmpeg"}
+
+
+def frame_indices(t: np.ndarray, fps: float, duration: float | None,
+                  t_end: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Sample indices and times of the frames.
+
+    Parameters
+    ----------
+    t : ndarray, shape (N,)
+        Sample times [s].
+    fps : float
+        Frames per second of the animation.
+    duration : float, optional
+        Length of the animation [s]; default the simulated span (real time).
+    t_end : float, optional
+        Last simulated time shown [s] (default the run's end).
+
+    Returns
+    -------
+    index : ndarray of int, shape (F,)
+    times : ndarray, shape (F,)
+        ``F = max(1, round(fps * duration))`` frames over ``[t0, t_end]``.
+    """
+    end = float(t[-1]) if t_end is None else min(float(t_end), float(t[-1]))
+    span = end - float(t[0])
+    duration = span if duration is None else duration
+    n = max(1, int(round(fps * duration)))
+    times = np.linspace(float(t[0]), end, n)
+    index = np.searchsorted(t, times).clip(0, len(t) - 1)
+    return index, times
+
+
+def write_animation(runs: Sequence[Run], output: str | Path, fps: float = 20.0,
+                    duration: float | None = None, t_end: float | None = None,
+                    scale: float | None = None, dpi: int = 80) -> tuple[Path, int, float]:
+    """Write the animation of ``runs`` to ``output`` (``.gif`` or ``.mp4``).
+
+    Parameters
+    ----------
+    runs : sequence of Run
+        Drawn on the same axes (the time axis of the first run sets the frames).
+    fps, duration, t_end : see :func:`frame_indices`.
+    scale : float, optional
+        Deflection exaggeration (default: :func:`~flexrun.report.arm.exaggeration`).
+    dpi : int
+
+    Returns
+    -------
+    (path, frames, scale)
+
+    Raises
+    ------
+    StoreError
+        Unknown suffix, no ffmpeg for MP4, a run whose arm cannot be drawn, a write error.
+    """
+    from matplotlib import animation
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+
+    output = Path(output)
+    writer_name = FORMATS.get(output.suffix.lower())
+    if writer_name is None:
+        raise StoreError(f"{output}: unknown animation format (use .gif or .mp4)")
+    if writer_name == "ffmpeg" and shutil.which("ffmpeg") is None:
+        raise StoreError(f"{output}: MP4 needs ffmpeg, which is not installed; use .gif")
+    k = exaggeration(runs) if scale is None else float(scale)
+    index, times = frame_indices(runs[0].t, fps, duration, t_end)
+    arms = []
+    for run in runs:
+        idx = np.searchsorted(run.t, times).clip(0, len(run.t) - 1)
+        drawn = arm_lines(run, idx, k)
+        if drawn is None:
+            raise StoreError(f"{run.result.path}: cannot draw the arm (no link angles, or "
+                             f"the model cannot be rebuilt from the stored config)")
+        ref = run.get("reference/theta_d")
+        L = lengths_of(run)
+        ghost = None
+        if ref is not None and L is not None:
+            th = np.cumsum(ref[idx], axis=1)
+            pts = np.concatenate([np.zeros((len(idx), 1)), np.exp(1j * th) * L], axis=1)
+            ghost = np.cumsum(pts, axis=1)
+            ghost = np.stack([ghost.real, ghost.imag], axis=-1)
+        arms.append((drawn, ghost))
+    pts = np.concatenate([np.concatenate([d[0].reshape(-1, 2)] + ([g.reshape(-1, 2)] if g
+                                         is not None else [])) for d, g in arms])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    centre, half = (lo + hi) / 2, 0.54 * max(float(np.max(hi - lo)), 1e-3)
+    fig = Figure(figsize=(6.4, 5.6))
+    ax = fig.add_axes([0.12, 0.1, 0.83, 0.78])
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] - half, centre[1] + half)
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_xlabel("x [m]", fontsize=9)
+    ax.set_ylabel("y [m]", fontsize=9)
+    ax.tick_params(labelsize=8)
+    ax.grid(True, lw=0.3, alpha=0.6)
+    title = runs[0].base_label if len(runs) == 1 else f"{len(runs)} runs"
+    fig.suptitle(shorten(title, 60), fontsize=11, y=0.975)
+    fig.text(0.12, 0.905, f"deflection × {k:g}   ○ rotors  □ payload"
+             + ("   -- reference (rigid)" if any(g is not None for _, g in arms) else ""),
+             fontsize=8, color="0.3")
+    stamp = ax.text(0.02, 0.97, "", transform=ax.transAxes, ha="left", va="top", fontsize=9,
+                    family="monospace")
+    artists = []
+    for r, (run, ((line, joints), ghost)) in enumerate(zip(runs, arms, strict=True)):
+        colour = PALETTE[r % len(PALETTE)]
+        g = ax.plot([], [], color=colour, lw=0.8, ls="--", alpha=0.6)[0] if ghost is not None \
+            else None
+        a = ax.plot([], [], color=colour, lw=2.0)[0]
+        j = ax.plot([], [], "o", color=colour, ms=6, mfc="white")[0]
+        p = ax.plot([], [], "s", color=colour, ms=7)[0]
+        artists.append((a, j, p, g))
+    if len(runs) > 1:
+        ax.legend([Line2D([], [], color=PALETTE[r % len(PALETTE)], lw=2)
+                   for r in range(len(runs))], [shorten(r.label, 28) for r in runs],
+                  loc="lower left", fontsize=7, frameon=True)
+    writer = animation.writers[writer_name](fps=fps)
+    try:
+        # the temporary name ends in the format's suffix: the writers pick the format by it
+        with atomic_path(output, ".tmp" + output.suffix) as tmp, writer.saving(fig, str(tmp),
+                                                                               dpi):
+            for f, t in enumerate(times):
+                for (a, j, p, g), ((line, joints), ghost) in zip(artists, arms, strict=True):
+                    a.set_data(line[f, :, 0], line[f, :, 1])
+                    j.set_data(joints[f, :-1, 0], joints[f, :-1, 1])
+                    p.set_data(joints[f, -1:, 0], joints[f, -1:, 1])
+                    if g is not None:
+                        g.set_data(ghost[f, :, 0], ghost[f, :, 1])
+                stamp.set_text(f"t = {t:6.3f} s")
+                writer.grab_frame()
+    except OSError as exc:
+        raise StoreError(f"cannot write the animation to {output}: {exc}") from None
+    return output, len(times), k

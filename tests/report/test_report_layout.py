@@ -1,0 +1,184 @@
+"""The pages as a reader sees them: nothing cut at the page edge, no legend on the data.
+
+For every page of a 1-run, 12-run (grid), 8-point LHS and 300-run report, matplotlib's
+renderer gives the extent of every text and legend: each lies inside the figure, and no
+legend overlaps an axes' data area or title. The 1-run report is a real short tracking run;
+the sweeps are synthetic results written through flexrun.io.hdf5.write_result
+(tests/report/synthetic.py).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from synthetic import base_run, grid, samples, write_sweep
+
+from flexrun.report import build_figures
+from flexrun.report.style import MAX_LINES, overlay_for
+
+
+@pytest.fixture(scope="module")
+def sweeps(tmp_path_factory):
+    base = base_run()
+    root = tmp_path_factory.mktemp("synthetic")
+    return {
+        "grid12": write_sweep(base, root / "grid12", grid(4, 3), "grid"),
+        "lhs8": write_sweep(base, root / "lhs8", samples(8), "lhs"),
+        "many300": write_sweep(base, root / "many300", samples(300), "random"),
+    }
+
+
+def _renderer(fig):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    return canvas.get_renderer()
+
+
+def _texts(fig):
+    """Every visible, non-empty text but the tick labels (those outside the view limits
+    exist without being drawn; the figure's tight bounding box covers the drawn ones)."""
+    from matplotlib.text import Text
+
+    ticks = set()
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            for tick in axis.get_major_ticks() + axis.get_minor_ticks():
+                ticks |= {id(tick.label1), id(tick.label2)}
+    return [t for t in fig.findobj(Text) if t.get_visible() and t.get_text().strip()
+            and id(t) not in ticks]
+
+
+def _inside(box, outer, tol=1.0):
+    return (box.x0 >= outer.x0 - tol and box.y0 >= outer.y0 - tol
+            and box.x1 <= outer.x1 + tol and box.y1 <= outer.y1 + tol)
+
+
+def _overlap(a, b, tol=0.5) -> bool:
+    return (min(a.x1, b.x1) - max(a.x0, b.x0) > tol) and (min(a.y1, b.y1) - max(a.y0, b.y0)
+                                                          > tol)
+
+
+def check_page(page) -> None:
+    fig = page.figure
+    r = _renderer(fig)
+    frame = fig.bbox
+    # every text: figure texts, titles, axis labels, legend entries, tick labels drawn
+    for t in _texts(fig):
+        assert _inside(t.get_window_extent(r), frame), (page.name, t.get_text()[:60])
+    tight = fig.get_tightbbox(r)            # inches; includes the tick labels drawn
+    assert _inside(tight, fig.bbox_inches, tol=0.02), (page.name, tight, fig.bbox_inches)
+    legends = list(fig.legends) + [ax.get_legend() for ax in fig.axes if ax.get_legend()]
+    for leg in legends:
+        box = leg.get_window_extent(r)
+        assert _inside(box, frame), (page.name, "legend off the page")
+        for ax in fig.axes:
+            assert not _overlap(box, ax.bbox), (page.name, "legend on the data of",
+                                                ax.get_title(loc="left"))
+            for title in (ax.title, ax._left_title):
+                if title.get_text():
+                    assert not _overlap(box, title.get_window_extent(r)), (
+                        page.name, "legend on the title", title.get_text())
+        for other in legends:
+            if other is not leg:
+                assert not _overlap(box, other.get_window_extent(r)), (page.name,
+                                                                      "legends overlap")
+    # a panel's labels stay clear of its neighbours' data
+    for ax in fig.axes:
+        for lab in (ax.yaxis.label, ax._left_title):
+            if not lab.get_text():
+                continue
+            ext = lab.get_window_extent(r)
+            for other in fig.axes:
+                if other is not ax:
+                    assert not _overlap(ext, other.bbox), (page.name, lab.get_text())
+
+
+def test_one_run_report_pages_are_readable(simulate_case):
+    from conftest import REFERENCE, SHORT
+
+    path = simulate_case("model4_bangbang", SHORT, *REFERENCE)
+    pages = build_figures([path])
+    assert [p.kind for p in pages] == ["response", "response", "control", "control", "energy",
+                                       "snapshots"]
+    for page in pages:
+        check_page(page)
+
+
+@pytest.mark.parametrize("name, mode", [("grid12", "distinct"), ("lhs8", "distinct"),
+                                        ("many300", "band")])
+def test_sweep_report_pages_are_readable(sweeps, name, mode):
+    start = time.perf_counter()
+    pages = build_figures([sweeps[name]])
+    runs = pages[0].runs
+    assert overlay_for(runs).mode == mode
+    kinds = [p.kind for p in pages]
+    assert kinds.count("sweep") >= 2 and kinds[-1] == "runs"
+    for page in pages:
+        check_page(page)                 # draws the page: build plus render is timed
+    elapsed = time.perf_counter() - start
+    if name == "many300":
+        # the median and band, not 300 lines, and a footer of one line
+        ax = next(p for p in pages if p.name == "response_link1").figure.axes[0]
+        assert len(ax.lines) <= 4 * 3 and len(runs) > MAX_LINES
+        assert "300 runs" in pages[0].figure.texts[-1].get_text()
+        # generous bound on a shared machine; the 15 s target is measured by
+        # benchmarks/report_bench.py
+        assert elapsed < 120, elapsed
+
+
+def test_lhs_pages_are_scatter_plots_per_parameter(sweeps):
+    pages = [p for p in build_figures([sweeps["lhs8"]]) if p.kind == "sweep"]
+    names = {p.name for p in pages}
+    assert {"sweep_payload_mass", "sweep_links_0_EI"} <= names   # a page per parameter
+    for page in pages:
+        assert not any(t.get_text().startswith("varies") for t in page.figure.texts)
+        for ax in page.figure.axes:
+            if getattr(ax, "_colorbar", None) is None:
+                assert not ax.lines and ax.collections        # points, never lines
+
+
+def test_ordered_parameter_gets_a_colour_bar(tmp_path):
+    base = base_run()
+    d = write_sweep(base, tmp_path / "mass", [{"payload.mass": m} for m in
+                                              (0.0, 0.1, 0.2, 0.3, 0.4)], "grid")
+    pages = build_figures([d])
+    fig = pages[0].figure
+    (cbar,) = [a for a in fig.axes if getattr(a, "_colorbar", None) is not None]
+    assert cbar.get_ylabel() == "payload.mass [kg]"
+    colours = [tuple(line.get_color()) for line in fig.axes[0].lines]
+    assert len(set(colours)) == 5 and not fig.legends
+    for page in pages:
+        check_page(page)
+
+
+def test_animation_has_the_requested_frames(simulate_case, tmp_path):
+    from PIL import Image
+
+    from conftest import REFERENCE, SHORT
+    from flexrun.report.animation import write_animation
+    from flexrun.report.runs import load_runs
+
+    path = simulate_case("model4_bangbang", SHORT, *REFERENCE)
+    runs = load_runs([path, simulate_case("model4_bangbang", SHORT)])
+    out, frames, k = write_animation(runs, tmp_path / "arm.gif", fps=10, duration=1.2,
+                                     dpi=40)
+    assert frames == 12 and k >= 1
+    with Image.open(out) as im:
+        assert im.n_frames == 12
+    assert not list(tmp_path.glob(".*"))                     # no temporary file left
+
+
+def test_arm_lines_follow_the_tip_deflection(simulate_case):
+    from conftest import SHORT
+    from flexrun.report.arm import arm_lines
+    from flexrun.report.runs import load_runs
+
+    (run,) = load_runs([simulate_case("model4_bangbang", SHORT)])
+    idx = np.array([0, len(run.t) // 2, len(run.t) - 1])
+    line, joints = arm_lines(run, idx, k=1.0)
+    # at true scale the tip of the centre line is the stored end effector
+    np.testing.assert_allclose(joints[:, -1], run.get("outputs/end_effector")[idx], atol=1e-9)
