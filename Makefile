@@ -7,7 +7,7 @@ install:
 	$(PY) -m pip install --quiet -e ".[dev]"
 
 # Main job: install, simulate the paper's cases (bang-bang Models I-IV, and the Model IV
-# tracking case under three controllers), write two reports.
+# tracking case under three controllers), write two reports and one animation.
 demo: install
 	$(PY) -m flexrun simulate experiments/paper/model1_bangbang.toml -o results/paper
 	$(PY) -m flexrun simulate experiments/paper/model2_bangbang.toml -o results/paper
@@ -18,6 +18,7 @@ demo: install
 	$(PY) -m flexrun simulate experiments/paper/model4_composite.toml -o results/control
 	$(PY) -m flexrun simulate experiments/paper/model4_lqr_tracking.toml -o results/control
 	$(PY) -m flexrun report results/control -o results/control_report.pdf
+	$(PY) -m flexrun animate results/control/*.h5 -o results/control_arm.gif --until 4 --fps 15
 
 test: install
 	MPLBACKEND=Agg $(PY) -m pytest -q

@@ -131,7 +131,7 @@ def write_animation(runs: Sequence[Run], output: str | Path, fps: float = 20.0,
     stamp = ax.text(0.02, 0.97, "", transform=ax.transAxes, ha="left", va="top", fontsize=9,
                     family="monospace")
     artists = []
-    for r, (run, ((line, joints), ghost)) in enumerate(zip(runs, arms, strict=True)):
+    for r, (_, ghost) in enumerate(arms):
         colour = PALETTE[r % len(PALETTE)]
         g = ax.plot([], [], color=colour, lw=0.8, ls="--", alpha=0.6)[0] if ghost is not None \
             else None

@@ -7,6 +7,7 @@ a label that is unique within the report.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -389,7 +390,8 @@ def assign_labels(runs: Sequence[Run]) -> None:
     When every run has the same stored label (a sweep), the label is the parameter values
     alone and :func:`common_label` gives the shared part for titles.
     """
-    base = [r.base_label for r in runs]
+    # a sweep names its points "<name> [key=value, ...]": the part before the brackets
+    base = [re.sub(r"\s*\[[^\]]*\]$", "", r.base_label) or r.base_label for r in runs]
     if len(set(base)) == len(base):
         for r, b in zip(runs, _differing_words(base), strict=True):
             r.label = b
@@ -461,7 +463,7 @@ def _short_names(keys: Sequence[str]) -> list[str]:
 
 def _fmt_value(v: Any) -> str:
     if isinstance(v, float):
-        return f"{v:.4g}"
+        return f"{v:.3g}"
     return str(v)
 
 

@@ -36,8 +36,8 @@ from flexrun.version import __version__
 
 __all__ = ["PAGE_SIZE", "Signal", "ReportFigure", "Overlay", "overlay_for", "new_figure",
            "draw_signals", "finish", "axis_label", "page_title", "footer_text", "run_digest",
-           "runs_pages", "compact_ticks", "STYLES", "LETTERS", "MAX_LINES", "PALETTE", "parameter_unit",
-           "shorten"]
+           "runs_pages", "compact_ticks", "STYLES", "LETTERS", "MAX_LINES", "PALETTE",
+           "parameter_unit", "shorten"]
 
 #: Page size [in] (A4 landscape).
 PAGE_SIZE = (11.69, 8.27)
@@ -201,7 +201,8 @@ def axis_label(quantity: str, unit: str) -> str:
 def new_figure(title: str, nrows: int, ncols: int, runs: Sequence[Run],
                subtitle: str | None = None, legend: tuple[list, list[str]] | None = None,
                overlay: Overlay | None = None, caption: str | None = None,
-               colourbar: tuple[Any, Any, str] | None = None, hspace: float = 0.62):
+               colourbar: tuple[Any, Any, str] | None = None, hspace: float = 0.62,
+               bottom_extra: float = 0.0):
     """A page with an ``nrows`` x ``ncols`` grid of panels.
 
     Parameters
@@ -215,6 +216,8 @@ def new_figure(title: str, nrows: int, ncols: int, runs: Sequence[Run],
         A note under the panels (wrapped).
     colourbar : (norm, cmap, label), optional
         A colour bar in the right-hand column (default: the overlay's, when ordered).
+    hspace, bottom_extra : float
+        Space between rows, extra space under the panels (rotated tick labels).
 
     Returns
     -------
@@ -233,7 +236,8 @@ def new_figure(title: str, nrows: int, ncols: int, runs: Sequence[Run],
     has_column = bool(legend and legend[1]) or colourbar is not None or overlay.multi
     fig = Figure(figsize=PAGE_SIZE)
     top = 0.86 if subtitle else 0.89
-    bottom = _BOTTOM + (0.035 * min(caption.count("\n") + 1, 3) if caption else 0.0)
+    lines = textwrap.wrap(caption, 190)[:3] if caption else []
+    bottom = _BOTTOM + 0.028 * len(lines) + bottom_extra
     right = _RIGHT_MULTI if has_column else _RIGHT_SINGLE
     grid = fig.add_gridspec(nrows, ncols, left=_LEFT, right=right, top=top, bottom=bottom,
                             hspace=hspace, wspace=0.55 if ncols > 1 else 0.2)
@@ -257,9 +261,9 @@ def new_figure(title: str, nrows: int, ncols: int, runs: Sequence[Run],
         fig.legend(handles, [shorten(t, 26) for t in labels], loc="upper left",
                    bbox_to_anchor=(_LEGEND_X, y_top), fontsize=7, frameon=False,
                    borderaxespad=0.0, handlelength=2.2)
-    if caption:
-        text = "\n".join(textwrap.wrap(caption, 190)[:3])
-        fig.text(_LEFT, 0.035, text, ha="left", va="bottom", fontsize=7.5, color="0.2")
+    if lines:
+        fig.text(_LEFT, 0.03, "\n".join(lines), ha="left", va="bottom", fontsize=7.5,
+                 color="0.2")
     fig.text(0.01, 0.008, footer_text(runs), ha="left", va="bottom", fontsize=6,
              color="0.35")
     return fig, axes
@@ -276,7 +280,7 @@ def _run_legend(runs: Sequence[Run], overlay: Overlay):
         return ([Line2D([], [], color="0.2", lw=1.4), Patch(color="0.2", alpha=0.25),
                  Line2D([], [], color="0.2", lw=0.6, ls="--"), Line2D([], [], lw=0)],
                 [f"median of {len(runs)} runs", "5–95 % of the runs",
-                 "runs of largest/smallest peak", "(# = row of the runs page)"])
+                 "largest/smallest-peak run", "(# = row on the runs page)"])
     return None
 
 

@@ -94,7 +94,7 @@ def _positions(factor: Factor) -> tuple[np.ndarray, list | None]:
     levels = factor.levels()
     index = {repr(v): i for i, v in enumerate(levels)}
     x = np.array([index[repr("none" if v is None else v)] for v in factor.values], float)
-    return x, [shorten(str(v), 14) for v in levels]
+    return x, [shorten(str(v), 16) for v in levels]
 
 
 def _display(name: str, y: np.ndarray) -> tuple[np.ndarray, str]:
@@ -177,6 +177,7 @@ def _factor_page(runs, factor: Factor, others: Sequence[Factor], names: Sequence
     from matplotlib.lines import Line2D
 
     x, ticks = _positions(factor)
+    rotate = ticks is not None and sum(len(t) for t in ticks) > 24
     lines = method == "grid" and ticks is None
     colours, legend, colourbar = _colouring(others, len(runs))
     keys = [tuple(repr(g.values[i]) for g in others) for i in range(len(runs))]
@@ -201,7 +202,8 @@ def _factor_page(runs, factor: Factor, others: Sequence[Factor], names: Sequence
     fig, axes = new_figure(f"{head}: metrics against {factor.key}{suffix}", nrows, ncols,
                            runs, subtitle=subtitle, legend=(handles, labels),
                            overlay=Overlay("single"), caption=note or None,
-                           colourbar=colourbar, hspace=0.75)
+                           colourbar=colourbar, hspace=0.9 if rotate else 0.75,
+                           bottom_extra=0.05 if rotate else 0.0)
     for n_ax, (ax, name) in enumerate(zip(axes, names, strict=False)):
         y, unit = _display(name, table[name])
         info = metric_info(name)
@@ -219,7 +221,7 @@ def _factor_page(runs, factor: Factor, others: Sequence[Factor], names: Sequence
         if ticks is not None:
             ax.set_xticks(range(len(ticks)), ticks)
             ax.set_xlim(-0.5, len(ticks) - 0.5)
-            if sum(len(t) for t in ticks) > 24:
+            if rotate:
                 for lab in ax.get_xticklabels():
                     lab.set_rotation(20)
                     lab.set_ha("right")

@@ -14,8 +14,8 @@ from flexrun.runner import RunResult, simulate
 
 REPO = Path(__file__).resolve().parents[2]
 CASE = REPO / "experiments" / "paper" / "model4_bangbang.toml"
-SHORT = ("solver.t_end=0.6", "solver.output_dt=0.005", "reference.theta0=[0.0, 0.0]", "reference.thetaf=[0.5, 0.2]",
-         "reference.t_d=0.4")
+SHORT = ("solver.t_end=0.6", "solver.output_dt=0.005", "reference.theta0=[0.0, 0.0]",
+         "reference.thetaf=[0.5, 0.2]", "reference.t_d=0.4")
 
 
 def base_run() -> RunResult:

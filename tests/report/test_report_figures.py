@@ -163,8 +163,7 @@ def test_sweep_page_metric_against_parameter(mass_sweep):
     assert factor.key == "payload.mass" and factor.numeric
     # directory runs are sorted by the varied parameter, labels name it
     assert [r.config["payload"]["mass"] for r in runs] == [0.1, 0.2, 0.3]
-    assert [r.label for r in runs] == ["payload.mass=0.1", "payload.mass=0.2",
-                                       "payload.mass=0.3"]
+    assert [r.label for r in runs] == ["mass=0.1", "mass=0.2", "mass=0.3"]
     pages = pages_of(mass_sweep)
     sweeps = by_kind(pages, "sweep")
     from flexrun.catalogue import metric_info

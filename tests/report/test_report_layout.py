@@ -20,8 +20,12 @@ from flexrun.report.style import MAX_LINES, overlay_for
 
 
 @pytest.fixture(scope="module")
-def sweeps(tmp_path_factory):
-    base = base_run()
+def base():
+    return base_run()
+
+
+@pytest.fixture(scope="module")
+def sweeps(tmp_path_factory, base):
     root = tmp_path_factory.mktemp("synthetic")
     return {
         "grid12": write_sweep(base, root / "grid12", grid(4, 3), "grid"),
@@ -86,6 +90,14 @@ def check_page(page) -> None:
             if other is not leg:
                 assert not _overlap(box, other.get_window_extent(r)), (page.name,
                                                                       "legends overlap")
+    # the page's own texts (title, subtitle, notes, footer) stay clear of every panel,
+    # its tick labels and axis labels included
+    for t in fig.texts + ([fig._suptitle] if fig._suptitle else []):
+        if not t.get_text().strip():
+            continue
+        ext = t.get_window_extent(r)
+        for ax in fig.axes:
+            assert not _overlap(ext, ax.get_tightbbox(r)), (page.name, t.get_text()[:50])
     # a panel's labels stay clear of its neighbours' data
     for ax in fig.axes:
         for lab in (ax.yaxis.label, ax._left_title):
@@ -141,8 +153,7 @@ def test_lhs_pages_are_scatter_plots_per_parameter(sweeps):
                 assert not ax.lines and ax.collections        # points, never lines
 
 
-def test_ordered_parameter_gets_a_colour_bar(tmp_path):
-    base = base_run()
+def test_ordered_parameter_gets_a_colour_bar(tmp_path, base):
     d = write_sweep(base, tmp_path / "mass", [{"payload.mass": m} for m in
                                               (0.0, 0.1, 0.2, 0.3, 0.4)], "grid")
     pages = build_figures([d])
@@ -156,9 +167,9 @@ def test_ordered_parameter_gets_a_colour_bar(tmp_path):
 
 
 def test_animation_has_the_requested_frames(simulate_case, tmp_path):
+    from conftest import REFERENCE, SHORT
     from PIL import Image
 
-    from conftest import REFERENCE, SHORT
     from flexrun.report.animation import write_animation
     from flexrun.report.runs import load_runs
 
@@ -174,6 +185,7 @@ def test_animation_has_the_requested_frames(simulate_case, tmp_path):
 
 def test_arm_lines_follow_the_tip_deflection(simulate_case):
     from conftest import SHORT
+
     from flexrun.report.arm import arm_lines
     from flexrun.report.runs import load_runs
 
@@ -182,3 +194,15 @@ def test_arm_lines_follow_the_tip_deflection(simulate_case):
     line, joints = arm_lines(run, idx, k=1.0)
     # at true scale the tip of the centre line is the stored end effector
     np.testing.assert_allclose(joints[:, -1], run.get("outputs/end_effector")[idx], atol=1e-9)
+
+
+def test_categorical_comparison_pages_are_readable(simulate_case):
+    """Two presets: distinct colours, a categorical sweep page (points, no lines)."""
+    from conftest import SHORT
+
+    pages = build_figures([simulate_case("model1_bangbang", SHORT),
+                           simulate_case("model2_bangbang", SHORT)])
+    sweep = next(p for p in pages if p.kind == "sweep")
+    assert all(not ax.lines for ax in sweep.figure.axes)
+    for page in pages:
+        check_page(page)

@@ -1,0 +1,64 @@
+"""Time of a 300-run report (issue 14's target: under 15 s), next to a 1-run report as
+the baseline measured in the same run.
+
+The runs are synthetic (tests/report/synthetic.py: one real 0.6 s Model IV tracking run
+copied into 300 result files with sampled payload mass and EI, written through
+flexrun.io.hdf5.write_result). Prints the median over ``--repeat`` builds of
+(a) build_figures (reading the files included) and (b) writing the PDF.
+
+Usage::
+
+    python benchmarks/report_bench.py [--runs 300] [--repeat 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "report"))
+
+from synthetic import base_run, samples, write_sweep  # noqa: E402
+
+from flexrun.report import build_figures, write_pdf  # noqa: E402
+
+
+def _time(inputs, out: Path, repeat: int) -> tuple[float, float, int]:
+    build, write = [], []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        pages = build_figures(inputs)
+        t1 = time.perf_counter()
+        write_pdf(pages, out)
+        t2 = time.perf_counter()
+        build.append(t1 - t0)
+        write.append(t2 - t1)
+    return statistics.median(build), statistics.median(write), len(pages)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=300)
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    base = base_run()
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        many = write_sweep(base, root / "many", samples(args.runs), "random")
+        one = write_sweep(base, root / "one", samples(1), "random")
+        print(f"{'report':<14}{'pages':>6}{'build [s]':>11}{'PDF [s]':>9}{'total [s]':>11}")
+        for name, d in (("1 run", one), (f"{args.runs} runs", many)):
+            b, w, n = _time([d], root / f"{name}.pdf", args.repeat)
+            print(f"{name:<14}{n:>6}{b:>11.2f}{w:>9.2f}{b + w:>11.2f}")
+
+
+if __name__ == "__main__":
+    main()
