@@ -120,6 +120,15 @@ METRICS: dict[str, MetricInfo] = dict([
     _m("phase_margin", "deg", "phase margin of the loop broken at torque input i", "joint"),
     _m("loop_bandwidth", "rad/s", "-3 dB bandwidth of L_i / (1 + L_i) for the loop broken "
        "at torque input i", "joint"),
+    # closed loop about the final configuration (flexrun.analysis)
+    _m("final_loop_max_real", "1/s", "largest real part of the closed-loop poles of the "
+       "loop linearised about the final configuration", title="final-loop max Re λ"),
+    _m("gain_margin", "dB", "gain margin of the loop broken at each torque input (inf: "
+       "none)", "joint"),
+    _m("phase_margin", "deg", "phase margin of the loop broken at each torque input (inf: "
+       "none)", "joint"),
+    _m("loop_bandwidth", "rad/s", "bandwidth of the loop broken at each torque input (NaN: "
+       "none)", "joint"),
     # store bookkeeping (runs ls columns)
     _m("wall_time_s", "s", "wall-clock time of the run", title="wall time"),
 ])

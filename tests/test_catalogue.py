@@ -63,3 +63,12 @@ def test_end_effector_error_against_rigid_reference():
     assert 0 < m["rms_end_effector_error"] < m["max_end_effector_error"]
     assert rigid_end_effector(np.array([[np.pi / 2, -np.pi / 2]]), [1, 2]) == pytest.approx(
         np.array([[2.0, 1.0]]))
+
+
+def test_controlled_run_metrics_are_catalogued(simulate_case):
+    from flexrun.io.hdf5 import read_result
+
+    res = read_result(simulate_case("model4_computed_torque", "solver.t_end=0.3",
+                                    "reference.t_d=0.2"))
+    missing = [k for k in res.metrics if k not in METRICS]
+    assert not missing
