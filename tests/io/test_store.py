@@ -11,7 +11,8 @@ import pytest
 
 from flexrun.config import parse_config
 from flexrun.errors import StoreError
-from flexrun.io.store import Manifest, Store, failed_result
+from flexrun.io.manifest import Manifest
+from flexrun.io.store import Store, failed_result
 from flexrun.runner import run_to_store
 
 BASE = {"preset": "III", "input": {"type": "bang-bang", "amplitude": 0.2, "duration": 0.1},
