@@ -145,6 +145,7 @@ def modal_caption(runs: Sequence[Run], links: Sequence[int]) -> str:
         phi_l = modes.tip_values()[0]
         tip = ", ".join(f"φ{i + 1}{j + 1}(l) = {v:.3g}" for j, v in enumerate(phi_l[:3]))
         parts.append(f"link {i + 1}: ρl = {modes.mass:.3g} kg, tip body "
-                     f"M_t = {modes.tip.mass:.3g} kg, {tip}")
+                     f"M_t = {modes.tip.mass:.3g} kg, I_t = {modes.tip.inertia:.3g} kg m², "
+                     f"{tip}")
     who = f" ({run.label})" if len(runs) > 1 else ""
     return text + "; " + "; ".join(parts) + who + "."
