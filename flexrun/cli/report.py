@@ -35,8 +35,9 @@ def report(inputs: tuple[str, ...], output: Path, fmt: str | None, dpi: int, sep
     (STORE/sweeps/<id>.json) may be given as a path too.
 
     Several results are overlaid on the same axes (runs with the same number of links),
-    labelled from their configs. Every page has a footer with run ids, config hashes and
-    the flexrun version.
+    labelled by what differs between their configs; more than 12 runs are drawn as median
+    and 5-95 % band. Every page has a one-line footer (flexrun version, run id or run
+    count and digest); with several runs the last page lists every run id.
     """
     import matplotlib
 

@@ -31,12 +31,15 @@ _MAX_PANELS = 4
 
 def snapshot_times(run: Run, count: int = 9) -> np.ndarray:
     """Sample indices of ``count`` instants spread over the run's active part: up to the
-    end of the reference (plus half as long again) when there is one, else the whole run."""
+    end of the reference plus half as long again when there is one, else three times the
+    input pulse's duration (bang-bang), else the whole run."""
     t = run.t
     end = t[-1]
-    ref = run.config.get("reference")
+    ref, inp = run.config.get("reference"), run.config.get("input")
     if isinstance(ref, dict) and "t_d" in ref:
         end = min(end, 1.5 * float(ref["t_d"]))
+    elif isinstance(inp, dict) and isinstance(inp.get("duration"), int | float):
+        end = min(end, 3.0 * float(inp["duration"]))        # the pulse and its ringing
     targets = np.linspace(t[0], end, count)
     return np.unique(np.searchsorted(t, targets).clip(0, len(t) - 1))
 
@@ -75,7 +78,12 @@ def snapshot_figures(runs: Sequence[Run]) -> list[ReportFigure]:
             ax.plot(joints[f, :-1, 0], joints[f, :-1, 1], "o", color=colour, ms=4,
                     mfc="white")
             ax.plot(joints[f, -1:, 0], joints[f, -1:, 1], "s", color=colour, ms=5)
-        ax.set_aspect("equal", adjustable="datalim")
+        pts = np.concatenate([line.reshape(-1, 2), joints.reshape(-1, 2)])
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        centre, half = (lo + hi) / 2, 0.55 * max(float(np.max(hi - lo)), 1e-3)
+        ax.set_xlim(centre[0] - half, centre[0] + half)
+        ax.set_ylim(centre[1] - half, centre[1] + half)
+        ax.set_aspect("equal", adjustable="box")      # square panel, the arm fills it
         ax.set_title(shorten(f"({LETTERS[p]}) {run.label}", 48), loc="left", fontsize=10,
                      pad=8)
         ax.set_xlabel(axis_label("x", "m"), fontsize=9)
