@@ -50,6 +50,11 @@ class RunResult:
     metrics : dict
     info : dict
         Solver diagnostics (``nfev``, ``n_steps``, ``message``), wall time.
+    analysis : dict of str to ndarray
+        The ``/analysis`` datasets (``simulate(..., analyze=True)``, docs/analysis.md) and
+        ``"analysis/pairs"``, the transfer pairs in order; empty otherwise.
+    analysis_units : dict of str to str
+        Their units.
     """
 
     config: Config
@@ -62,6 +67,8 @@ class RunResult:
     modes: dict[str, np.ndarray]
     metrics: dict[str, Any]
     info: dict[str, Any] = field(default_factory=dict)
+    analysis: dict[str, np.ndarray] = field(default_factory=dict)
+    analysis_units: dict[str, str] = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -199,8 +206,16 @@ def _closed_loop_metrics(config: Config, model, controller, reference) -> dict[s
         return {}
 
 
-def simulate(config: Config | str | Path, overrides=(), *, allow_large: bool = False
-             ) -> RunResult:
+def _analysis(config: Config, model, controller, reference
+              ) -> tuple[dict[str, Any], dict[str, str]]:
+    from flexrun.analysis.api import ANALYSIS_UNITS, result_analysis
+
+    data, pairs = result_analysis(config, model, controller, reference)
+    return {**data, "analysis/pairs": pairs}, dict(ANALYSIS_UNITS)
+
+
+def simulate(config: Config | str | Path, overrides=(), *, allow_large: bool = False,
+             analyze: bool = False) -> RunResult:
     """Run one configuration.
 
     Parameters
@@ -209,6 +224,9 @@ def simulate(config: Config | str | Path, overrides=(), *, allow_large: bool = F
         A validated config, or a TOML file to load (with ``overrides``).
     allow_large : bool
         Skip the limits of :mod:`flexrun.limits` (steps, result size).
+    analyze : bool
+        Also compute the linear analysis of the config (``RunResult.analysis``, written to
+        ``/analysis``; docs/analysis.md).
 
     Returns
     -------
@@ -267,17 +285,19 @@ def simulate(config: Config | str | Path, overrides=(), *, allow_large: bool = F
     if len(t):
         metrics.update(controller.metrics(data))
         metrics.update(_closed_loop_metrics(config, model, controller, reference))
+    analysis, units = _analysis(config, model, controller, reference) if analyze else ({}, {})
     info["wall_time_s"] = time.perf_counter() - start
     return RunResult(config, run_id(config), config_hash(config),
-                     "ok" if error is None else "failed", error, t, data, modes, metrics, info)
+                     "ok" if error is None else "failed", error, t, data, modes, metrics, info,
+                     analysis, units)
 
 
-def run_to_store(config: Config, store: str | Path = "results", *, allow_large: bool = False
-                 ) -> tuple[RunResult, Path]:
+def run_to_store(config: Config, store: str | Path = "results", *, allow_large: bool = False,
+                 analyze: bool = False) -> tuple[RunResult, Path]:
     """Simulate and write ``STORE/<run_id>.h5`` atomically. Returns the result and the path."""
     from flexrun.io.hdf5 import write_result
 
-    result = simulate(config, allow_large=allow_large)
+    result = simulate(config, allow_large=allow_large, analyze=analyze)
     path = Path(store) / f"{result.run_id}.h5"
     write_result(result, path)
     return result, path

@@ -21,7 +21,22 @@ from flexrun.errors import ConfigError, ModelError
 from flexrun.runner import build_model
 
 __all__ = ["linearize", "analyze", "model_of", "initial_theta", "parse_at", "THETA_KEY",
-           "closed_loop_of", "closed_loop_dict", "closed_loop_metrics"]
+           "closed_loop_of", "closed_loop_dict", "closed_loop_metrics", "result_analysis",
+           "ANALYSIS_UNITS"]
+
+#: Units of the ``/analysis`` datasets of a result file (``simulate --analyze``).
+ANALYSIS_UNITS = {
+    "analysis/theta": "rad",
+    "analysis/pinned/omega_undamped": "rad/s", "analysis/pinned/omega": "rad/s",
+    "analysis/pinned/zeta": "-", "analysis/pinned/rigid_modes": "-",
+    "analysis/clamped/omega_undamped": "rad/s", "analysis/clamped/omega": "rad/s",
+    "analysis/clamped/zeta": "-", "analysis/clamped/rigid_modes": "-",
+    "analysis/transfer/poles": "1/s", "analysis/transfer/zeros": "1/s",
+    "analysis/transfer/dc_gain": "output unit/(N m)", "analysis/transfer/nonminimum_phase": "-",
+    "analysis/closed_loop/poles": "1/s", "analysis/closed_loop/max_real": "1/s",
+    "analysis/closed_loop/gain_margin": "dB", "analysis/closed_loop/phase_margin": "deg",
+    "analysis/closed_loop/bandwidth": "rad/s",
+}
 
 #: ``--sweep-at theta.K=...`` varies link angle K (0-based, as ``initial.theta.K``).
 THETA_KEY = "theta"
@@ -132,6 +147,58 @@ def closed_loop_metrics(cl) -> dict[str, Any]:
             "phase_margin": np.array([m.phase_margin_deg for m in cl.loops]),
             "loop_bandwidth": np.array([np.nan if m.bandwidth is None else m.bandwidth
                                         for m in cl.loops])}
+
+
+def _padded(rows: list[list[list[float]]]) -> np.ndarray:
+    """Lists of ``[re, im]`` of different lengths as one (k, m, 2) array, NaN-padded."""
+    m = max((len(r) for r in rows), default=0)
+    out = np.full((len(rows), m, 2), np.nan)
+    for i, r in enumerate(rows):
+        if r:
+            out[i, :len(r)] = r
+    return out
+
+
+def result_analysis(config: Config, model, controller=None, reference=None
+                    ) -> tuple[dict[str, np.ndarray], str]:
+    """The ``/analysis`` datasets of a result file and the list of its pairs.
+
+    At the config's initial angles: pinned and clamped modes, every default pair (poles and
+    zeros NaN-padded to ``(pairs, m, 2)`` as ``[re, im]``, ``dc_gain`` NaN where none), and
+    for a controlled config the closed loop about the final configuration (infinite margins
+    as inf, no bandwidth as NaN).
+
+    Returns
+    -------
+    datasets : dict of str to ndarray
+        Keyed by result-file path (``"analysis/pinned/omega_undamped"`` ...), units in
+        :data:`ANALYSIS_UNITS`.
+    pairs : str
+        ``"tau1:theta1,tau1:tip1,..."``, the order of the first axis of the transfer
+        datasets.
+    """
+    conf = analyze_configuration(model, initial_theta(config, model.n))
+    d: dict[str, np.ndarray] = {"analysis/theta": np.asarray(conf["theta"], float)}
+    for kind in ("pinned", "clamped"):
+        for k in ("omega_undamped", "omega", "zeta"):
+            d[f"analysis/{kind}/{k}"] = np.asarray(conf[kind][k], float)
+        d[f"analysis/{kind}/rigid_modes"] = np.asarray(conf[kind]["rigid_modes"], float)
+    tr = conf["transfer"]
+    d["analysis/transfer/poles"] = _padded([t["poles"] for t in tr])
+    d["analysis/transfer/zeros"] = _padded([t["zeros"] for t in tr])
+    d["analysis/transfer/dc_gain"] = np.array([np.nan if t["dc_gain"] is None
+                                               else t["dc_gain"] for t in tr], float)
+    d["analysis/transfer/nonminimum_phase"] = np.array([t["nonminimum_phase"] for t in tr],
+                                                       float)
+    cl = closed_loop_of(config, model, controller, reference)
+    if cl is not None:
+        m = closed_loop_metrics(cl)
+        d["analysis/closed_loop/poles"] = _padded([[[p.real, p.imag] for p in cl.poles]])[0]
+        d["analysis/closed_loop/max_real"] = np.asarray(cl.max_real, float)
+        d["analysis/closed_loop/gain_margin"] = m["gain_margin"]
+        d["analysis/closed_loop/phase_margin"] = m["phase_margin"]
+        d["analysis/closed_loop/bandwidth"] = m["loop_bandwidth"]
+    return d, ",".join(f"{t['input']}:{t['output']}" for t in tr)
 
 
 def parse_at(text: str) -> list[float]:

@@ -46,9 +46,12 @@ def _with_unit(name: str, value) -> str:
 @click.option("--timeout", type=click.FloatRange(min=0, min_open=True), metavar="S",
               help="Stop the run after S seconds of wall time (exit 1, nothing written).")
 @allow_large_option
+@click.option("--analyze", is_flag=True,
+              help="Also write the linear analysis (frequencies, zeros, margins) to /analysis "
+                   "(docs/analysis.md).")
 @handle_errors
 def simulate(config: Path, store: Path, overrides: tuple[str, ...], quiet: bool,
-             timeout: float | None, allow_large: bool) -> None:
+             timeout: float | None, allow_large: bool, analyze: bool) -> None:
     """Simulate one TOML CONFIG into one HDF5 result in the store."""
     from flexrun.config import load_config
     from flexrun.limits import wall_time_limit
@@ -56,7 +59,7 @@ def simulate(config: Path, store: Path, overrides: tuple[str, ...], quiet: bool,
 
     cfg = load_config(config, overrides)
     with wall_time_limit(timeout):
-        result, path = run_to_store(cfg, store, allow_large=allow_large)
+        result, path = run_to_store(cfg, store, allow_large=allow_large, analyze=analyze)
     if quiet:
         click.echo(str(path))
     else:

@@ -215,10 +215,14 @@ def _summarise_large(config, params, overrides, allow_large) -> bool:
 @click.option("--job-timeout", type=click.FloatRange(min=0, min_open=True), metavar="S",
               help="Stop a job after S seconds and record it as failed.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress; only failures.")
+@click.option("--analyze", is_flag=True,
+              help="Also write each point's linear analysis (frequencies, zeros, margins) to "
+                   "its result's /analysis; flexrun report draws it against the parameters "
+                   "(docs/analysis.md). Points already in the store are kept unless --force.")
 @allow_large_option
 @handle_errors
 def sweep(config: Path, params, overrides, jobs, executor, scheduler, store: Path, sweep_id,
-          points_text, force, update, dry_run, fail_fast, job_timeout, quiet,
+          points_text, force, update, dry_run, fail_fast, job_timeout, quiet, analyze,
           allow_large) -> None:
     """Run CONFIG over the points of its [sweep] table and --param values.
 
@@ -278,7 +282,8 @@ def sweep(config: Path, params, overrides, jobs, executor, scheduler, store: Pat
     try:
         report = run_sweep(sw, Store(store), backend, force=force, update=update,
                            points=selected, fail_fast=fail_fast, timeout=job_timeout,
-                           dry_run=dry_run, on_event=on_event, command=command)
+                           dry_run=dry_run, on_event=on_event, command=command,
+                           analyze=analyze)
     finally:
         if "progress" in state:
             state["progress"].close()

@@ -40,7 +40,7 @@ import numpy as np
 
 from flexrun.errors import StoreError
 from flexrun.io.atomic import atomic_path
-from flexrun.io.layout import VARIABLES, is_dimension_path, write_datasets
+from flexrun.io.layout import VARIABLES, is_dimension_path, variable_info, write_datasets
 from flexrun.provenance import flexrun_git, provenance
 from flexrun.util.timestamps import utc_timestamp
 from flexrun.util.tomlvalues import parse_stored_config
@@ -102,10 +102,21 @@ def result_attrs(result) -> dict[str, Any]:
 
 
 def write_result(result, path: str | Path) -> Path:
-    """Write a :class:`flexrun.runner.RunResult` to ``path`` atomically."""
-    return write_file(path, result_attrs(result), result.time, result.data,
-                      {f"modes/{k}": np.asarray(v, float) for k, v in result.modes.items()},
-                      result.metrics)
+    """Write a :class:`flexrun.runner.RunResult` to ``path`` atomically (with its
+    ``/analysis`` datasets when it has them; their pair list as the ``analysis_pairs``
+    attribute, their units from ``result.analysis_units``)."""
+    attrs = result_attrs(result)
+    static = {f"modes/{k}": np.asarray(v, float) for k, v in result.modes.items()}
+    analysis = dict(getattr(result, "analysis", None) or {})
+    units = None
+    if analysis:
+        attrs["analysis_pairs"] = str(analysis.pop("analysis/pairs", ""))
+        static.update(analysis)
+        n, n_modes = _sizes(attrs, static, result.data)
+        units = {k: variable_info(k, np.shape(v), n, n_modes).units
+                 for k, v in {**result.data, **static}.items()}
+        units.update(getattr(result, "analysis_units", {}))
+    return write_file(path, attrs, result.time, result.data, static, result.metrics, units)
 
 
 #: Dataset options of a compact file (:func:`write_file` with ``compact=True``).

@@ -2,7 +2,8 @@
 
 Page order for each group of runs drawn together: the response pages (one per link), the
 two control pages (runs with a reference), the energy page, the arm snapshots; then, over
-all runs, the sweep pages (one per varied parameter) and, with several runs, the list of
+all runs, the sweep pages (one per varied parameter), the analysis pages of runs with
+``/analysis`` (:mod:`flexrun.report.analysis`) and, with several runs, the list of
 runs (the footer names only their count and digest; the PDF metadata hold the ids too).
 Runs are drawn together (overlaid) when they have the same number of links, or each on its
 own pages with ``separate=True``.
@@ -15,6 +16,7 @@ from pathlib import Path
 
 from flexrun.errors import StoreError
 from flexrun.io.atomic import atomic_path
+from flexrun.report.analysis import analysis_figures
 from flexrun.report.control import control_figures
 from flexrun.report.energy import energy_figures
 from flexrun.report.response import response_figures
@@ -72,6 +74,7 @@ def build_figures(inputs: Iterable, separate: bool = False, sweep: bool | None =
         pages += snapshot_figures(group)
     if sweep is None or sweep:
         pages += sweep_figures(runs)
+        pages += analysis_figures(runs)
     if len(runs) > 1:
         pages += runs_pages(runs)
     return pages

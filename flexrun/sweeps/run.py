@@ -112,7 +112,7 @@ def run_sweep(sweep: Sweep, store: str | Path | Store = "results",
               force: bool = False, update: bool = False, points: set[int] | None = None,
               fail_fast: bool = False, timeout: float | None = None, dry_run: bool = False,
               on_event: Callable | None = None, command: str = "",
-              save_interval: float = 1.0) -> SweepReport:
+              save_interval: float = 1.0, analyze: bool = False) -> SweepReport:
     """Run the points of ``sweep`` that have no good result in ``store``.
 
     Parameters
@@ -133,6 +133,9 @@ def run_sweep(sweep: Sweep, store: str | Path | Store = "results",
         Stop at the first failure.
     timeout : float, optional
         Per-job limit [s].
+    analyze : bool
+        Write the linear analysis of each point to its result's ``/analysis``
+        (docs/analysis.md); points already done are kept as they are unless ``force``.
     dry_run : bool
         Plan only: nothing runs and nothing is written.
     on_event : callable, optional
@@ -211,8 +214,8 @@ def run_sweep(sweep: Sweep, store: str | Path | Store = "results",
                 backend = LocalPool()
             if backend.warm_config is None:
                 backend.warm_config = to_run[0].config
-            jobs = [Job(index=p.index, run_id=p.run_id, config=p.config, store=root, force=force)
-                    for p in to_run]
+            jobs = [Job(index=p.index, run_id=p.run_id, config=p.config, store=root, force=force,
+                        analyze=analyze) for p in to_run]
             try:
                 report.execution = execute(jobs, backend, timeout=timeout,
                                            fail_fast=fail_fast, on_event=on_job)

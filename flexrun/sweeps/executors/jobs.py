@@ -34,6 +34,8 @@ class Job:
         Recompute even if a good result exists.
     attempt : int
         0 for the first try, 1 for the retry after a worker died.
+    analyze : bool
+        Also write the linear analysis to the result's ``/analysis`` (docs/analysis.md).
     """
 
     index: int
@@ -42,6 +44,7 @@ class Job:
     store: str
     force: bool = False
     attempt: int = 0
+    analyze: bool = False
 
 
 @dataclass(kw_only=True)
@@ -95,7 +98,7 @@ def _worker_name() -> str:
     return f"{socket.gethostname()}:{os.getpid()}"
 
 
-def _simulate_safely(config):
+def _simulate_safely(config, analyze: bool = False):
     """:func:`flexrun.runner.simulate`, turning any exception into a failed result."""
     import numpy as np
 
@@ -104,7 +107,8 @@ def _simulate_safely(config):
 
     start = time.perf_counter()
     try:
-        result = simulate(config, allow_large=True)  # the planner checked the limits
+        # the planner checked the limits
+        result = simulate(config, allow_large=True, analyze=analyze)
     except Exception as exc:  # a job never raises: the failure is the result
         first = f"{type(exc).__name__}: {exc}".splitlines()[0]
         return failed_result(config, f"{first}\n{traceback.format_exc()}",
@@ -138,7 +142,7 @@ def run_job(job: Job) -> Outcome:
                                metrics=state.metrics, job_time_s=time.perf_counter() - t0,
                                computed=False, worker=_worker_name(), attempts=job.attempt + 1,
                                cpu_time_s=time.thread_time() - c0)
-        result = _simulate_safely(job.config)
+        result = _simulate_safely(job.config, job.analyze)
         store.write(result)
     return Outcome(index=job.index, run_id=job.run_id, status=result.status, error=result.error,
                    metrics=json_safe(result.metrics),
