@@ -36,6 +36,7 @@ from pydantic import (
 from flexrun.errors import ConfigError
 from flexrun.integrators import METHODS
 from flexrun.models.presets import ALIASES, PRESETS, preset_data
+from flexrun.registry import input_registry
 from flexrun.util.tomlvalues import MAX_DEPTH, parse_literal, too_deep
 from flexrun.version import MODEL_VERSION
 
@@ -133,15 +134,25 @@ class PayloadConfig(_Strict):
 class InputConfig(_Strict):
     """Open-loop torque input (per joint where a list is given).
 
+    ``type`` names a registered input (:data:`flexrun.registry.input_registry`); the
+    built-in ones:
+
     - ``none``: zero torque;
     - ``bang-bang``: ``amplitude`` [N m], ``duration`` T [s], ``t0`` [s], ``switch`` fraction;
     - ``step``: ``amplitude`` from ``t0`` on;
     - ``constant``: ``amplitude`` throughout;
     - ``table``: ``t`` (k,) [s] and ``tau`` (k, n) [N m], linear, held outside.
+
+    Keys other than these are accepted only when the input declares them in its
+    ``OPTIONS`` (a plugin's own options, in ``model_extra``).
     """
 
-    type: Literal["none", "bang-bang", "step", "constant", "table"] = _field(
-        "none", description="input shape: none, bang-bang, step, constant or table")
+    model_config = ConfigDict(extra="allow", validate_default=True, strict=True,
+                              allow_inf_nan=False)
+
+    type: Label = _field(
+        "none", description="a registered input: none, bang-bang, step, constant, table, or "
+        "an input plugin's (flexrun plugins lists them)")
     amplitude: FloatOrList = _field(0.0, description="torque amplitude (one for all joints, "
                                     "or one per joint)", unit="N m")
     duration: Annotated[FloatOrList, Field()] = _field(
@@ -154,6 +165,21 @@ class InputConfig(_Strict):
     tau: list[list[float]] | list[float] | None = _field(
         None, description="table torques (k, n), interpolated linearly, held outside",
         unit="N m")
+
+    @field_validator("type")
+    @classmethod
+    def _registered(cls, v):
+        if v not in input_registry:
+            raise ValueError(f"unknown input {v!r}; registered: "
+                             f"{', '.join(input_registry.names())}")
+        return v
+
+    @model_validator(mode="after")
+    def _options(self):
+        extra = sorted(set(self.model_extra or {}) - set(input_registry.get(self.type).OPTIONS))
+        if extra:
+            raise ValueError(f"{extra[0]!r} is not an option of input {self.type!r}")
+        return self
 
     @model_validator(mode="after")
     def _check(self):

@@ -10,13 +10,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any, ClassVar
 
 import numpy as np
 
 from flexrun.errors import InputError
+from flexrun.registry import input_registry
 
 __all__ = ["PiecewiseLinear", "InputSignal", "bang_bang", "step", "constant", "table",
-           "Quintic"]
+           "Quintic", "Input", "NoInput", "BangBang", "Step", "Constant", "Table"]
 
 
 @dataclass(frozen=True)
@@ -150,6 +152,93 @@ def table(t: Sequence[float], tau) -> InputSignal:
     if tau.ndim == 1:
         tau = tau[:, None]
     return InputSignal(tuple(PiecewiseLinear(t, tau[:, j], tau[:, j]) for j in range(tau.shape[1])))
+
+
+# ---------------------------------------------------------------- input plugins
+class Input:
+    """Base class of input plugins: the open-loop torque signal of a config's ``[input]``.
+
+    The registry :data:`flexrun.registry.input_registry` maps ``input.type`` to a subclass;
+    the runner calls its :meth:`signal`. An implementation provides
+
+    - ``OPTIONS``: the keys of ``[input]`` it reads besides the common ones (``type``,
+      ``amplitude``, ``duration``, ``t0``, ``switch``, ``t``, ``tau``, which the config
+      validates for every input); any other key is refused when the config is validated;
+    - :meth:`signal`, a classmethod building an :class:`InputSignal` of n joints.
+
+    Registration names it once: ``@input_registry.register("name")`` in flexrun, or an entry
+    point in the group ``flexrun.inputs`` from another package (``docs/config.md``).
+    """
+
+    #: Registry name (set by the registration).
+    name: str = ""
+    #: Keys of ``[input]`` this input reads beyond the common ones.
+    OPTIONS: ClassVar[tuple[str, ...]] = ()
+
+    @classmethod
+    def signal(cls, options: Any, n: int) -> InputSignal:
+        """The torque signal of n joints.
+
+        Parameters
+        ----------
+        options : InputConfig
+            The validated ``[input]`` table: the common fields as attributes, this input's
+            own ``OPTIONS`` in ``options.model_extra`` (plain TOML values, never code).
+        n : int
+            Number of joints.
+
+        Raises
+        ------
+        InputError
+            For values the signal cannot be built from (reported as a config error on the
+            field ``input``).
+        """
+        raise NotImplementedError
+
+
+@input_registry.register("none")
+class NoInput(Input):
+    """Zero torque (the default)."""
+
+    @classmethod
+    def signal(cls, options, n):
+        return constant(n, 0.0)
+
+
+@input_registry.register("bang-bang")
+class BangBang(Input):
+    """:func:`bang_bang` from ``amplitude``, ``duration``, ``t0`` and ``switch``."""
+
+    @classmethod
+    def signal(cls, options, n):
+        return bang_bang(n, options.amplitude, options.duration, options.t0, options.switch)
+
+
+@input_registry.register("step")
+class Step(Input):
+    """:func:`step` from ``amplitude`` and ``t0``."""
+
+    @classmethod
+    def signal(cls, options, n):
+        return step(n, options.amplitude, options.t0)
+
+
+@input_registry.register("constant")
+class Constant(Input):
+    """:func:`constant` at ``amplitude``."""
+
+    @classmethod
+    def signal(cls, options, n):
+        return constant(n, options.amplitude)
+
+
+@input_registry.register("table")
+class Table(Input):
+    """:func:`table` from ``t`` and ``tau``."""
+
+    @classmethod
+    def signal(cls, options, n):
+        return table(options.t, options.tau)
 
 
 @dataclass(frozen=True)

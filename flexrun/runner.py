@@ -25,7 +25,7 @@ from flexrun.errors import ConfigError, FlexrunError, RunTimeout
 from flexrun.integrators import StepTooLarge, integrate
 from flexrun.limits import check_run
 from flexrun.metrics import DEFAULT_SETTLE_BAND, rigid_end_effector, run_metrics
-from flexrun.registry import UnknownPlugin, controller_registry, model_registry
+from flexrun.registry import UnknownPlugin, controller_registry, input_registry, model_registry
 
 __all__ = ["RunResult", "check_controller_options", "build_model", "build_signal",
            "build_reference", "build_controller", "simulate", "run_to_store"]
@@ -88,17 +88,13 @@ def build_model(config: Config):
 
 
 def build_signal(config: Config, n: int) -> _inputs.InputSignal:
-    """The open-loop torque signal of ``config.input``."""
+    """The open-loop torque signal of ``config.input`` (the input plugin ``input.type``)."""
     i = config.input
-    if i.type == "bang-bang":
-        return _inputs.bang_bang(n, i.amplitude, i.duration, i.t0, i.switch)
-    if i.type == "step":
-        return _inputs.step(n, i.amplitude, i.t0)
-    if i.type == "constant":
-        return _inputs.constant(n, i.amplitude)
-    if i.type == "table":
-        return _inputs.table(i.t, i.tau)
-    return _inputs.constant(n, 0.0)
+    try:
+        cls = input_registry.get(i.type)
+    except UnknownPlugin as exc:
+        raise ConfigError(str(exc), source=config.source, field="input.type") from None
+    return cls.signal(i, n)
 
 
 def build_reference(config: Config) -> _inputs.Quintic | None:

@@ -70,5 +70,4 @@ class Controller:
 class OpenLoop(Controller):
     """No feedback: the configured input signal alone."""
 
-    name = "open-loop"
     Options: ClassVar[type[OptionsModel] | None] = OptionsModel  # no options

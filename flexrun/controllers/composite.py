@@ -133,7 +133,6 @@ class CompositeSP(ComputedTorque):
     ``path_accel_weight`` [s^4].
     """
 
-    name = "composite-sp"
     Options: ClassVar[type[OptionsModel]] = CompositeOptions
     OPTIONS: ClassVar[dict[str, Any]] = option_defaults(CompositeOptions)
 

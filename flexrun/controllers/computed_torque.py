@@ -51,7 +51,6 @@ class ComputedTorque(TrackingController):
     """Computed-torque slow control (eq 106). Options: ``Kps`` [1/s^2] (default 5),
     ``Kvs`` [1/s] (default 2), ``velocity_terms`` (default false)."""
 
-    name = "computed-torque"
     Options: ClassVar[type[OptionsModel]] = ComputedTorqueOptions
     OPTIONS: ClassVar[dict[str, Any]] = option_defaults(ComputedTorqueOptions)
 

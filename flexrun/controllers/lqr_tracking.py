@@ -68,7 +68,6 @@ class LQRTracking(TrackingController):
     the diagonal or a matrix), ``deflection`` (default true), ``velocity_terms`` (f1 in the
     feedforward, default true)."""
 
-    name = "lqr-tracking"
     Options: ClassVar[type[OptionsModel]] = LQRTrackingOptions
     OPTIONS: ClassVar[dict[str, Any]] = option_defaults(LQRTrackingOptions)
 

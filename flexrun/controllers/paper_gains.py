@@ -66,7 +66,6 @@ class PaperGains(CompositeSP):
     (``"paper"`` or ``"none"``), ``sign`` (1 or -1), ``quasi_static``,
     ``quasi_static_rates``."""
 
-    name = "paper-gains"
     requires_flexible_joints = True
     Options: ClassVar[type[OptionsModel]] = PaperGainsOptions
     OPTIONS: ClassVar[dict[str, Any]] = option_defaults(PaperGainsOptions)

@@ -44,7 +44,6 @@ class PD(TrackingController):
     """Joint PD control. Options: ``Kp`` (default 10), ``Kd`` (default 4), ``on``
     (``"link"``, default, or ``"rotor"``)."""
 
-    name = "pd"
     Options: ClassVar[type[OptionsModel]] = PDOptions
     OPTIONS: ClassVar[dict[str, Any]] = option_defaults(PDOptions)
 

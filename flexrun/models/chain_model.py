@@ -27,8 +27,6 @@ def params_from_data(data: dict[str, Any]) -> ChainParams:
 class ChainModel(Chain, Model):
     """n-link planar chain, flexible links, flexible or rigid joints (spec sections 1-4)."""
 
-    name = "chain"
-
     @classmethod
     def from_data(cls, data: dict[str, Any]) -> ChainModel:
         return cls(params_from_data(data))

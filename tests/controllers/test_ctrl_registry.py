@@ -1,4 +1,4 @@
-"""Controller plugins: built-ins are registered under their names and entry points, and a
+"""Controller plugins: built-ins are registered under their names (named once), and a
 plugin controller (registered by a decorator, or found through an entry point) runs."""
 
 import importlib
@@ -43,13 +43,13 @@ def test_built_in_controllers_are_registered():
         assert controller_registry.get(name).name == name
 
 
-def test_entry_points_in_pyproject_name_the_registered_classes():
+def test_built_ins_are_named_once_by_their_registration():
+    """No entry point and no ``name =`` line repeats a built-in's registered name."""
     meta = tomllib.loads((REPO / "pyproject.toml").read_text())
-    eps = meta["project"]["entry-points"]["flexrun.controllers"]
-    assert set(BUILT_IN) <= set(eps)
-    for name, target in eps.items():
-        module, attr = target.split(":")
-        assert getattr(importlib.import_module(module), attr) is controller_registry.get(name)
+    assert "entry-points" not in meta["project"]
+    for path in (REPO / "flexrun").rglob("*.py"):
+        for name in BUILT_IN:
+            assert f'name = "{name}"' not in path.read_text(), (path, name)
 
 
 def test_plugin_registered_by_decorator_is_found_and_runs():
