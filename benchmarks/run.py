@@ -4,8 +4,8 @@ Prints tables of medians over repeated runs:
 
 - one right-hand-side evaluation and a 10 s RK4 run at 1 ms, Models I-IV, warm: flexrun's
   compiled kernels against the sympy baseline (Lagrange's equations derived with sympy, cse,
-  lambdify, the same RK4; benchmarks/sympy_baseline.py), after checking that the two agree
-  to 1e-9 (M and h at random states). The baseline's 10 s figure is its 1 s run times 10,
+  lambdify, the same RK4; :mod:`benchmarks.sympy_baseline`), after checking that the two
+  agree to 1e-9 (M and h at random states). The baseline's 10 s figure is its 1 s run times 10,
   except for Model IV without ``--quick``, which runs the 10 s;
 - cold start: ``flexrun simulate experiments/paper/model4_bangbang.toml`` in a fresh process
   (against ``python -c pass``), and the 10 s Model IV run in a fresh process with the numba
@@ -28,7 +28,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import statistics
 import subprocess
 import sys
@@ -41,19 +40,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from benchmarks import sympy_baseline as _sb  # noqa: E402
 from flexrun.inputs import bang_bang  # noqa: E402
 from flexrun.integrators import integrate  # noqa: E402
 from flexrun.models._jit import kernels  # noqa: E402
 from flexrun.models.chain import Chain, ChainParams, Joint, Link, Payload  # noqa: E402
-
-
-def _load_sympy_baseline():
-    spec = importlib.util.spec_from_file_location("sympy_baseline",
-                                                  ROOT / "benchmarks" / "sympy_baseline.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["sympy_baseline"] = mod
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def row(name: str, value: str, baseline: str = "", ratio: str = "") -> None:
@@ -168,8 +159,8 @@ assert integrate(chain, chain.pack(), 10.0, dt=1e-3, signal=bang_bang(2, 0.2, 0.
 """
 # the same for the sympy baseline: import sympy, derive, lambdify, 10 s of the same RK4
 COLD_SYMPY = f"""
-import sys; sys.path.insert(0, {str(ROOT / "benchmarks")!r}); sys.path.insert(0, {str(ROOT)!r})
-import sympy_baseline as sb
+import sys; sys.path.insert(0, {str(ROOT)!r})
+from benchmarks import sympy_baseline as sb
 from flexrun.models.chain import Chain
 params = sb.preset_params("IV")
 model = sb.build(params)
@@ -314,16 +305,11 @@ def batch_sweep(repeats: int, n: int = 256) -> None:
     print("|   (model build, integration, sampled outputs; no files: the next table has them)")
 
 
-_sb = None
-
-
 def main() -> int:
-    global _sb
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats, no sweep")
     args = ap.parse_args()
     repeats = 3 if args.quick else 5
-    _sb = _load_sympy_baseline()
     print(f"flexrun benchmarks: python {sys.version.split()[0]}, numpy {np.__version__}; "
           f"medians of {repeats} repeats")
     models = rhs_and_runs(_sb, repeats, not args.quick)

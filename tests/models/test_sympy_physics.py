@@ -1,40 +1,22 @@
 """flexrun's equations of motion against the independent sympy derivation of issue 6.
 
-``benchmarks/sympy_baseline.py`` derives Lagrange's equations from the spec's energies with
-sympy (2x2 matrices, Hessian of T, Christoffel symbols); flexrun's kernels use complex frames
-and Kane's form. Agreement of M(Q) and h(Q, Q_dot) at random states is a check of the physics,
-not of one implementation against itself. Models whose derivation takes more than a few
-seconds (III, IV: about 20 s and more on the project machine) run only with
-``FLEXRUN_SLOW_TESTS=1``.
+``benchmarks/sympy_baseline.py`` derives Lagrange's equations from the model's energies
+(``docs/model.md``) with sympy (2x2 matrices, Hessian of T, Christoffel symbols); flexrun's
+kernels use complex frames and Kane's form. Agreement of M(Q) and h(Q, Q_dot) at random
+states is a check of the physics, not of one implementation against itself. Models whose
+derivation takes more than a few seconds (III, IV: about 20 s and more on the project
+machine) are marked ``slow``: ``pytest -m slow`` runs them.
 """
 
 from __future__ import annotations
 
-import importlib.util
-import os
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
+from benchmarks import sympy_baseline as sb
 from flexrun.models.chain import Chain
 
-_PATH = Path(__file__).resolve().parents[2] / "benchmarks" / "sympy_baseline.py"
-SLOW = os.environ.get("FLEXRUN_SLOW_TESTS", "0") == "1"
-slow = pytest.mark.skipif(not SLOW, reason="sympy derivation takes > 15 s; "
-                          "set FLEXRUN_SLOW_TESTS=1")
-
-
-def _load_baseline():
-    spec = importlib.util.spec_from_file_location("flexrun_sympy_baseline", _PATH)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses need the module registered
-    spec.loader.exec_module(module)
-    return module
-
-
-sb = _load_baseline()
+slow = pytest.mark.slow
 _CACHE: dict[tuple[str, int], tuple] = {}
 
 
