@@ -1,6 +1,6 @@
 """The yardstick of issue 6: the chain model written the straightforward way with sympy.
 
-Lagrange's equations are derived symbolically from the energies of the spec (sections 2-3),
+Lagrange's equations are derived symbolically from the energies of docs/model.md (sections 2-3),
 independently of flexrun's kernels (which use complex frames and Kane's form):
 
 - kinematics with 2x2 ``sympy.Matrix`` rotations ``A(theta)`` and elastic transformations
@@ -16,7 +16,7 @@ independently of flexrun's kernels (which use complex frames and Kane's form):
 - ``M = hessian(T, Q_dot)``, the velocity terms from the Christoffel symbols
   ``c_i = sum_jk (dM_ij/dQ_k - 1/2 dM_jk/dQ_i) Qdot_j Qdot_k``;
 - ``sympy.cse`` + ``lambdify`` to numpy, ``Q_dd = solve(M, B tau - K Q - D Q_dot - c)``,
-  stepped by classical RK4 with one-sided input sampling (spec section 6).
+  stepped by classical RK4 with one-sided input sampling (docs/model.md, section 6).
 
 Only the mode shapes (beta, gamma, norm) are shared input, taken from a
 :class:`flexrun.models.chain.Chain` built from the same :class:`~flexrun.models.chain.ChainParams`.
@@ -148,7 +148,7 @@ class SympyModel:
         """Classical RK4 from t = 0; states on the step grid, shape (n_steps + 1, n_state).
 
         Stage 1 samples the input's right limit at t_k, stage 4 its left limit at t_k+1,
-        stages 2 and 3 the value at the midpoint (spec section 6).
+        stages 2 and 3 the value at the midpoint (docs/model.md, section 6).
         """
         n_steps = int(round(t_end / dt))
         tk = np.arange(n_steps + 1) * dt
@@ -342,7 +342,7 @@ def agreement(model: SympyModel, chain: Chain, count: int = 5, seed: int = 0
 
 
 def bang_bang_signal(name: str, n: int) -> InputSignal:
-    """The paper's bang-bang torque of Model ``name`` (spec section 5)."""
+    """The paper's bang-bang torque of Model ``name`` (docs/model.md, section 6)."""
     from flexrun.inputs import bang_bang
 
     amp = 2.0 if name in ("I", "II") else 0.2

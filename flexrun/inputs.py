@@ -1,4 +1,4 @@
-"""Open-loop input signals and reference trajectories (spec section 5).
+"""Open-loop input signals and reference trajectories (docs/model.md, section 5).
 
 Every open-loop torque signal is a :class:`PiecewiseLinear` per joint: knots with left and
 right limits, linear in between, so that jumps (bang-bang switches, steps) are exact and the

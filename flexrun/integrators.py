@@ -1,4 +1,4 @@
-"""Time integration of a :class:`~flexrun.models.chain.Chain` (spec section 6).
+"""Time integration of a :class:`~flexrun.models.chain.Chain` (docs/model.md, section 6).
 
 Two families behind one function, :func:`integrate`:
 

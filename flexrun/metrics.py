@@ -18,7 +18,7 @@ DEFAULT_SETTLE_BAND = 1e-3
 
 
 def energy_residual(kinetic, potential, input_work, dissipated) -> float:
-    """``max_t |E - E0 - (W_in - W_d)| / max_t max(E, W_in)`` (spec section 8)."""
+    """``max_t |E - E0 - (W_in - W_d)| / max_t max(E, W_in)`` (docs/model.md, section 8)."""
     E = np.asarray(kinetic) + np.asarray(potential)
     if E.size == 0:
         return float("nan")

@@ -166,7 +166,7 @@ def compact(P):
     ------
     ValueError
         If M0 couples a rotor angle alpha to another coordinate: the kinetic energy of a
-        rotor is ``1/2 J alpha_dot^2`` (spec section 3), so the alpha rows of M are
+        rotor is ``1/2 J alpha_dot^2`` (docs/model.md, section 3), so the alpha rows of M are
         diagonal and the kernels rely on it.
     """
     n, nm, i_th, i_q = P.n, P.nm, P.i_theta, P.i_q
@@ -633,7 +633,7 @@ def input_into(sig, t, side, tol, tau):
 # ---------------------------------------------------------------- RK4
 @kernel
 def rk4_step_into(x, t, dt, prm, ix, sig, tol, wf, sz, xn):
-    """One classical RK4 step with one-sided input sampling (spec section 6) into ``xn``.
+    """One classical RK4 step with one-sided input sampling (docs/model.md, section 6) into ``xn``.
 
     x and xn are in internal order. The stage derivatives k1..k4 stay in ``wf`` at
     ``w_stage`` (k1 first, see :func:`_layout`).
@@ -973,7 +973,7 @@ def _step(x, t, dt, P, sig, tol):
 
 @interface
 def rk4_step(x, t, dt, P, inp, tol):
-    """One classical RK4 step with one-sided input sampling (spec section 6).
+    """One classical RK4 step with one-sided input sampling (docs/model.md, section 6).
 
     Returns ``(x_next, k1)``.
     """

@@ -1,10 +1,12 @@
-"""The general planar chain with flexible links and flexible or rigid joints (spec sections 1-4).
+"""The general planar chain with flexible links and flexible or rigid joints.
+
+The model is defined in docs/model.md, sections 1-4.
 
 :class:`ChainParams` is the physical description (links, joints, payload, basis, modes);
 :class:`Chain` is the assembled model: mode shapes, the constant matrices and the kernel
 parameters, with the equations of motion as methods. No I/O here.
 
-Coordinates, in this order (spec section 1)::
+Coordinates, in this order (docs/model.md, section 2)::
 
     Q = (alpha of the flexible joints, theta_1..theta_n, q_11..q_1nm, q_21.., ...)
 """
@@ -130,7 +132,7 @@ class ChainParams:
         return len(self.links)
 
     def tip_body(self, i: int) -> TipBody:
-        """Tip body of link i (0-based) for the configured basis (spec section 4)."""
+        """Tip body of link i (0-based) for the configured basis (docs/model.md, section 4)."""
         if self.basis == "clamped-free":
             return TipBody()
         P = self.payload
@@ -317,7 +319,7 @@ class Chain:
         return np.einsum("Nij,ij->Ni", q, self.phi_tip)
 
     def sample(self, X: np.ndarray) -> dict[str, np.ndarray]:
-        """Every output of spec section 9 that depends on the state alone.
+        """Every output of docs/model.md, section 9, that depends on the state alone.
 
         Parameters
         ----------

@@ -25,7 +25,7 @@ def params_from_data(data: dict[str, Any]) -> ChainParams:
 
 @model_registry.register("chain")
 class ChainModel(Chain, Model):
-    """n-link planar chain, flexible links, flexible or rigid joints (spec sections 1-4)."""
+    """n-link planar chain, flexible links, flexible or rigid joints (docs/model.md)."""
 
     @classmethod
     def from_data(cls, data: dict[str, Any]) -> ChainModel:

@@ -1,4 +1,4 @@
-"""Assumed-mode shapes of a clamped beam carrying a rigid tip body (spec section 4).
+"""Assumed-mode shapes of a clamped beam carrying a rigid tip body (docs/model.md, section 4).
 
 Each mode of link i is
 

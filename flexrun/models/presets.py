@@ -1,4 +1,4 @@
-"""The paper's four manipulators (spec section 6) as named parameter presets.
+"""The paper's four manipulators (docs/model.md, section 6) as named parameter presets.
 
 Each preset is plain config data (the ``links``, ``joints`` and ``payload`` tables of a
 config); a config that names a preset may override any of it.

@@ -50,7 +50,7 @@ TOL_ADAPTIVE = [
     ("states/q", (5e-5, 1e-12)),                  # measured 1.2e-5 (Model IV)
     ("outputs/joint_deflection", (3e-4, 1e-12)),  # 9.1e-5 (Model IV)
     ("states/*_dot", (5e-3, 1e-12)),              # 1.8e-3 (Model IV q_dot)
-    ("metrics/energy_residual", (0.0, 1e-6)),     # both below the spec's 1e-6
+    ("metrics/energy_residual", (0.0, 1e-6)),     # both below the 1e-6 of docs/model.md, section 8
     ("metrics/max_joint_deflection", (1e-5, 1e-12)),
 ]
 #: Spacing of the stored samples [s].

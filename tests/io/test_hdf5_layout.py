@@ -1,4 +1,4 @@
-"""The result file layout of spec section 10, and atomic writes."""
+"""The result file layout of docs/model.md, section 10, and atomic writes."""
 
 import h5py
 import numpy as np

@@ -1,4 +1,5 @@
-"""Invariants of the chain model (spec section 8) for the paper's models and other chains."""
+"""Invariants of the chain model (docs/model.md, section 8) for the paper's models and other
+chains."""
 
 import numpy as np
 import pytest

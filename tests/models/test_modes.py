@@ -1,4 +1,5 @@
-"""Mode shapes: closed-form eigenvalues, tip conditions, normalisation (spec section 4)."""
+"""Mode shapes: closed-form eigenvalues, tip conditions, normalisation (docs/model.md,
+section 4)."""
 
 import numpy as np
 import pytest
