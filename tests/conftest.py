@@ -9,6 +9,14 @@ Options
     Restrict the baseline tests (and regeneration) to the cases matching NAME (a case
     name or a shell pattern, repeatable). A NAME that matches no case is an error.
 
+Markers (declared in pyproject.toml, ``--strict-markers``)
+-------
+slow
+    Left out unless the ``-m`` expression names it: ``pytest -m slow`` runs only those,
+    ``pytest -m "slow or not slow"`` everything; ``-m "not dask"`` still leaves them out.
+dask
+    Runs a real Dask cluster; in the default run.
+
 Fixtures
 --------
 repo_root
@@ -29,6 +37,16 @@ import pytest
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 REPO = Path(__file__).resolve().parent.parent
+
+
+def pytest_collection_modifyitems(config, items):
+    """Deselect the ``slow`` tests unless the ``-m`` expression mentions ``slow``."""
+    if "slow" in (config.getoption("markexpr") or ""):
+        return
+    slow = [item for item in items if item.get_closest_marker("slow")]
+    if slow:
+        config.hook.pytest_deselected(items=slow)
+        items[:] = [item for item in items if not item.get_closest_marker("slow")]
 
 
 def pytest_addoption(parser):
