@@ -116,11 +116,16 @@ class WrappedChain(Model):
         return self._chain.linearize(Q, clamp)
 
 
+def _registered(registry, name, cls):
+    """Fixture body: ``cls`` registered as ``name`` for one test."""
+    registry.register(name, cls, source="tests")
+    yield name
+    registry._entries.pop(name)
+
+
 @pytest.fixture
 def wrapped():
-    model_registry.register("tests-wrapped", WrappedChain, source="tests")
-    yield "tests-wrapped"
-    model_registry._entries.pop("tests-wrapped")
+    yield from _registered(model_registry, "tests-wrapped", WrappedChain)
 
 
 def test_the_model_contract_lists_what_an_object_lacks():
@@ -162,9 +167,7 @@ class Ramp(Input):
 
 @pytest.fixture
 def ramp():
-    input_registry.register("tests-ramp", Ramp, source="tests")
-    yield "tests-ramp"
-    input_registry._entries.pop("tests-ramp")
+    yield from _registered(input_registry, "tests-ramp", Ramp)
 
 
 def test_built_in_inputs_are_registered_and_named_once():
