@@ -133,6 +133,7 @@ def test_units_are_read_back_for_every_dataset(result_file):
     from flexrun.io.hdf5 import UNITS
 
     r = read_result(result_file)
+    assert "units" not in vars(r)  # read on first use only (attribute reads are slow)
     assert set(r.units) == set(r.data)
     for key, unit in r.units.items():
         assert unit == UNITS[key], key
