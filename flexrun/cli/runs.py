@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from flexrun.cli.common import handle_errors, main
+from flexrun.cli.common import handle_errors, main, printable
 
 store_option = click.option("--store", type=click.Path(file_okay=False, path_type=Path),
                             default=Path("results"), show_default=True,
@@ -253,3 +253,61 @@ def export(fmt: str, output: Path | None, series: bool, signals: str | None, wid
     with atomic_path(output) as tmp:
         tmp.write_bytes(data)
     click.echo(f"{what} -> {output}", err=True)
+
+
+def _list_paths(title: str, paths, root: Path, dry_run: bool) -> None:
+    if paths:
+        click.echo(f"{'would remove' if dry_run else 'removed'} {len(paths)} {title}:")
+        for p in paths:
+            click.echo(f"  {printable(p.relative_to(root) if p.is_relative_to(root) else p)}")
+
+
+@runs.command("rm")
+@click.argument("ids", nargs=-1, metavar="[RUN_ID...]")
+@store_option
+@click.option("--sweep", "sweep_id", metavar="ID",
+              help="The runs of this sweep (and, without --where, its manifest).")
+@where_option
+@click.option("--dry-run", is_flag=True, help="List what would be removed; remove nothing.")
+@handle_errors
+def rm(ids: tuple[str, ...], store: Path, sweep_id, where, dry_run: bool) -> None:
+    """Delete runs: by run id or unique prefix, by --sweep, by --where (combined: the runs
+    that match all). Manifests that listed them mark those points pending again."""
+    from flexrun.io.store import Store
+
+    st = Store(store)
+    chosen = st.select(ids, sweep=sweep_id, where=where)
+    _warn_problems(st)
+    drop = sweep_id if sweep_id and not where and not ids else None
+    out = st.remove(chosen, dry_run=dry_run, drop_manifest=drop)
+    _list_paths("result files", out.files, st.root, dry_run)
+    _list_paths("manifests", out.manifests_removed, st.root, dry_run)
+    if out.manifests_updated:
+        click.echo(f"{'would update' if dry_run else 'updated'} {len(out.manifests_updated)} "
+                   "manifests (points of removed runs back to pending): "
+                   + ", ".join(printable(p.stem) for p in out.manifests_updated))
+
+
+@runs.command("gc")
+@store_option
+@click.option("--dry-run", is_flag=True, help="List what would be cleaned; change nothing.")
+@handle_errors
+def gc(store: Path, dry_run: bool) -> None:
+    """Clean the store: stale temporary files, orphaned lock files, and manifest points
+    recorded as done whose result file is gone (back to pending)."""
+    from flexrun.io.store import Store
+
+    st = Store(store)
+    if not st.root.is_dir():
+        from flexrun.errors import StoreError
+
+        raise StoreError(f"{store}: no such store directory")
+    out = st.gc(dry_run=dry_run)
+    _list_paths("temporary files", out.tmp, st.root, dry_run)
+    _list_paths("lock files", out.locks, st.root, dry_run)
+    if out.manifests_updated:
+        click.echo(f"{'would update' if dry_run else 'updated'} {len(out.manifests_updated)} "
+                   "manifests (points whose result file is missing back to pending): "
+                   + ", ".join(printable(p.stem) for p in out.manifests_updated))
+    if not (out.tmp or out.locks or out.manifests_updated):
+        click.echo(f"{store}: nothing to clean")

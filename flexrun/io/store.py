@@ -6,7 +6,8 @@ Layout (``results/`` by default)::
       <run_id>.h5            one result file per run (:mod:`flexrun.io.hdf5`), written atomically
       sweeps/<sweep_id>.json manifest of a sweep (:mod:`flexrun.io.manifest`)
       .index.json            cache of the rows of :meth:`Store.runs` (rebuilt when stale)
-      .locks/                file locks (one per run id being computed, one per manifest)
+      .locks/                file locks: run-<xx>.lock (256 at most, shared by the run ids
+                             starting with xx), one per sweep and per manifest, index.lock
 
 Files are only ever replaced by atomic renames, and every read-modify-write is under a file
 lock (:mod:`filelock`), so several sweeps can write to one store at once. A file in the store
@@ -39,10 +40,22 @@ from flexrun.util.dotted import flatten
 from flexrun.util.jsonsafe import json_safe
 from flexrun.util.tomlvalues import parse_stored_config
 
-__all__ = ["Store", "RunState", "Problem", "load_runs", "failed_result", "result_files"]
+__all__ = ["Store", "RunState", "Problem", "Removal", "load_runs", "failed_result",
+           "result_files", "RUN_LOCK_PREFIX"]
 
 _RUN_FILE = re.compile(r"[0-9a-f]{16}\.h5")
+_OLD_RUN_LOCK = re.compile(r"run-[0-9a-f]{16}\.lock")
 _INDEX_VERSION = 1
+#: Hex digits of the run id that name its lock: ``run-<first 2>.lock``. Locks are shared by
+#: run ids with the same first two digits (at most 256 lock files in a store) rather than
+#: one per run: a flock lock file cannot be deleted safely after use (a process waiting on
+#: the unlinked file and one creating a new file would both "hold" the lock), so per-run
+#: lock files would pile up forever. Two different runs of one stripe only wait for each
+#: other; correctness (each run computed once) is unchanged.
+RUN_LOCK_PREFIX = 2
+#: Temporary files older than this (seconds) are stale for ``runs gc`` unless their run
+#: lock shows a writer (results) or they are result temporaries with a free lock.
+_STALE_TMP_S = 3600.0
 _META = ("run_id", "status", "error", "label", "created_utc", "wall_time_s", "file")
 
 
@@ -80,6 +93,27 @@ class Problem:
         return f"{self.path}: {self.reason}"
 
 
+@dataclass
+class Removal:
+    """What :meth:`Store.remove` or :meth:`Store.gc` removed (or would remove).
+
+    Attributes
+    ----------
+    files : list of Path
+        Result files.
+    manifests_removed, manifests_updated : list of Path
+        Manifests deleted; manifests whose points for removed/missing runs became pending.
+    tmp, locks : list of Path
+        Stale temporary files; orphaned lock files.
+    """
+
+    files: list[Path] = field(default_factory=list)
+    manifests_removed: list[Path] = field(default_factory=list)
+    manifests_updated: list[Path] = field(default_factory=list)
+    tmp: list[Path] = field(default_factory=list)
+    locks: list[Path] = field(default_factory=list)
+
+
 class Store:
     """A result store directory.
 
@@ -114,8 +148,12 @@ class Store:
         return FileLock(str(d / f"{name}.lock"), timeout=timeout)
 
     def run_lock(self, run_id: str, timeout: float = -1):
-        """File lock held while ``run_id`` is being computed and written."""
-        return self._lock(f"run-{run_id}", timeout)
+        """File lock held while ``run_id`` is being computed and written.
+
+        Shared by the run ids with the same first :data:`RUN_LOCK_PREFIX` hex digits, so the
+        store keeps a bounded number of lock files (see :data:`RUN_LOCK_PREFIX`).
+        """
+        return self._lock(f"run-{run_id[:RUN_LOCK_PREFIX]}", timeout)
 
     @contextlib.contextmanager
     def sweep_lock(self, sweep_id: str, wait: float = 3.0):
@@ -246,19 +284,210 @@ class Store:
                         {"version": _INDEX_VERSION, "files": fresh}, allow_nan=False))
         return rows
 
-    def find(self, ident: str) -> Path:
-        """The result file of a run id or a unique prefix of one (>= 4 characters)."""
+    def _prefix_hits(self, ident: str) -> list[Path]:
         exact = self.path(ident)
         if exact.exists():
-            return exact
+            return [exact]
         if len(ident) >= 4 and re.fullmatch(r"[0-9a-f]+", ident):
-            hits = [p for p in self.result_files() if p.stem.startswith(ident)]
-            if len(hits) == 1:
-                return hits[0]
-            if len(hits) > 1:
-                raise StoreError(f"{ident!r} matches {len(hits)} runs in {self.root}: "
-                                 + ", ".join(p.stem for p in hits[:5]))
+            return [p for p in self.result_files() if p.stem.startswith(ident)]
+        return []
+
+    def _ambiguous(self, ident: str, hits: list[Path]) -> StoreError:
+        return StoreError(f"{ident!r} matches {len(hits)} runs in {self.root}: "
+                          + ", ".join(p.stem for p in hits[:5])
+                          + (" ..." if len(hits) > 5 else "") + "; give more characters")
+
+    def find(self, ident: str) -> Path:
+        """The result file of a run id or a unique prefix of one (>= 4 characters)."""
+        hits = self._prefix_hits(ident)
+        if len(hits) == 1:
+            return hits[0]
+        if len(hits) > 1:
+            raise self._ambiguous(ident, hits)
         raise StoreError(f"no run or sweep {ident!r} in {self.root}")
+
+    def resolve(self, ident: str | Path) -> Path:
+        """What a command-line input names: an existing file or directory, else a sweep id
+        of the store (its manifest), else a run id or unique prefix (its result file).
+
+        The one resolver of ``info``, ``report``, ``compare``, ``animate`` and ``runs show``.
+
+        Raises
+        ------
+        StoreError
+            Nothing matches, or the prefix matches several runs (or a run and a sweep).
+        """
+        p = Path(ident)
+        if p.exists():
+            return p
+        text = str(ident)
+        manifest = self.manifest_path(text) if re.fullmatch(r"[\w.-]+", text) else None
+        hits = self._prefix_hits(text)
+        if manifest is not None and manifest.is_file():
+            if hits:
+                raise StoreError(f"{text!r} is both a sweep and a run prefix in {self.root}: "
+                                 f"give the manifest path {manifest} or more characters")
+            return manifest
+        if len(hits) == 1:
+            return hits[0]
+        if len(hits) > 1:
+            raise self._ambiguous(text, hits)
+        raise StoreError(f"{text}: no such file, directory, sweep or run (in store {self.root})")
+
+    # ------------------------------------------------------------------ maintenance
+    def select(self, ids=(), sweep: str | None = None, where: str | None = None) -> list[str]:
+        """Run ids of the store chosen by id prefixes, a sweep and/or a ``where`` filter.
+
+        Only runs that have a result file are returned (pending points are not runs).
+
+        Raises
+        ------
+        StoreError
+            A prefix that matches nothing or several runs; nothing selected at all.
+        """
+        chosen: list[str] = []
+        for ident in ids:
+            hits = self._prefix_hits(str(ident))
+            if not hits:
+                raise StoreError(f"no run {ident!r} in {self.root}")
+            if len(hits) > 1:
+                raise self._ambiguous(str(ident), hits)
+            chosen.append(hits[0].stem)
+        if sweep is not None or where is not None or not ids:
+            if not ids and sweep is None and where is None:
+                raise StoreError("say which runs: run ids, --sweep ID or --where EXPR")
+            df = self.runs(sweep=sweep, where=where)
+            listed = [r for r, f in zip(df.get("run_id", []), df.get("file", []), strict=True)
+                      if isinstance(f, str) and f]
+            chosen = listed if not ids else [r for r in chosen if r in set(listed)]
+        chosen = list(dict.fromkeys(chosen))
+        if not chosen:
+            what = " and ".join(x for x in (
+                f"sweep {sweep}" if sweep else "", f"--where {where!r}" if where else "") if x)
+            raise StoreError(f"no runs in {self.root} match {what or 'the ids'}")
+        return chosen
+
+    def remove(self, run_ids, dry_run: bool = False, drop_manifest: str | None = None
+               ) -> Removal:
+        """Delete the result files of ``run_ids`` and forget them in every manifest.
+
+        A manifest point whose run was removed goes back to ``pending`` (its status,
+        error and metrics dropped), so resuming the sweep recomputes it.
+
+        Parameters
+        ----------
+        run_ids : iterable of str
+            Full run ids (:meth:`select`).
+        dry_run : bool
+            Only say what would go.
+        drop_manifest : str, optional
+            Also delete this sweep's manifest (``runs rm --sweep ID``).
+        """
+        ids = set(run_ids)
+        out = Removal(files=[self.path(r) for r in sorted(ids) if self.path(r).exists()])
+        if drop_manifest is not None and self.manifest_path(drop_manifest).is_file():
+            out.manifests_removed.append(self.manifest_path(drop_manifest))
+        for sid in self.sweep_ids():
+            if sid == drop_manifest:
+                continue
+            m = self.load_manifest(sid)
+            if m is not None and any(p["run_id"] in ids and p.get("status") != "pending"
+                                     for p in m.points):
+                out.manifests_updated.append(self.manifest_path(sid))
+        if dry_run:
+            return out
+        for path in out.files:
+            with self.run_lock(path.stem, timeout=60):
+                path.unlink(missing_ok=True)
+        for path in out.manifests_removed:
+            with self._lock(f"manifest-{path.stem}", timeout=60):
+                path.unlink(missing_ok=True)
+        for path in out.manifests_updated:
+            self._forget(path.stem, lambda p: p["run_id"] in ids)
+        return out
+
+    def _forget(self, sweep_id: str, gone) -> int:
+        """Mark the points of a manifest for which ``gone(point)`` holds as pending."""
+        with self._lock(f"manifest-{sweep_id}", timeout=60):
+            m = self.load_manifest(sweep_id)
+            if m is None:
+                return 0
+            n = 0
+            for p in m.points:
+                if p.get("status") != "pending" and gone(p):
+                    p.update(status="pending", error=None, computed=False)
+                    p.pop("metrics", None)
+                    n += 1
+            if n:
+                if m.state == "complete":
+                    m.state = "incomplete"
+                m.write(self.manifest_path(sweep_id))
+            return n
+
+    def gc(self, dry_run: bool = False, stale_s: float = _STALE_TMP_S) -> Removal:
+        """Clean the store: stale temporary files, orphaned lock files, manifest points that
+        point at missing result files.
+
+        - a result temporary (``.<run_id>.h5.*.tmp``) is stale when its run lock is free;
+          any other temporary (index, manifests) when older than ``stale_s`` seconds;
+        - a lock file is orphaned when nobody holds it and it is not one of the store's
+          current locks: a per-run lock of older flexrun versions (``run-<run_id>.lock``),
+          or the lock of a sweep or manifest that has no manifest (and is older than
+          ``stale_s``);
+        - a manifest point recorded ``ok``/``failed`` whose result file is gone goes back to
+          ``pending``.
+        """
+        import time
+
+        from filelock import Timeout
+
+        out = Removal()
+        if not self.root.is_dir():
+            return out
+        now = time.time()
+
+        def old(p: Path) -> bool:
+            try:
+                return now - p.stat().st_mtime > stale_s
+            except OSError:
+                return False
+
+        def free(lock_name: str) -> bool:
+            try:
+                with self._lock(lock_name, timeout=0):
+                    return True
+            except Timeout:
+                return False
+
+        for p in sorted(self.root.glob(".*.tmp")) + sorted(self.sweeps_dir.glob(".*.tmp")):
+            rid = p.name[1:].split(".", 1)[0]
+            if p.parent == self.root and _RUN_FILE.fullmatch(f"{rid}.h5"):
+                if free(f"run-{rid[:RUN_LOCK_PREFIX]}"):
+                    out.tmp.append(p)
+            elif old(p):
+                out.tmp.append(p)
+        locks = self.root / ".locks"
+        sweeps = set(self.sweep_ids())
+        for p in sorted(locks.glob("*.lock")) if locks.is_dir() else []:
+            name = p.name[:-len(".lock")]
+            kind, _, sid = name.partition("-")
+            orphan = bool(_OLD_RUN_LOCK.fullmatch(p.name)) or (
+                kind in ("sweep", "manifest") and sid not in sweeps and old(p))
+            if orphan and free(name):
+                out.locks.append(p)
+        for sid in sorted(sweeps):
+            m = self.load_manifest(sid)
+            if m is not None and any(p.get("status") in ("ok", "failed")
+                                     and not self.path(p["run_id"]).exists() for p in m.points):
+                out.manifests_updated.append(self.manifest_path(sid))
+        if dry_run:
+            return out
+        for p in out.tmp + out.locks:
+            with contextlib.suppress(OSError):
+                p.unlink()
+        for path in out.manifests_updated:
+            self._forget(path.stem, lambda pt: not self.path(pt["run_id"]).exists())
+        return out
 
     # ------------------------------------------------------------------ manifests
     def manifest_path(self, sweep_id: str) -> Path:
