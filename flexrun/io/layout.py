@@ -277,7 +277,7 @@ def _write_scales(f, group, dims, time: np.ndarray, n: int, n_modes: int, ids,
     for name in dims:
         if name.startswith("dim"):
             size = int(name[3:])
-            ds = group.create_dataset(name, data=np.zeros(size, np.float32))
+            ds = create_variable(group, name, np.zeros(size, np.float32), **options)
             ds.make_scale(f"{_NOT_A_VARIABLE}{size:10d}")
         else:
             long_name, unit = DIMENSIONS[name]
