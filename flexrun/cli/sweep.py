@@ -30,7 +30,7 @@ def _compact(indices) -> str:
 
 
 def _command(config, params, overrides, store, jobs, executor, scheduler, sweep_id, timeout,
-             points=None, allow_large=False) -> str:
+             points=None, allow_large=False, analyze=False) -> str:
     args = ["flexrun", "sweep", str(config)]
     for p in params:
         args += ["--param", p]
@@ -50,6 +50,8 @@ def _command(config, params, overrides, store, jobs, executor, scheduler, sweep_
         args += ["--points", points]
     if allow_large:
         args += ["--allow-large"]
+    if analyze:
+        args += ["--analyze"]
     return shlex.join(args)
 
 
@@ -241,9 +243,9 @@ def sweep(config: Path, params, overrides, jobs, executor, scheduler, store: Pat
     sw = load_sweep(config, list(params), list(overrides), sweep_id, allow_large=allow_large)
     selected = parse_points(points_text, len(sw.points)) if points_text else None
     command = _command(config, params, overrides, store, jobs, executor, scheduler, sweep_id,
-                       job_timeout, points_text, allow_large)
+                       job_timeout, points_text, allow_large, analyze)
     rerun = _command(config, params, overrides, store, jobs, executor, scheduler, sweep_id,
-                     job_timeout, allow_large=allow_large) + " --points "
+                     job_timeout, allow_large=allow_large, analyze=analyze) + " --points "
 
     backend = None
     if not dry_run:
