@@ -15,9 +15,14 @@ Prints tables of medians over repeated runs:
   sympy model (without ``--quick``);
 - scaling: cost per step with 1-6 modes per link and 1-5 links, against the smallest case
   grown as dof^3, the log-log slope, and the wall time per simulated second at a stable step;
+- closed loop (issue 11): every controller's 5 s Model IV run, warm (``simulate``: controller
+  build, integration, outputs), compiled and through Python, against the open-loop run of
+  the same case; the integration alone; a cold ``flexrun simulate model4_composite.toml``;
 - 256 Model III variants (5 s each): the batched path (``flexrun.batch``, 1 and 2 threads)
   against the same runs one by one in one process, and (without ``--quick``) ``flexrun
-  sweep -j 2`` with its result files, against one cold ``flexrun simulate``.
+  sweep -j 2`` of them with their result files, and of 32 composite-sp points (payload
+  0.05-0.2 kg), batched and ``--no-batch``, against the ideal (n x the warm single run /
+  2 cores).
 
 Usage::
 
@@ -28,6 +33,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import subprocess
 import sys
@@ -121,14 +127,9 @@ def cold_start(repeats: int, sympy_cold: bool) -> None:
         cmd = [sys.executable, "-m", "flexrun", "simulate",
                str(ROOT / "experiments/paper/model4_bangbang.toml"), "-o", store, "-q"]
         subprocess.run(cmd, check=True, capture_output=True)  # fills the numba cache
-
-        def once(c):
-            t0 = time.perf_counter()
-            subprocess.run(c, check=True, capture_output=True)
-            return time.perf_counter() - t0
-        t_sim = statistics.median(once(cmd) for _ in range(repeats))
-        t_py = statistics.median(once([sys.executable, "-c", "pass"]) for _ in range(repeats))
-        t_imp = statistics.median(once([sys.executable, "-c", "import flexrun.cli"])
+        t_sim = statistics.median(_wall(cmd) for _ in range(repeats))
+        t_py = statistics.median(_wall([sys.executable, "-c", "pass"]) for _ in range(repeats))
+        t_imp = statistics.median(_wall([sys.executable, "-c", "import flexrun.cli"])
                                   for _ in range(repeats))
     row("flexrun simulate model4_bangbang (5 s) [s]", f"{t_sim:.2f}", f"{t_py:.2f} (python)",
         "")
@@ -168,10 +169,26 @@ model.simulate_rk4(Chain(params).pack(), 10.0, 1e-3, sb.bang_bang_signal("IV", 2
 """
 
 
+def _wall(cmd: list[str]) -> float:
+    """Wall time of a command in a new process [s]."""
+    return _wall_cpu(cmd)[0]
+
+
+def _wall_cpu(cmd: list[str]) -> tuple[float, float]:
+    """Wall time and CPU time (user + system) of a command in a new process [s]: on a
+    machine shared with other jobs the CPU time is what the wall time would be alone."""
+    import resource
+
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, capture_output=True)
+    wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+
+
 def _fresh(code: str, env: dict | None = None) -> float:
     """Wall time of ``python -c code`` in a new process [s]."""
-    import os
-
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
                    env={**os.environ, **(env or {})})
@@ -243,28 +260,163 @@ def scaling(repeats: int) -> None:
         print(f"  {n} links x {nm} modes: dt = {dt * 1e6:7.1f} us -> {w:8.3f} s per simulated s")
 
 
-def sweep(n: int = 256) -> None:
-    header(f"Sweep of {n} Model III variants, 5 s each, -j 2 (one run)")
+SWEEP_OPEN = ('preset = "III"\n[input]\ntype = "bang-bang"\namplitude = 0.2\n'
+              '[solver]\nt_end = 5.0\n')
+
+
+def _cli_sweep(cfg: Path, param: str, store: Path, *extra: str) -> tuple[float, float]:
+    """Wall and CPU time (all its processes) of ``flexrun sweep CFG --param PARAM -j 2``
+    into a fresh store [s]."""
+    cmd = [sys.executable, "-m", "flexrun", "sweep", str(cfg), "--param", param, "-j", "2",
+           "--store", str(store), "-q", *extra]
+    try:
+        return _wall_cpu(cmd)
+    except subprocess.CalledProcessError as exc:
+        print(exc.stdout[-2000:], exc.stderr[-2000:])
+        raise SystemExit("sweep failed") from None
+
+
+def sweep(repeats: int) -> None:
+    """Issue 11's sweep targets: ``flexrun sweep -j 2`` against the ideal, 256 x (or 32 x)
+    the warm single-run time (simulate in one process) over 2 cores, in one run; with and
+    without the batched groups."""
+    from flexrun.config import load_config
+    from flexrun.runner import simulate
+
+    header("Sweeps, flexrun sweep -j 2 (one HDF5 file per point; one run each; "
+           "baseline = ideal: n x warm single run / 2 cores)")
     with tempfile.TemporaryDirectory() as tmp:
-        cfg = Path(tmp) / "sweep.toml"
-        cfg.write_text('preset = "III"\n[input]\ntype = "bang-bang"\namplitude = 0.2\n'
-                       '[solver]\nt_end = 5.0\n')
-        cmd = [sys.executable, "-m", "flexrun", "sweep", str(cfg), "--param",
-               f"payload.mass=linspace(0,0.5,{n})", "-j", "2", "--store",
-               str(Path(tmp) / "store"), "-q"]
-        t0 = time.perf_counter()
-        p = subprocess.run(cmd, capture_output=True, text=True)
-        wall = time.perf_counter() - t0
-        if p.returncode != 0:
-            print(p.stdout[-2000:], p.stderr[-2000:])
-            raise SystemExit("sweep failed")
-        one = [sys.executable, "-m", "flexrun", "simulate", str(cfg), "-o",
-               str(Path(tmp) / "one"), "-q"]
-        t0 = time.perf_counter()
-        subprocess.run(one, check=True, capture_output=True)
-        single = time.perf_counter() - t0
-    row(f"{n} runs, -j 2, wall [s]", f"{wall:.2f}", f"{n * single:.0f} (n x cold)", "")
-    row("runs per second", f"{n / wall:.1f}", f"{1 / single:.2f}", f"{single * n / wall:.0f}x")
+        tmp = Path(tmp)
+        cases = []
+        cfg = tmp / "open.toml"
+        cfg.write_text(SWEEP_OPEN)
+        one = load_config(cfg, ["payload.mass=0.25"])
+        cases.append(("256 Model III open loop", cfg, "payload.mass=linspace(0,0.5,256)", 256,
+                      one, (1.15, 1.0)))
+        comp = ROOT / "experiments/paper/model4_composite.toml"
+        cases.append(("32 Model IV composite-sp (plan)", comp,
+                      "payload.mass=linspace(0.05,0.2,32)", 32,
+                      load_config(comp, ["payload.mass=0.125"]), (1.3, 2.0)))
+        for name, path, param, n, single, (factor, plus) in cases:
+            simulate(single)
+            t1 = _sb.median_time(lambda single=single: simulate(single), repeats)
+            ideal = n * t1 / 2
+            _cli_sweep(path, param.replace(f",{n})", ",2)"), tmp / "warm")  # numba cache
+            for label, extra in (("batched", ()), ("--no-batch", ("--no-batch",))):
+                wall, cpu = _cli_sweep(path, param, tmp / f"{name[:3]}-{label}", *extra)
+                goal = factor * ideal + plus
+                verdict = "met" if wall <= goal else "missed"
+                row(f"{name}, {label} [s]", f"{wall:.2f}", f"{ideal:.2f} (ideal)",
+                    f"{wall / ideal:.2f}x")
+                row("  CPU time of all its processes / 2 [s]", f"{cpu / 2:.2f}", "", "")
+                if label == "batched":
+                    print(f"|   target {factor} x ideal + {plus:g} s = {goal:.2f} s: {verdict};"
+                          f" warm single run {t1:.4f} s; load {os.getloadavg()[0]:.1f}")
+
+
+CLOSED_LOOP_CASES = ("pd", "computed_torque", "lqr_tracking", "paper_gains", "composite")
+
+
+def closed_loop(repeats: int) -> None:
+    """Issue 11's targets: closed loop against open loop, warm, in one process."""
+    from flexrun.config import load_config
+    from flexrun.runner import build_controller, build_model, build_reference, simulate
+
+    header("Closed loop, Model IV 5 s, RK4 1 ms, ZOH, warm (simulate: build, run, outputs; "
+           "medians; baseline = the open-loop bang-bang run)")
+    paper = ROOT / "experiments" / "paper"
+    cfgs = {c: load_config(paper / f"model4_{c}.toml")
+            for c in ("bangbang",) + CLOSED_LOOP_CASES}
+    cfgs["composite (quintic)"] = load_config(paper / "model4_composite.toml",
+                                              ['controller.path="reference"'])
+    for c in cfgs.values():
+        simulate(c)
+        simulate(c, compiled=False)
+    t_open, c_open = _median_wall_cpu(lambda: simulate(cfgs["bangbang"]), repeats)
+    row("open loop (model4_bangbang) [s]", f"{t_open:.4f}", f"cpu {c_open:.4f}", "")
+    targets = {"pd": 3, "computed_torque": 3, "composite": 10}
+    for name, cfg in cfgs.items():
+        if name == "bangbang":
+            continue
+        t_c, c_c = _median_wall_cpu(lambda cfg=cfg: simulate(cfg), repeats)
+        t_p, c_p = _median_wall_cpu(lambda cfg=cfg: simulate(cfg, compiled=False),
+                                    max(1, repeats // 2))
+        goal = targets.get(name)
+        note = f" (target <= {goal}x)" if goal else ""
+        row(f"{name}: compiled [s]{note}", f"{t_c:.4f}", f"{t_open:.4f} (open)",
+            f"{t_c / t_open:.1f}x")
+        row("  the same in CPU time [s]", f"{c_c:.4f}", f"{c_open:.4f} (open)",
+            f"{c_c / c_open:.1f}x")
+        row(f"{name}: through Python [s]", f"{t_p:.4f}", f"{t_open:.4f} (open)",
+            f"{t_p / t_open:.1f}x")
+        row("  the same in CPU time [s]", f"{c_p:.4f}", f"{c_open:.4f} (open)",
+            f"{c_p / c_open:.1f}x")
+    print(f"|   load average: {os.getloadavg()[0]:.1f}")
+    # the parts of the composite run: controller build (plan included), integration
+    cfg = cfgs["composite"]
+    model, ref = build_model(cfg), build_reference(cfg)
+    t_build = _sb.median_time(lambda: build_controller(cfg, model, ref), repeats)
+    row("composite: controller build (plan) [s]", f"{t_build:.4f}", "", "")
+    _integration_rows(cfgs, repeats)
+
+
+def _median_wall_cpu(fn, repeats: int) -> tuple[float, float]:
+    """Medians of the wall and the process CPU time of ``fn()`` [s]."""
+    walls, cpus = [], []
+    for _ in range(repeats):
+        t0, c0 = time.perf_counter(), time.process_time()
+        fn()
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    return statistics.median(walls), statistics.median(cpus)
+
+
+def _integration_rows(cfgs, repeats: int) -> None:
+    """The integration alone: compiled closed loop against open loop and the Python loop."""
+    from flexrun.integrators import integrate
+    from flexrun.runner import (
+        _feedback,
+        build_controller,
+        build_model,
+        build_reference,
+        build_signal,
+    )
+
+    def parts(cfg):
+        model = build_model(cfg)
+        ctrl = build_controller(cfg, model, build_reference(cfg))
+        sig = build_signal(cfg, model.n)
+        fb = _feedback(ctrl, sig, cfg.controller.saturation, model.n)
+        return model, sig, fb, (ctrl.compiled_law() if fb is not None else None)
+
+    model, sig, _, _ = parts(cfgs["bangbang"])
+    t_open = _sb.median_time(lambda: integrate(model, model.pack(), 5.0, signal=sig), repeats)
+    row("integration only: open loop [s]", f"{t_open:.4f}", "", "")
+    for name in ("pd", "computed_torque", "composite"):
+        m, sg, fb, law = parts(cfgs[name])
+        t_c = _sb.median_time(lambda m=m, sg=sg, fb=fb, law=law: integrate(
+            m, m.pack(), 5.0, signal=sg, feedback=fb, law=law), repeats)
+        t_p = _sb.median_time(lambda m=m, sg=sg, fb=fb: integrate(
+            m, m.pack(), 5.0, signal=sg, feedback=fb), max(1, repeats // 2))
+        row(f"integration only: {name} compiled [s]", f"{t_c:.4f}", f"{t_p:.3f} (Python)",
+            f"{t_c / t_open:.1f}x open")
+
+
+def cold_composite(repeats: int) -> None:
+    header("Cold start of the composite case (fresh process, numba cache warm; medians)")
+    with tempfile.TemporaryDirectory() as store:
+        cmd = [sys.executable, "-m", "flexrun", "simulate",
+               str(ROOT / "experiments/paper/model4_composite.toml"), "-o", store, "-q"]
+        subprocess.run(cmd, check=True, capture_output=True)  # fills the numba cache
+        runs = [_wall_cpu(cmd) for _ in range(repeats)]
+        t_sim = statistics.median(w for w, _ in runs)
+        c_sim = statistics.median(c for _, c in runs)
+        bb = [*cmd[:4], str(ROOT / "experiments/paper/model4_bangbang.toml"), *cmd[5:]]
+        t_bb = statistics.median(_wall(bb) for _ in range(repeats))
+    row("flexrun simulate model4_composite [s]", f"{t_sim:.2f}", f"{t_bb:.2f} (bangbang)",
+        "<= 2.5 s" if t_sim <= 2.5 else "> 2.5 s")
+    row("  its CPU time (user + system) [s]", f"{c_sim:.2f}", "", "")
+    print(f"|   load average during the runs: {os.getloadavg()[0]:.1f}")
 
 
 def batch_sweep(repeats: int, n: int = 256) -> None:
@@ -308,17 +460,29 @@ def batch_sweep(repeats: int, n: int = 256) -> None:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats, no sweep")
+    ap.add_argument("--only", choices=("closed-loop", "sweep"),
+                    help="run only this section (issue 11's figures: the closed loop and "
+                         "its cold start, or the sweep targets)")
     args = ap.parse_args()
     repeats = 3 if args.quick else 5
     print(f"flexrun benchmarks: python {sys.version.split()[0]}, numpy {np.__version__}; "
           f"medians of {repeats} repeats")
+    if args.only == "closed-loop":
+        closed_loop(repeats)
+        cold_composite(repeats)
+        return 0
+    if args.only == "sweep":
+        sweep(repeats)
+        return 0
     models = rhs_and_runs(_sb, repeats, not args.quick)
     cold_start(repeats, not args.quick)
     adaptive(repeats, None if args.quick else models["IV"])
     scaling(repeats)
+    closed_loop(repeats)
+    cold_composite(repeats)
     batch_sweep(repeats)
     if not args.quick:
-        sweep()
+        sweep(repeats)
     return 0
 
 

@@ -10,7 +10,10 @@ Two families behind one function, :func:`integrate`:
 
 Closed-loop runs pass a ``feedback(t, x) -> tau`` callable. With ``hold=True`` it is sampled
 once per step and held (zero-order hold at the integration step); otherwise it is evaluated
-at every stage (continuous control).
+at every stage (continuous control). With RK4, a ``law``
+(:class:`~flexrun.controllers.compiled.CompiledLaw`, the same law as data) runs the whole
+closed loop compiled instead (:func:`_rk4_closed_loop_compiled`), saturation included; the
+Python loop (:func:`_rk4_closed_loop`) is the reference it is tested against.
 """
 
 from __future__ import annotations
@@ -27,8 +30,8 @@ from flexrun.inputs import InputSignal
 from flexrun.models._jit import kernels
 from flexrun.models.chain import Chain
 
-__all__ = ["IntegrationResult", "integrate", "rk4_max_stable_step", "ADAPTIVE_METHODS",
-           "METHODS", "StepTooLarge"]
+__all__ = ["IntegrationResult", "integrate", "rk4_max_stable_step", "check_rk4_step",
+           "ADAPTIVE_METHODS", "METHODS", "StepTooLarge"]
 
 ADAPTIVE_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 METHODS = ("rk4",) + ADAPTIVE_METHODS
@@ -115,6 +118,15 @@ def rk4_max_stable_step(eigenvalues: np.ndarray) -> tuple[float, complex]:
     return best, lim
 
 
+def check_rk4_step(chain: Chain, x0: np.ndarray, dt: float) -> None:
+    """Raise :class:`StepTooLarge` when the RK4 step ``dt`` [s] is outside the stability
+    region of the chain's linearisation at ``x0``."""
+    lam = np.linalg.eigvals(chain.linearize(np.asarray(x0)[:chain.n_dof]))
+    dt_max, worst = rk4_max_stable_step(lam)
+    if dt > dt_max:
+        raise StepTooLarge(dt, dt_max, worst)
+
+
 def _failure_message(t: float, x: np.ndarray) -> str:
     return f"state became non-finite at t = {t:.6g} s (max |x| before: {np.nanmax(np.abs(x)):.3g})"
 
@@ -123,7 +135,8 @@ def integrate(chain: Chain, x0: np.ndarray, t_end: float, *, method: str = "rk4"
               dt: float = 1e-3, t_out: np.ndarray | None = None,
               signal: InputSignal | None = None, feedback: Feedback | None = None,
               hold: bool = True, rtol: float = 1e-8, atol: float = 1e-10,
-              check_step: bool = True) -> IntegrationResult:
+              check_step: bool = True, law=None,
+              saturation: np.ndarray | None = None) -> IntegrationResult:
     """Integrate the chain from ``x0`` over ``[0, t_end]``.
 
     Parameters
@@ -150,6 +163,13 @@ def integrate(chain: Chain, x0: np.ndarray, t_end: float, *, method: str = "rk4"
     check_step : bool
         Refuse an RK4 step outside the stability region of the linearisation at ``x0``
         (raises :class:`StepTooLarge`).
+    law : CompiledLaw, optional
+        The controller's law as data (:meth:`Controller.compiled_law`): RK4 then runs the
+        closed loop compiled, ``feedback`` unused (adaptive methods still call it, so pass
+        both: they must be the same law).
+    saturation : array_like, shape (n,) or scalar, optional
+        With ``law``: the total torque is clipped to it [N m] (``feedback`` is expected to
+        saturate itself, as :func:`flexrun.runner.simulate` arranges).
     """
     if method not in METHODS:
         raise ModelError(f"unknown solver method {method!r}; expected one of {METHODS}")
@@ -167,12 +187,13 @@ def integrate(chain: Chain, x0: np.ndarray, t_end: float, *, method: str = "rk4"
     start = time.perf_counter()
     if method == "rk4":
         if check_step:
-            lam = np.linalg.eigvals(chain.linearize(x0[:chain.n_dof]))
-            dt_max, worst = rk4_max_stable_step(lam)
-            if dt > dt_max:
-                raise StepTooLarge(dt, dt_max, worst)
-        res = (_rk4_open_loop if feedback is None else _rk4_closed_loop)(
-            chain, x0, t_end, dt, t_out, signal, feedback, hold)
+            check_rk4_step(chain, x0, dt)
+        if law is not None:
+            res = _rk4_closed_loop_compiled(chain, x0, t_end, dt, t_out, signal, law, hold,
+                                            saturation)
+        else:
+            res = (_rk4_open_loop if feedback is None else _rk4_closed_loop)(
+                chain, x0, t_end, dt, t_out, signal, feedback, hold)
     else:
         res = _adaptive(chain, x0, t_end, method, t_out, signal, feedback, rtol, atol)
     res.wall_time_s = time.perf_counter() - start
@@ -244,6 +265,26 @@ def _rk4_closed_loop(chain, x0, t_end, dt, t_out, signal, feedback, hold):
     if pending:
         TAU[pending] = tau_at(n_steps * dt, x, 1)
     return IntegrationResult(t_out[:jo], X[:jo], TAU[:jo], True, 0, "finished", nfev, n_steps)
+
+
+def _rk4_closed_loop_compiled(chain, x0, t_end, dt, t_out, signal, law, hold, saturation):
+    """The closed loop of :func:`_rk4_closed_loop` with the law compiled: one call of
+    :func:`flexrun.controllers._closed_loop.closed_loop_into`."""
+    from flexrun.controllers._closed_loop import kernels as loop
+
+    n = chain.n
+    n_steps = int(round(t_end / dt))
+    packed = signal.packed()
+    sig = kernels.compact_input(packed, packed[0].shape[1])
+    limit = (np.full(n, -1.0) if saturation is None
+             else np.array(np.broadcast_to(np.asarray(saturation, float), (n,))))
+    X, TAU, filled, steps, nfev, ok, last = loop.closed_loop(
+        x0, dt, n_steps, t_out, chain.kernel_params, sig, limit, law.reals, law.ints, hold)
+    t = t_out[:filled]
+    if ok:
+        return IntegrationResult(t, X[:filled], TAU[:filled], True, 0, "finished", nfev, steps)
+    return IntegrationResult(t, X[:filled], TAU[:filled], False, -1,
+                             _failure_message((steps + 1) * dt, last), nfev, steps)
 
 
 def _adaptive(chain, x0, t_end, method, t_out, signal, feedback, rtol, atol):

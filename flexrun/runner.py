@@ -20,15 +20,17 @@ from typing import Any
 import numpy as np
 
 from flexrun import inputs as _inputs
+from flexrun.compilation import structure_label
+from flexrun.compilation import watch as watch_compilation
 from flexrun.config import Config, config_hash, load_config, run_id
 from flexrun.errors import ConfigError, FlexrunError, RunTimeout
-from flexrun.integrators import StepTooLarge, integrate
+from flexrun.integrators import StepTooLarge, check_rk4_step, integrate
 from flexrun.limits import check_run
 from flexrun.metrics import DEFAULT_SETTLE_BAND, rigid_end_effector, run_metrics
 from flexrun.registry import UnknownPlugin, controller_registry, input_registry, model_registry
 
 __all__ = ["RunResult", "check_controller_options", "build_model", "build_signal",
-           "build_reference", "build_controller", "simulate", "run_to_store"]
+           "build_reference", "build_controller", "simulate", "simulate_batch", "run_to_store"]
 
 
 @dataclass
@@ -49,7 +51,10 @@ class RunResult:
         ``beta``, ``omega``, ``phi_tip``, ``phi_tip_slope``, each (n, n_m).
     metrics : dict
     info : dict
-        Solver diagnostics (``nfev``, ``n_steps``, ``message``), wall time.
+        Solver diagnostics (``nfev``, ``n_steps``, ``message``), ``closed_loop``
+        (``"compiled"`` or ``"python"``, closed-loop runs), ``wall_time_s`` (the run,
+        without compilation) and ``compile_time_s`` (numba compiling kernels for a new
+        structure during the run; 0 when they came from the disk cache) [s].
     analysis : dict of str to ndarray
         The ``/analysis`` datasets (``simulate(..., analyze=True)``, docs/analysis.md) and
         ``"analysis/pairs"``, the transfer pairs in order; empty otherwise.
@@ -211,7 +216,7 @@ def _analysis(config: Config, model, controller, reference
 
 
 def simulate(config: Config | str | Path, overrides=(), *, allow_large: bool = False,
-             analyze: bool = False) -> RunResult:
+             analyze: bool = False, compiled: bool = True) -> RunResult:
     """Run one configuration.
 
     Parameters
@@ -223,6 +228,10 @@ def simulate(config: Config | str | Path, overrides=(), *, allow_large: bool = F
     analyze : bool
         Also compute the linear analysis of the config (``RunResult.analysis``, written to
         ``/analysis``; docs/analysis.md).
+    compiled : bool
+        Run a closed loop compiled when the controller provides its law as data
+        (:meth:`Controller.compiled_law`; RK4 only); False calls its ``feedback`` from
+        Python at every step (the reference path). ``info["closed_loop"]`` says which ran.
 
     Returns
     -------
@@ -243,27 +252,66 @@ def simulate(config: Config | str | Path, overrides=(), *, allow_large: bool = F
     check_run(config, allow_large)
     start = time.perf_counter()
     model = build_model(config)
+    with watch_compilation(structure_label(model)) as compiling:
+        run = _prepare(config, model, start, compiled)
+        integ, error = _integrate(run)
+        return _finish(run, integ, error, compiling.seconds, analyze=analyze)
+
+
+@dataclass
+class _Run:
+    """A run between its preparation and its end (:func:`simulate`, :func:`simulate_batch`)."""
+
+    config: Config
+    model: Any
+    signal: Any
+    reference: Any
+    controller: Any
+    x0: np.ndarray
+    feedback: Any
+    law: Any
+    start: float
+    busy_s: float = 0.0         # time spent on this run alone (batched runs)
+
+
+def _prepare(config: Config, model, start: float, compiled: bool) -> _Run:
+    """Signal, reference, controller (with its compiled law when asked), initial state."""
     signal = build_signal(config, model.n)
     reference = build_reference(config)
     controller = build_controller(config, model, reference)
-    lengths = [lk.length for lk in config.links]
     ini = config.initial
     x0 = model.pack(ini.theta, ini.alpha, ini.q, ini.theta_dot, ini.alpha_dot, ini.q_dot)
-    s = config.solver
     feedback = _feedback(controller, signal, config.controller.saturation, model.n)
+    law = None
+    if feedback is not None and compiled and config.solver.method == "rk4":
+        law = controller.compiled_law()
+    return _Run(config, model, signal, reference, controller, x0, feedback, law, start)
+
+
+def _integrate(run: _Run):
+    """``(IntegrationResult or None, error or None)``; a StepTooLarge is a ConfigError."""
+    config, s = run.config, run.config.solver
     try:
-        integ = integrate(model, x0, s.t_end, method=s.method, dt=s.dt, t_out=s.output_times(),
-                          signal=signal, feedback=feedback,
+        integ = integrate(run.model, run.x0, s.t_end, method=s.method, dt=s.dt,
+                          t_out=s.output_times(), signal=run.signal, feedback=run.feedback,
                           hold=config.controller.sampling == "zoh", rtol=s.rtol, atol=s.atol,
-                          check_step=s.check_step)
-        error = None if integ.success else integ.message
+                          check_step=s.check_step, law=run.law,
+                          saturation=config.controller.saturation)
+        return integ, (None if integ.success else integ.message)
     except StepTooLarge as exc:
         raise ConfigError(str(exc), source=config.source, field="solver.dt") from None
     except RunTimeout:
         raise
     except (FlexrunError, ArithmeticError, np.linalg.LinAlgError, ValueError) as exc:
-        integ = None
-        error = f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"
+        return None, f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"
+
+
+def _finish(run: _Run, integ, error, compile_s: float, wall_s: float | None = None, *,
+            analyze: bool = False) -> RunResult:
+    """Outputs, metrics and the RunResult of an integrated run. ``wall_s``: the run's own
+    wall time when it was not one block of time (batched runs)."""
+    config, model, reference, controller = run.config, run.model, run.reference, run.controller
+    lengths = [lk.length for lk in config.links]
     modes = {"beta": model.beta, "omega": model.omega, "phi_tip": model.phi_tip,
              "phi_tip_slope": model.phi_tip_slope}
     if integ is None or len(integ.t) == 0:
@@ -275,6 +323,8 @@ def simulate(config: Config | str | Path, overrides=(), *, allow_large: bool = F
         data = _series(model, integ, reference, lengths)
         data.update(controller.series(t))
         info = {"nfev": integ.nfev, "n_steps": integ.n_steps, "message": integ.message}
+    if run.feedback is not None:
+        info["closed_loop"] = "compiled" if run.law is not None else "python"
     t_settle = reference.t_d + 0.5 if reference is not None else None
     band = config.metrics.settle_band if config.metrics is not None else DEFAULT_SETTLE_BAND
     metrics = run_metrics(t, data, t_settle, lengths, band) if len(t) else {}
@@ -282,10 +332,127 @@ def simulate(config: Config | str | Path, overrides=(), *, allow_large: bool = F
         metrics.update(controller.metrics(data))
         metrics.update(_closed_loop_metrics(config, model, controller, reference))
     analysis, units = _analysis(config, model, controller, reference) if analyze else ({}, {})
-    info["wall_time_s"] = time.perf_counter() - start
+    info["compile_time_s"] = compile_s
+    if wall_s is None:
+        wall_s = time.perf_counter() - run.start - compile_s
+    info["wall_time_s"] = wall_s
     return RunResult(config, run_id(config), config_hash(config),
                      "ok" if error is None else "failed", error, t, data, modes, metrics, info,
                      analysis, units)
+
+
+def simulate_batch(configs, *, allow_large: bool = False, compiled: bool = True,
+                   analyze: bool = False, n_threads: int | None = 1) -> list:
+    """Run many configurations; those that can share one compiled call are integrated
+    together (:mod:`flexrun.batch`).
+
+    Runs share a call when they have the chain structure, the RK4 step, horizon and output
+    times, and either no controller or a compiled law with the same sampling (open loop and
+    each controller kind apart). Every member's result is exactly :func:`simulate`'s for
+    its config (the batched kernels run the same arithmetic), except ``wall_time_s``: its
+    own preparation and outputs plus its share of the batch. The rest run one by one.
+
+    Parameters
+    ----------
+    configs : sequence of Config
+    allow_large, compiled, analyze
+        As :func:`simulate`.
+    n_threads : int, optional
+        Threads for a batch (default 1: a sweep worker is one process per core).
+
+    Returns
+    -------
+    list
+        Per config, its :class:`RunResult`, or the exception :func:`simulate` raises for it
+        (a ConfigError, a LimitError, ...): one bad member fails alone.
+    """
+    from flexrun.batch import integrate_batch, integrate_closed_loop_batch, structure_key
+
+    out: list = [None] * len(configs)
+    groups: dict[tuple, list[tuple[int, _Run, float]]] = {}
+    for i, config in enumerate(configs):
+        t0 = time.perf_counter()
+        try:
+            check_run(config, allow_large)
+            model = build_model(config)
+            with watch_compilation(structure_label(model)) as compiling:
+                run = _prepare(config, model, t0, compiled)
+                key = _batch_key(run, structure_key(model))
+                if key is not None and config.solver.check_step:
+                    try:
+                        check_rk4_step(model, run.x0, config.solver.dt)
+                    except StepTooLarge as exc:
+                        raise ConfigError(str(exc), source=config.source,
+                                          field="solver.dt") from None
+                if key is None:
+                    integ, error = _integrate(run)
+                    out[i] = _finish(run, integ, error, compiling.seconds, analyze=analyze)
+                    continue
+            run.busy_s = time.perf_counter() - t0 - compiling.seconds
+            groups.setdefault(key, []).append((i, run, compiling.seconds))
+        except RunTimeout:
+            raise
+        except Exception as exc:  # noqa: BLE001 - the member's own failure, as simulate's
+            out[i] = exc
+    for members in groups.values():
+        runs = [r for _, r, _ in members]
+        first = runs[0]
+        s = first.config.solver
+        label = structure_label(first.model)
+        try:
+            with watch_compilation(label) as compiling:
+                t0 = time.perf_counter()
+                common = dict(dt=s.dt, t_out=s.output_times(),
+                              signals=[r.signal for r in runs], check_step=False,
+                              n_threads=n_threads)
+                chains, x0 = [r.model for r in runs], np.stack([r.x0 for r in runs])
+                if first.law is None:
+                    batch = integrate_batch(chains, x0, s.t_end, **common)
+                else:
+                    batch = integrate_closed_loop_batch(
+                        chains, x0, s.t_end, [r.law for r in runs],
+                        hold=first.config.controller.sampling == "zoh",
+                        saturation=[r.config.controller.saturation for r in runs], **common)
+                share = (time.perf_counter() - t0 - compiling.seconds) / len(runs)
+            shared_compile = compiling.seconds / len(runs)
+        except RunTimeout:
+            raise
+        except Exception:  # noqa: BLE001 - e.g. a horizon not a whole number of steps
+            batch = None
+        for b, (i, run, compile_s) in enumerate(members):
+            t0 = time.perf_counter()
+            try:
+                if batch is None:          # one by one, as simulate does
+                    with watch_compilation(label) as compiling:
+                        integ, error = _integrate(run)
+                    out[i] = _finish(run, integ, error, compile_s + compiling.seconds,
+                                     analyze=analyze)
+                    continue
+                integ = batch.member(b)
+                integ.wall_time_s = share
+                error = None if integ.success else integ.message
+                with watch_compilation(label) as compiling:
+                    res = _finish(run, integ, error, 0.0, 0.0, analyze=analyze)
+                res.info["compile_time_s"] = compile_s + shared_compile + compiling.seconds
+                res.info["wall_time_s"] = (run.busy_s + share + time.perf_counter() - t0
+                                           - compiling.seconds)
+                out[i] = res
+            except RunTimeout:
+                raise
+            except Exception as exc:  # noqa: BLE001
+                out[i] = exc
+    return out
+
+
+def _batch_key(run: _Run, structure: tuple) -> tuple | None:
+    """What runs must share to be integrated in one batched call; None: run it alone."""
+    s = run.config.solver
+    if s.method != "rk4" or (run.feedback is not None and run.law is None):
+        return None
+    kind = "open-loop" if run.law is None else run.law.kind
+    sampling = run.config.controller.sampling if run.law is not None else ""
+    return (structure, kind, sampling, float(s.dt), float(s.t_end),
+            np.asarray(s.output_times(), float).tobytes())
 
 
 def run_to_store(config: Config, store: str | Path = "results", *, allow_large: bool = False,

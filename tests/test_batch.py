@@ -106,3 +106,36 @@ def test_sample_batch_equals_chain_sample(model4_variants):
         assert outs[b].keys() == ref.keys()
         for key in ref:
             np.testing.assert_array_equal(outs[b][key], ref[key])
+
+
+@pytest.mark.parametrize("hold", [True, False])
+def test_closed_loop_batch_equals_one_by_one_bit_for_bit(model4_variants, hold):
+    """Members with different laws (pd, computed torque, composite on the quintic), inputs,
+    saturations and initial states, the last one blowing up (a huge gain)."""
+    from flexrun.batch import integrate_closed_loop_batch
+    from flexrun.controllers import PD, CompositeSP, ComputedTorque
+    from flexrun.inputs import Quintic
+
+    chains, signals, x0 = model4_variants
+    ref = Quintic([0.0, 0.0], [1.0, 0.5], 0.5)
+    ctrls = [PD(chains[0], ref), ComputedTorque(chains[1], ref, velocity_terms=True),
+             CompositeSP(chains[2], ref, quasi_static="commanded", quasi_static_rates=True),
+             CompositeSP(chains[3], ref, schedule="trajectory", schedule_points=3),
+             PD(chains[4], ref, Kp=1e9, Kd=0.0)]
+    laws = [c.compiled_law() for c in ctrls]
+    sats = [None, 2.0, [3.0, 1.0], None, None]
+    t_out = np.linspace(0.0, 0.8, 37)
+    batch = integrate_closed_loop_batch(chains, x0, 0.8, laws, dt=5e-4, t_out=t_out,
+                                        signals=signals, hold=hold, saturation=sats,
+                                        check_step=False, n_threads=2)
+    assert list(batch.success) == [True, True, True, True, False]
+    for b, c in enumerate(chains):
+        one = integrate(c, x0[b], 0.8, dt=5e-4, t_out=t_out, signal=signals[b], hold=hold,
+                        law=laws[b], saturation=sats[b], check_step=False)
+        mem = batch.member(b)
+        np.testing.assert_array_equal(mem.x, one.x)
+        np.testing.assert_array_equal(mem.tau, one.tau)
+        np.testing.assert_array_equal(mem.t, one.t)
+        assert (mem.nfev, mem.n_steps, mem.success, mem.message) == (
+            one.nfev, one.n_steps, one.success, one.message)
+    assert np.ptp(batch.x[:4, -1, :chains[0].n_dof], axis=0).max() > 1e-3

@@ -22,6 +22,12 @@ _TRACKING_ROWS = ("rms_tracking_error", "max_tracking_error", "final_tracking_er
                   "residual_tip_vibration", "max_joint_deflection", "peak_torque", "rms_torque")
 
 
+def _compile_note(info) -> str:
+    """``"; compiling 12.3 s (once per structure)"`` when the run compiled kernels."""
+    c = float(info.get("compile_time_s", 0.0))
+    return f"; compiling {c:.1f} s (once per structure)" if c > 0 else ""
+
+
 def _fmt(v) -> str:
     a = np.atleast_1d(np.asarray(v, dtype=float))
     return ", ".join(f"{x:.4g}" for x in a)
@@ -66,7 +72,8 @@ def simulate(config: Path, store: Path, overrides: tuple[str, ...], quiet: bool,
         m = result.metrics
         rows = [("run id", result.run_id), ("result", path), ("status", result.status),
                 ("wall time", f"{result.info.get('wall_time_s', 0):.3f} s "
-                              f"({result.info.get('nfev', 0)} rhs evaluations)")]
+                              f"({result.info.get('nfev', 0)} rhs evaluations)"
+                              + _compile_note(result.info))]
         if m:
             rows += [("max |tip defl.|", f"{_fmt(m['max_tip_deflection'])} m"),
                      ("energy residual", f"{m['energy_residual']:.3g}")]
@@ -109,7 +116,7 @@ def info(result: Path) -> None:
     a = r.attrs
     click.echo(f"{result}")
     for k in ("run_id", "label", "model", "controller", "status", "solver", "created_utc",
-              "wall_time_s", "flexrun_version"):
+              "wall_time_s", "compile_time_s", "flexrun_version"):
         if k in a:
             click.echo(f"  {k:<16}{a[k]}")
     if a.get("error"):

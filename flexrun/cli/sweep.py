@@ -216,6 +216,9 @@ def _summarise_large(config, params, overrides, allow_large) -> bool:
 @click.option("--fail-fast", is_flag=True, help="Stop at the first failed point.")
 @click.option("--job-timeout", type=click.FloatRange(min=0, min_open=True), metavar="S",
               help="Stop a job after S seconds and record it as failed.")
+@click.option("--no-batch", is_flag=True,
+              help="Run every point on its own (default: points of one structure and "
+                   "controller kind share batched integrations on a worker).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress; only failures.")
 @click.option("--analyze", is_flag=True,
               help="Also write each point's linear analysis (frequencies, zeros, margins) to "
@@ -224,7 +227,7 @@ def _summarise_large(config, params, overrides, allow_large) -> bool:
 @allow_large_option
 @handle_errors
 def sweep(config: Path, params, overrides, jobs, executor, scheduler, store: Path, sweep_id,
-          points_text, force, update, dry_run, fail_fast, job_timeout, quiet, analyze,
+          points_text, force, update, dry_run, fail_fast, job_timeout, no_batch, quiet, analyze,
           allow_large) -> None:
     """Run CONFIG over the points of its [sweep] table and --param values.
 
@@ -285,7 +288,7 @@ def sweep(config: Path, params, overrides, jobs, executor, scheduler, store: Pat
         report = run_sweep(sw, Store(store), backend, force=force, update=update,
                            points=selected, fail_fast=fail_fast, timeout=job_timeout,
                            dry_run=dry_run, on_event=on_event, command=command,
-                           analyze=analyze)
+                           analyze=analyze, batch=not no_batch)
     finally:
         if "progress" in state:
             state["progress"].close()

@@ -2,7 +2,7 @@
 
 Importing this package registers the built-in controllers: ``open-loop``, ``pd``,
 ``computed-torque``, ``composite-sp``, ``paper-gains`` and ``lqr-tracking`` (see
-``docs/controllers.md``). python-control is imported only when an LQR is designed.
+``docs/controllers.md``).
 """
 
 from flexrun.controllers.base import Controller, OpenLoop

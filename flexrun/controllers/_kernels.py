@@ -8,6 +8,9 @@ numba-compiled versions (:func:`flexrun.models._compile.compile_marked`, like
 themselves. They call no other compiled function, so their on-disk cache cannot go stale
 when :mod:`flexrun.models._kernels` changes.
 
+The compiled closed loop (:mod:`flexrun.controllers._closed_loop`) calls the same
+functions, so both paths of a law do the same arithmetic in the same order.
+
 Shapes: n links, ``n_dof`` coordinates, ``n_e`` elastic coordinates, x the augmented state.
 """
 
@@ -19,7 +22,8 @@ import numpy as np
 
 from flexrun.models._compile import compile_marked, kernel
 
-__all__ = ["kernels", "rest_state", "slow_control"]
+__all__ = ["kernels", "rest_state", "slow_control", "pd_torque", "state_feedback",
+           "lqr_torque"]
 
 
 @kernel
@@ -98,6 +102,45 @@ def slow_control(x, M, h, pos, vel, acc, jerk, Kps, Kvs, J_flex, S_def, th0, nd,
             e_bar[k] += S_def[k, a] * gen[a]
             e_dot[k] += S_def[k, a] * gen_dot[a]
     return tau, e_bar, e_dot
+
+
+@kernel
+def pd_torque(Kp, Kd, pos, vel, x, iy, nd):
+    """``Kp (pos - x[iy]) + Kd (vel - x[nd + iy])`` [N m], shape (n,)."""
+    n = pos.shape[0]
+    tau = np.empty(n)
+    for i in range(n):
+        a = 0.0
+        b = 0.0
+        for j in range(n):
+            a += Kp[i, j] * (pos[j] - x[iy[j]])
+            b += Kd[i, j] * (vel[j] - x[nd + iy[j]])
+        tau[i] = a + b
+    return tau
+
+
+@kernel
+def state_feedback(K, z):
+    """``-K z``, shape (K.shape[0],)."""
+    out = np.empty(K.shape[0])
+    for i in range(K.shape[0]):
+        s = 0.0
+        for c in range(K.shape[1]):
+            s += K[i, c] * z[c]
+        out[i] = -s
+    return out
+
+
+@kernel
+def lqr_torque(K, x, x_ref, tau_ff):
+    """``tau_ff - K (x[:m] - x_ref)`` with m = len(x_ref), shape (n,)."""
+    out = np.empty(K.shape[0])
+    for i in range(K.shape[0]):
+        s = 0.0
+        for c in range(x_ref.shape[0]):
+            s += K[i, c] * (x[c] - x_ref[c])
+        out[i] = tau_ff[i] - s
+    return out
 
 
 _compiled = compile_marked(sys.modules[__name__])

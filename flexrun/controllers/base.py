@@ -8,6 +8,17 @@ state ``x = (Q, Q_dot, W_in, W_d)``; the torque it returns is added to the open-
 Sampling (zero-order hold at the integration step, or continuous) and saturation are applied
 by the runner, not by the controller.
 
+A controller whose law is one of the built-in kinds can also run *compiled*: the whole RK4
+loop, the law, its sampling and saturation included, in one compiled call with no Python
+per step (:mod:`flexrun.controllers._closed_loop`). For that :meth:`Controller.compiled_law`
+returns the law as data, a :class:`~flexrun.controllers.compiled.CompiledLaw` (built with
+:class:`~flexrun.controllers.compiled.LawPacker`: a kind, ``"pd"``, ``"slow"`` or
+``"lqr"``, and its gains, reference and tables). It must describe exactly what
+:meth:`Controller.feedback` computes: the Python path stays the reference implementation
+(adaptive solvers call ``feedback``, and the tests hold the two paths to 1e-10 of each
+signal's range). A controller that returns None (the default, e.g. a third-party one that
+implements only ``feedback``) runs through Python, as before.
+
 Errors in the options are raised as :class:`flexrun.errors.ConfigError` with ``field`` set to
 the dotted path under ``controller`` (for example ``controller.Q``), which the CLI turns into
 exit code 2.
@@ -51,6 +62,17 @@ class Controller:
     def feedback(self, t: float, x: np.ndarray) -> np.ndarray | None:
         """Torque [N m], shape (n,), at time t [s] and state x; ``None`` for open loop."""
         return None
+
+    def compiled_law(self):
+        """The law as data for the compiled closed loop
+        (:class:`~flexrun.controllers.compiled.CompiledLaw`), or None (the default) to be
+        called through :meth:`feedback` at every step. See the module docstring."""
+        return None
+
+    def _inherits(self, cls: type, names: tuple[str, ...]) -> bool:
+        """True when the methods ``names`` are those of ``cls`` (not overridden by a
+        subclass): a built-in's compiled law describes its own methods only."""
+        return all(getattr(type(self), n) is getattr(cls, n) for n in names)
 
     @property
     def is_open_loop(self) -> bool:

@@ -6,8 +6,8 @@
 
 with ``e = (q, delta)`` the elastic coordinates (``q`` alone for rigid joints) and
 ``e_bar`` their quasi-steady-state values (eqs 101-102, :meth:`SlowModel.deflection`).
-``K_f`` is python-control's ``lqr`` of the complete fast subsystem
-(:func:`~flexrun.controllers.linear.fast_subsystem`) with the config's weights ``Q`` (on
+``K_f`` is the LQR gain (:func:`~flexrun.controllers.linear.lqr_gain`) of the complete fast
+subsystem (:func:`~flexrun.controllers.linear.fast_subsystem`) with the config's weights ``Q`` (on
 ``(e, e_dot)``, size ``2 n_e``) and ``R`` (on tau, size n), computed at the reference's
 final configuration (``schedule = "final"``) or at ``schedule_points`` configurations
 along the reference and interpolated linearly in time (``schedule = "trajectory"``).
@@ -55,6 +55,7 @@ from typing import Any, ClassVar, Literal
 
 import numpy as np
 
+from flexrun.controllers._kernels import kernels as ck
 from flexrun.controllers.computed_torque import ComputedTorque, ComputedTorqueOptions
 from flexrun.controllers.linear import (
     fast_subsystem,
@@ -235,7 +236,7 @@ class CompositeSP(ComputedTorque):
             z[:ne] -= e_bar
         if e_bar_dot is not None:
             z[ne:] -= e_bar_dot
-        return -(self.gain_at(t) @ z)
+        return ck.state_feedback(self.gain_at(t), z)
 
     def feedback(self, t: float, x: np.ndarray) -> np.ndarray:
         tau_s, e_bar, e_bar_dot = self.slow_parts(t, x)
@@ -265,6 +266,20 @@ class CompositeSP(ComputedTorque):
                 target_dot = target_dot + (e_bar_dot - qs_dot)
         return (tau_s + ref.feedforward(t, self.velocity_terms)
                 + self.fast_torque(t, x, target, target_dot))
+
+    def compiled_law(self):
+        names = ("feedback", "slow_parts", "fast_torque", "gain_at", "_planned_feedback",
+                 "elastic_state")
+        if not self._inherits(CompositeSP, names):
+            return None
+        p = self._law_packer("slow")
+        if p is None:
+            return None
+        p.slow(self).fast(self, self.qss, self.use_qss_rates)
+        if self.plan is None and self.qss == "reference":
+            ref = self.ref
+            p.set(e_grid=ref._n_grid).reals("o_etab", [ref.t_d, ref.h], ref._packed)
+        return p.law()
 
     # ----------------------------------------------------------------- diagnostics
     def closed_loop_matrix(self) -> np.ndarray:

@@ -77,3 +77,9 @@ class ComputedTorque(TrackingController):
 
     def feedback(self, t: float, x: np.ndarray) -> np.ndarray:
         return self.slow_parts(t, x)[0]
+
+    def compiled_law(self):
+        if not self._inherits(ComputedTorque, ("feedback", "slow_parts")):
+            return None
+        p = self._law_packer("slow")
+        return None if p is None else p.slow(self).law()

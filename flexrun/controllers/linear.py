@@ -134,9 +134,20 @@ def max_real(eigs: np.ndarray) -> float:
     return float(np.max(np.real(eigs))) if len(eigs) else float("-inf")
 
 
+#: Gains already designed, keyed by the bytes of (A, B, Q, R): points of a sweep, or the
+#: designs of one controller, that share a linearisation solve its Riccati equation once.
+_LQR_CACHE: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+_LQR_CACHE_MAX = 256
+
+
 def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
              q_field: str = "controller.Q") -> tuple[np.ndarray, np.ndarray]:
-    """State-feedback gain ``K`` (u = -K x) from python-control's ``lqr``.
+    """State-feedback gain ``K`` (u = -K x) of the continuous-time LQR.
+
+    The computation of python-control's ``lqr`` without slycot (scipy's
+    ``solve_continuous_are``, then ``K = R^-1 B^T X``), called directly: importing
+    python-control costs 1-2 s of a cold start. Results are kept per distinct
+    ``(A, B, Q, R)`` (the last 256).
 
     Returns
     -------
@@ -151,18 +162,26 @@ def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
         (an unstabilisable pair, or a weight that leaves a mode on the imaginary axis
         unobserved), or when the result is not stable.
     """
-    import control  # lazy: about a second to import
+    from scipy.linalg import solve_continuous_are  # lazy: scipy.linalg is a cold-start cost
 
+    arrays = [np.ascontiguousarray(a, dtype=float) for a in (A, B, Q, R)]
+    key = b"|".join(a.tobytes() + repr(a.shape).encode() for a in arrays)
+    hit = _LQR_CACHE.get(key)
+    if hit is not None:
+        return hit[0].copy(), hit[1].copy()
+    A, B, Q, R = arrays
     try:
-        K, _, eigs = control.lqr(A, B, Q, R)
-    except (ValueError, ArithmeticError, np.linalg.LinAlgError,
-            control.ControlArgument) as exc:
+        X = solve_continuous_are(A, B, Q, R)
+        K = np.linalg.solve(R, B.T @ X)
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
         raise ConfigError(f"the LQR problem cannot be solved with these weights "
                           f"({type(exc).__name__}: {exc})", field=q_field) from None
-    K = np.asarray(K, dtype=float)
     eigs = np.linalg.eigvals(A - B @ K)
     if not np.all(np.isfinite(K)) or max_real(eigs) >= 0:
         raise ConfigError(f"the LQR design is not stabilising (max real part of the closed "
                           f"loop {max_real(eigs):.3g} 1/s); weight every mode on the "
                           f"imaginary axis", field=q_field)
-    return K, eigs
+    while len(_LQR_CACHE) >= _LQR_CACHE_MAX:
+        _LQR_CACHE.pop(next(iter(_LQR_CACHE)))
+    _LQR_CACHE[key] = (K, eigs)
+    return K.copy(), eigs.copy()

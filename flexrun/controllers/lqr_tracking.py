@@ -2,9 +2,9 @@
 
     tau = tau_ff(t) - K (x - x_ref(t)),   x = (Q, Q_dot)
 
-``K`` is python-control's ``lqr`` of the complete linearisation
-(:func:`~flexrun.controllers.linear.full_linearization`: rotor and link angles, modes and
-their rates) about the reference's final configuration, with weights ``Q`` (size
+``K`` is the LQR gain (:func:`~flexrun.controllers.linear.lqr_gain`) of the complete
+linearisation (:func:`~flexrun.controllers.linear.full_linearization`: rotor and link
+angles, modes and their rates) about the reference's final configuration, with weights ``Q`` (size
 ``2 n_dof``, in the state order ``(alpha_flex, theta, q, alpha_dot_flex, theta_dot,
 q_dot)``) and ``R`` (size n). The reference state contains the quasi-static deflection
 the trajectory needs (``deflection = true``): ``q = q_bar``, ``alpha = theta_d +
@@ -21,6 +21,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from flexrun.controllers._kernels import kernels as ck
+from flexrun.controllers.compiled import LawPacker
 from flexrun.controllers.linear import full_linearization, lqr_gain, max_real, rest_configuration
 from flexrun.controllers.options import (
     Gain,
@@ -84,8 +86,7 @@ class LQRTracking(TrackingController):
         A, B = full_linearization(model, self.Q0)
         self.K, self.eigs = lqr_gain(A, B, self.Q, self.R, q_field="controller.Q")
         # x_ref and tau_ff depend on t alone: tabulated on the reference's grid
-        rows = [np.concatenate(self._reference_row(t)) for t in self.ref.t_grid]
-        self._table = np.array(rows)                          # (n_grid + 1, 2 n_dof + n)
+        self._table = np.hstack(self._reference_rows(self.ref.t_grid))  # (n_grid + 1, 2 nd + n)
         self._initial = np.concatenate(self._reference_row(-1.0))
         self._final = np.concatenate(self._reference_row(self.ref.t_d + 1.0))
 
@@ -104,6 +105,25 @@ class LQRTracking(TrackingController):
             tau[self.flex] += self.slow.J_flex[self.flex] * e[2 * ne + c.n_q:]
         return x, tau
 
+    def _reference_rows(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_reference_row` at many times (N,): (N, 2 n_dof) and (N, n)."""
+        nd, c = self.nd, self.coords
+        ne = c.n_e
+        pos, vel, acc = self.ref.theta_rows(t)
+        x = np.hstack([pos @ c.T_theta.T, vel @ c.T_theta.T])
+        M, h = self.slow.mass_bias_rows(pos, vel if self.velocity_terms else None)
+        th = self.slow.theta_slice
+        Mr = M[:, th, th] + self.slow._J_diag
+        tau = np.einsum("kij,kj->ki", Mr, acc) + h[:, th]
+        inside = (t >= 0.0) & (t < self.ref.t_d)
+        if self.deflection and np.any(inside):
+            e = self.ref.interpolate_rows(self.ref._packed, t[inside])
+            x[inside, :nd] += e[:, :ne] @ c.T_e.T
+            x[inside, nd:] += e[:, ne:2 * ne] @ c.T_e.T
+            tau[np.ix_(inside, self.flex)] += (self.slow.J_flex[self.flex]
+                                               * e[:, 2 * ne + c.n_q:])
+        return x, tau
+
     def reference_state(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """``x_ref = (Q_ref, Q_dot_ref)`` (2 n_dof,) and ``tau_ff`` (n,) at time t."""
         if 0.0 <= t < self.ref.t_d:
@@ -114,7 +134,14 @@ class LQRTracking(TrackingController):
 
     def feedback(self, t: float, x: np.ndarray) -> np.ndarray:
         x_ref, tau_ff = self.reference_state(t)
-        return tau_ff - self.K @ (x[:2 * self.nd] - x_ref)
+        return ck.lqr_torque(self.K, x, x_ref, tau_ff)
+
+    def compiled_law(self):
+        if not self._inherits(LQRTracking, ("feedback", "reference_state")):
+            return None
+        p = LawPacker("lqr", self.model, self.coords.n_e)
+        p.table(self.ref.t_d, self.ref.h, self._table, self._final, self._initial)
+        return p.reals("o_k", self.K).law()
 
     def metrics(self, outputs: dict[str, np.ndarray]) -> dict[str, Any]:
         return {"closed_loop_max_real_eig": max_real(self.eigs)}

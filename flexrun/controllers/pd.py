@@ -14,6 +14,7 @@ from typing import Any, ClassVar, Literal
 
 import numpy as np
 
+from flexrun.controllers._kernels import kernels as ck
 from flexrun.controllers.options import (
     Gain,
     OptionsModel,
@@ -53,9 +54,16 @@ class PD(TrackingController):
         self.Kp = as_matrix(self.opts["Kp"], (n, n), "Kp")
         self.Kd = as_matrix(self.opts["Kd"], (n, n), "Kd")
         self.on = as_choice(self.opts["on"], ("link", "rotor"), "on")
-        self._iy = self.i_theta if self.on == "link" else self.i_act
+        self._iy = np.asarray(self.i_theta if self.on == "link" else self.i_act, np.int64)
 
     def feedback(self, t: float, x: np.ndarray) -> np.ndarray:
         pos, vel, _ = self.ref.theta(t)
-        iy = self._iy
-        return self.Kp @ (pos - x[iy]) + self.Kd @ (vel - x[self.nd + iy])
+        return ck.pd_torque(self.Kp, self.Kd, pos, vel, x, self._iy, self.nd)
+
+    def compiled_law(self):
+        if not self._inherits(PD, ("feedback",)):
+            return None
+        p = self._law_packer("pd")
+        if p is None:
+            return None
+        return p.reals("o_kp", self.Kp).reals("o_kd", self.Kd).ints("i_iy", self._iy).law()

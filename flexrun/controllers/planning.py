@@ -114,6 +114,10 @@ class PlannedPath:
         return np.hstack([self.q_dot, self.delta_dot])
 
 
+#: Bases already evaluated, by (m, order, the points).
+_BASES: dict[tuple, np.ndarray] = {}
+
+
 def path_basis(m: int, s: np.ndarray, order: int = 3) -> np.ndarray:
     """The correction basis ``phi_k(s) = s^5 (1 - s)^5 P_k(2 s - 1)``, k < m, and its
     derivatives in s up to ``order``, at the points s in [0, 1].
@@ -127,6 +131,10 @@ def path_basis(m: int, s: np.ndarray, order: int = 3) -> np.ndarray:
     ndarray, shape (order + 1, len(s), m)
     """
     s = np.asarray(s, float)
+    key = (int(m), int(order), s.tobytes())
+    hit = _BASES.get(key)
+    if hit is not None:
+        return hit.copy()
     window = Polynomial([0, 0, 0, 0, 0, 1]) * Polynomial([1, -1]) ** 5
     w = [window.deriv(j)(s) if j else window(s) for j in range(order + 1)]
     out = np.zeros((order + 1, len(s), m))
@@ -137,7 +145,10 @@ def path_basis(m: int, s: np.ndarray, order: int = 3) -> np.ndarray:
         p = [leg.deriv(j)(s) if j else leg(s) for j in range(order + 1)]
         for d in range(order + 1):
             out[d, :, k] = scale * sum(math.comb(d, j) * w[j] * p[d - j] for j in range(d + 1))
-    return out
+    if len(_BASES) >= 8:                  # the plans of a sweep share their grid
+        _BASES.pop(next(iter(_BASES)))
+    _BASES[key] = out
+    return out.copy()
 
 
 class _Layout:
@@ -324,6 +335,11 @@ def plan_rest_to_rest(chain, reference, *, extend: float = 0.5, n_basis: int = 8
     t_half = np.linspace(0.0, T, 2 * N * sub + 1)    # RK4 midpoints included
     s = t_half / T
     theta_d, _, acc_d = (np.asarray(a, float) for a in reference(t_half))
+    key = _plan_key(lay.P, t_half, theta_d, acc_d, n_basis, n_rest, tol, max_iter, rcond,
+                    accel_weight)
+    hit = _PLANS.get(key)
+    if hit is not None:
+        return hit
     start, span = theta_d[0], theta_d[-1] - theta_d[0]
     phi = [b / T**d for d, b in enumerate(path_basis(n_basis, s))]   # d-th derivative in t
     nonic = Polynomial([0, 0, 0, 0, 0, 126, -420, 540, -315, 70])
@@ -400,11 +416,36 @@ def plan_rest_to_rest(chain, reference, *, extend: float = 0.5, n_basis: int = 8
     q, qd, qdd = (x[::sub] for x in sim[3:])
     t = t_half[out]
     delta, delta_dot, tau = _joint_motion(chain, lay, t, th, thd, thdd, q, qd, qdd)
-    return PlannedPath(t=t, theta=th, theta_dot=thd, theta_dd=thdd, theta_ddd=thddd, q=q,
+    plan = PlannedPath(t=t, theta=th, theta_dot=thd, theta_dd=thdd, theta_ddd=thddd, q=q,
                        q_dot=qd, q_dd=qdd, delta=delta, delta_dot=delta_dot, tau=tau,
                        coefficients=a, iterations=it, residual=rel, converged=rel < tol,
                        max_deviation=np.max(np.abs(c0 + phi[0] @ a.T), axis=0),
                        rest_frequencies=om[:n_rest])
+    while len(_PLANS) >= _PLANS_MAX:
+        _PLANS.pop(next(iter(_PLANS)))
+    _PLANS[key] = plan
+    return plan
+
+
+#: Plans already made, by :func:`_plan_key`: sweep points (or runs in one process) that
+#: differ only in what the plan does not depend on (gains, weights of the fast part, the
+#: horizon) plan once.
+_PLANS: dict[bytes, PlannedPath] = {}
+_PLANS_MAX = 32
+
+
+def _plan_key(P, t_half, theta_d, acc_d, *options) -> bytes:
+    """Digest of everything a plan depends on: the chain's model data (the kernels' flat
+    arrays, which hold M0, K, D and the mode shapes), the reference on the plan's grid, and
+    the planner's options."""
+    import hashlib
+
+    prm, ix, _ = kernels.prepare(P)
+    d = hashlib.sha1()
+    for a in (prm, ix, t_half, theta_d, acc_d):
+        d.update(np.ascontiguousarray(a).tobytes())
+    d.update(repr(tuple(float(o) for o in options)).encode())
+    return d.digest()
 
 
 def _joint_motion(chain, lay: _Layout, t, th, thd, thdd, q, qd, qdd):
@@ -412,18 +453,17 @@ def _joint_motion(chain, lay: _Layout, t, th, thd, thdd, q, qd, qdd):
     docstring); ``delta_ddot`` by finite differences on the grid."""
     N1, nf = len(t), len(lay.flex)
     rows = lay.i_theta[lay.flex]
-    delta = np.zeros((N1, nf))
-    gen = np.zeros((N1, lay.nd))             # M Q_dd + h without the rotor accelerations
-    Mal = np.zeros((N1, lay.nd, nf))          # M[:, alpha_flex]
-    for k in range(N1):
-        Q, Qd = lay.state(th[k], thd[k], q[k], qd[k])
-        M, h = kernels.mass_bias(Q, Qd, lay.P)
-        Qdd = np.zeros(lay.nd)
-        Qdd[lay.i_theta], Qdd[lay.i_q] = thdd[k], qdd[k]
-        gen[k] = M @ Qdd + h
-        Mal[k] = M[:, lay.i_alpha_flex]
-        if nf:
-            delta[k] = gen[k, rows] / lay.ks
+    Q = np.zeros((N1, lay.nd))              # the rotors turning with their links
+    Qd = np.zeros((N1, lay.nd))
+    Q[:, lay.i_theta], Qd[:, lay.i_theta] = th, thd
+    Q[:, lay.i_alpha_flex], Qd[:, lay.i_alpha_flex] = th[:, lay.flex], thd[:, lay.flex]
+    Q[:, lay.i_q], Qd[:, lay.i_q] = q, qd
+    M, h = kernels.mass_bias_rows(Q, Qd, lay.P)
+    Qdd = np.zeros((N1, lay.nd))
+    Qdd[:, lay.i_theta], Qdd[:, lay.i_q] = thdd, qdd
+    gen = np.einsum("kab,kb->ka", M, Qdd) + h   # M Q_dd + h without the rotor accelerations
+    Mal = M[:, :, lay.i_alpha_flex]           # M[:, alpha_flex]
+    delta = gen[:, rows] / lay.ks if nf else np.zeros((N1, 0))
     delta_dot = np.gradient(delta, t, axis=0, edge_order=2)
     delta_dd = np.gradient(delta_dot, t, axis=0, edge_order=2)
     # the full equations of motion with the rotors at theta + delta: M Q_dd + h + K Q +

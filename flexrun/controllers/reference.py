@@ -51,8 +51,7 @@ class Reference:
         t = np.arange(n_grid + 1) * self.h
         pos, vel, acc = reference(t)
         self.theta_final = np.asarray(reference(np.array([self.t_d + 1.0]))[0][0], float)
-        e = np.array([slow.quasi_static(p, v, a) for p, v, a in zip(pos, vel, acc,
-                                                                    strict=True)])
+        e = slow.deflection_rows(*slow.mass_bias_rows(pos, vel), acc)
         e[-1] = 0.0   # at rest at t_d (the quintic's rate and acceleration vanish there)
         self.e_bar = e
         self.e_bar_dot = np.gradient(e, self.h, axis=0, edge_order=2)
@@ -80,6 +79,22 @@ class Reference:
         a = (60.0 * s * (1.0 - 3.0 * s + 2.0 * s2) / self.t_d**2) * self._span
         return p, v, a
 
+    def theta_rows(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`theta` at many times t (N,): each (N, n), the same numbers."""
+        t = np.asarray(t, float)
+        if not self._quintic:
+            pos, vel, acc = self.source(t)
+            return np.asarray(pos, float), np.asarray(vel, float), np.asarray(acc, float)
+        inside = (t > 0.0) & (t < self.t_d)
+        s = np.where(inside, t / self.t_d, 0.0)[:, None]
+        s2 = s * s
+        p = self._theta0 + (s2 * s * (10.0 - 15.0 * s + 6.0 * s2)) * self._span
+        v = (30.0 * s2 * (1.0 - 2.0 * s + s2) / self.t_d) * self._span
+        a = (60.0 * s * (1.0 - 3.0 * s + 2.0 * s2) / self.t_d**2) * self._span
+        rest = np.where((t <= 0.0)[:, None], self._theta0, self._theta_f)
+        out = inside[:, None]
+        return np.where(out, p, rest), np.where(out, v, 0.0), np.where(out, a, 0.0)
+
     def jerk(self, t: float) -> np.ndarray:
         """``d theta_dd_d / dt`` at time t [rad/s^3], shape (n,) (zero outside (0, t_d))."""
         if not 0.0 < t < self.t_d:
@@ -106,6 +121,13 @@ class Reference:
         x = t / self.h
         i = min(int(x), self._n_grid - 1)
         f = x - i
+        return (1.0 - f) * table[i] + f * table[i + 1]
+
+    def interpolate_rows(self, table: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """:meth:`interpolate` at many times t (N,) in [0, t_d]: (N, k), the same numbers."""
+        x = np.asarray(t, float) / self.h
+        i = np.minimum(x.astype(np.int64), self._n_grid - 1)
+        f = (x - i)[:, None]
         return (1.0 - f) * table[i] + f * table[i + 1]
 
 
@@ -145,16 +167,12 @@ class PlannedReference(Reference):
         self.e_bar_ddot = np.gradient(self.e_bar_dot, self.h, axis=0, edge_order=2)
         # quasi-steady state along the plan and its rate as the slow control computes it
         # (S_def M[:, theta] theta_ddd); the rigid-arm part M_r theta*_dd and f1
-        qs = np.zeros((len(t), 2 * ne))
-        rigid = np.zeros((len(t), 2 * n))
         th = slow.theta_slice
-        for k in range(len(t)):
-            M, h = slow.mass_bias(plan.theta[k], plan.theta_dot[k])
-            qs[k, :ne] = slow.deflection(M, h, plan.theta_dd[k])
-            qs[k, ne:] = slow.S_def @ (M[:, th] @ plan.theta_ddd[k])
-            Mr, f1 = slow.rigid_part(M, h)
-            rigid[k, :n] = Mr @ plan.theta_dd[k]
-            rigid[k, n:] = f1
+        M, h = slow.mass_bias_rows(plan.theta, plan.theta_dot)
+        qs = np.hstack([slow.deflection_rows(M, h, plan.theta_dd),
+                        np.einsum("kab,kb->ka", M[:, :, th], plan.theta_ddd) @ slow.S_def.T])
+        Mr = M[:, th, th] + slow._J_diag
+        rigid = np.hstack([np.einsum("kij,kj->ki", Mr, plan.theta_dd), h[:, th]])
         # columns: theta, theta_dot, theta_dd, theta_ddd | e, e_dot, e_ddot | qs, qs_dot |
         # tau* - M_r theta*_dd | f1
         self._table = np.hstack([plan.theta, plan.theta_dot, plan.theta_dd, plan.theta_ddd,

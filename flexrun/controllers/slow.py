@@ -68,6 +68,32 @@ class SlowModel:
         Qd = self._zero if theta_dot is None else self._T @ theta_dot
         return kernels.mass_bias(self._T @ theta, Qd, self.P)
 
+    def mass_bias_rows(self, theta: np.ndarray, theta_dot: np.ndarray | None = None
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`mass_bias` at many link configurations in one compiled call.
+
+        Parameters
+        ----------
+        theta : ndarray, shape (N, n)
+        theta_dot : ndarray, shape (N, n), optional
+
+        Returns
+        -------
+        M : ndarray, shape (N, n_dof, n_dof)
+        h : ndarray, shape (N, n_dof)
+        """
+        theta = np.asarray(theta, float)
+        Q = theta @ self._T.T          # one non-zero per row of T: exact
+        Qd = np.zeros_like(Q) if theta_dot is None else np.asarray(theta_dot, float) @ self._T.T
+        return kernels.mass_bias_rows(Q, Qd, self.P)
+
+    def deflection_rows(self, M: np.ndarray, h: np.ndarray, theta_dd: np.ndarray
+                        ) -> np.ndarray:
+        """:meth:`deflection` for rows: M (N, n_dof, n_dof), h (N, n_dof), theta_dd (N, n);
+        returns (N, n_e)."""
+        th = self.theta_slice
+        return (np.einsum("kab,kb->ka", M[:, :, th], theta_dd) + h) @ self.S_def.T
+
     def rigid_part(self, M: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``M_r`` (n, n) [kg m^2] and ``f1`` (n,) [N m] from :meth:`mass_bias`'s output."""
         th = self.theta_slice

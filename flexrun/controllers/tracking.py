@@ -15,9 +15,10 @@ from typing import Any, ClassVar
 import numpy as np
 
 from flexrun.controllers.base import Controller
+from flexrun.controllers.compiled import LawPacker
 from flexrun.controllers.linear import ElasticCoordinates, elastic_coordinates
 from flexrun.controllers.options import OptionsModel, validate_options
-from flexrun.controllers.reference import Reference
+from flexrun.controllers.reference import PlannedReference, Reference
 from flexrun.controllers.slow import SlowModel
 from flexrun.errors import ConfigError
 
@@ -70,3 +71,15 @@ class TrackingController(Controller):
     def elastic_state(self, x: np.ndarray) -> np.ndarray:
         """``z = (q, delta_flex, q_dot, delta_dot_flex)`` from the augmented state."""
         return self._S_z @ x
+
+    # ----------------------------------------------------------------- compiled law
+    def _law_packer(self, kind: str) -> LawPacker | None:
+        """A :class:`LawPacker` with the reference in use packed (the quintic, or a planned
+        path's table); None when the reference cannot be compiled (not a quintic)."""
+        p = LawPacker(kind, self.model, self.coords.n_e)
+        ref = self.ref
+        if isinstance(ref, PlannedReference):
+            return p.table(ref.t_d, ref.h, ref._table, ref._after)
+        if not ref._quintic:
+            return None
+        return p.quintic(ref)

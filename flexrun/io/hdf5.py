@@ -4,7 +4,8 @@ One file per run::
 
     /            attrs: schema = 1, flexrun_version, run_id, config_hash, config_toml (the
                  resolved config as TOML text), model, label, controller, status ("ok" or
-                 "failed"), error, created_utc, wall_time_s, solver, solver_nfev /
+                 "failed"), error, created_utc, wall_time_s (the run), compile_time_s (numba
+                 compiling kernels during it), solver, solver_nfev /
                  solver_n_steps / solver_message, and the provenance of
                  :func:`flexrun.provenance.provenance` (git_commit, git_dirty, config_file,
                  config_git_commit, config_git_dirty, platform, python, numpy, scipy, numba,
@@ -92,6 +93,7 @@ def result_attrs(result) -> dict[str, Any]:
         "error": result.error or "",
         "created_utc": utc_timestamp(),
         "wall_time_s": float(result.info.get("wall_time_s", 0.0)),
+        "compile_time_s": float(result.info.get("compile_time_s", 0.0)),
         "solver": result.config.solver.method,
     }
     for k in ("nfev", "n_steps", "message"):

@@ -75,9 +75,9 @@ def numba_or_none():
     return numba
 
 
-def _clone(fn, g):
+def _clone(fn, g, salt=""):
     clone = types.FunctionType(fn.__code__, g, fn.__name__, fn.__defaults__, fn.__closure__)
-    clone.__qualname__ = fn.__qualname__
+    clone.__qualname__ = f"{fn.__qualname__}_{salt}" if salt else fn.__qualname__
     clone.__module__ = fn.__module__
     clone.__doc__ = fn.__doc__
     setattr(clone, MARK, getattr(fn, MARK))
@@ -85,7 +85,8 @@ def _clone(fn, g):
 
 
 def compile_marked(module: types.ModuleType, *, fresh: Mapping[str, Any] | None = None,
-                   uses: Mapping[str, Any] | None = None) -> types.SimpleNamespace | None:
+                   uses: Mapping[str, Any] | None = None,
+                   salt: str = "") -> types.SimpleNamespace | None:
     """The compiled namespace of a kernel module, or None when compilation is off.
 
     Every function of ``module`` is cloned with a copy of the module's globals in which the
@@ -105,7 +106,11 @@ def compile_marked(module: types.ModuleType, *, fresh: Mapping[str, Any] | None 
         Already compiled functions of another module (a namespace's ``vars``) that this
         module's kernels call, bound in their globals. numba's on-disk cache does not see a
         change in another file, so a module that uses another's kernels must say so in
-        its docstring (edit both, or clear the cache).
+        its docstring (edit both, or clear the cache), or pass a ``salt``.
+    salt : str, optional
+        Appended to the compiled clones' names, which key numba's disk cache: a hash of
+        the used module's source makes an edit there recompile this module's kernels
+        instead of loading stale code (flexrun.controllers._closed_loop does this).
 
     Returns
     -------
@@ -121,7 +126,7 @@ def compile_marked(module: types.ModuleType, *, fresh: Mapping[str, Any] | None 
     out = {}
     for name in marked(module, "kernel"):
         out[name] = g[name] = numba.njit(cache=True, nogil=True)(_clone(vars(module)[name],
-                                                                       g))
+                                                                       g, salt))
     for name in marked(module, "interface"):
         out[name] = g[name] = _clone(vars(module)[name], g)
     return types.SimpleNamespace(**out)

@@ -754,6 +754,30 @@ def rk4_integrate_batch(X0, t0, dt, n_steps, t_out, prm, ix, sig, sz, X, info):
 
 
 @kernel
+def mass_bias_rows_into(Q, Qd, prm, ix, wf, sz, M, h):
+    """``M(Q_r)`` and ``h(Q_r, Q_dot_r)`` for each row r of the Q-order Q, Qd (N, n_dof),
+    into M (N, n_dof, n_dof) (both triangles) and h (N, n_dof), Q order."""
+    L = _layout(len(sz[0]), len(sz[1]), len(sz[2]))
+    nd, oM, oh = L.nd, L.w_m, L.w_h
+    qi = np.empty(nd)
+    qdi = np.empty(nd)
+    for r in range(Q.shape[0]):
+        for u in range(nd):
+            g = ix[L.i_perm + u]
+            qi[u] = Q[r, g]
+            qdi[u] = Qd[r, g]
+        mass_bias_into(qi, qdi, prm, ix, wf, sz)
+        for a in range(nd):
+            ga = ix[L.i_perm + a]
+            h[r, ga] = wf[oh + a]
+            for b in range(a + 1):
+                gb = ix[L.i_perm + b]
+                v = wf[oM + a * nd + b]
+                M[r, ga, gb] = v
+                M[r, gb, ga] = v
+
+
+@kernel
 def sample_into(X, prm, ix, wf, sz, P, kin, ee):
     """Kinetic energy ``kin`` (N,) and end effector ``ee`` (N, 2) of the Q-order states X."""
     xi = np.empty(X.shape[1])
@@ -885,23 +909,21 @@ def path_motion_into(TH, THD, THDD, h, prm, ix, wf, sz, pidx, Kw, Dq, q, qd, qdd
 @interface
 def mass_bias(Q, Qd, P):
     """Mass matrix ``M(Q)`` (n_dof, n_dof) and velocity terms ``h(Q, Q_dot)`` (n_dof,)."""
+    M, h = mass_bias_rows(np.reshape(Q, (1, -1)), np.reshape(Qd, (1, -1)), P)
+    return M[0], h[0]
+
+
+@interface
+def mass_bias_rows(Q, Qd, P):
+    """:func:`mass_bias` at many states at once: ``M`` (N, n_dof, n_dof) and ``h``
+    (N, n_dof) for the rows of Q and Qd (N, n_dof), in one compiled call."""
     prm, ix, sz = prepare(P)
-    nd = P.M0.shape[0]
-    wf = work(sz)
-    x = np.zeros(2 * nd + 2)
-    x[:nd] = Q
-    x[nd:2 * nd] = Qd
-    xi = np.empty(2 * nd + 2)
-    to_internal(x, ix, xi)
-    mass_bias_into(xi[:nd], xi[nd:2 * nd], prm, ix, wf, sz)
-    L = _layout(len(sz[0]), len(sz[1]), len(sz[2]))
-    perm = ix[:nd]
-    Mi = wf[L.w_m:L.w_m + nd * nd].reshape(nd, nd)
-    Mi = np.tril(Mi) + np.tril(Mi, -1).T
-    M = np.empty((nd, nd))
-    M[np.ix_(perm, perm)] = Mi
-    h = np.empty(nd)
-    h[perm] = wf[L.w_h:L.w_h + nd]
+    Q = np.ascontiguousarray(Q, dtype=float)
+    Qd = np.ascontiguousarray(Qd, dtype=float)
+    N, nd = Q.shape
+    M = np.empty((N, nd, nd))
+    h = np.empty((N, nd))
+    mass_bias_rows_into(Q, Qd, prm, ix, work(sz), sz, M, h)
     return M, h
 
 

@@ -25,7 +25,7 @@ from flexrun.errors import StoreError, SweepChanged
 from flexrun.io.manifest import Manifest
 from flexrun.io.store import Store
 from flexrun.sweeps.build import Point, Sweep
-from flexrun.sweeps.executors import Backend, Job, JobEvent, LocalPool, execute
+from flexrun.sweeps.executors import Backend, Job, JobEvent, LocalPool, execute, group_jobs
 from flexrun.sweeps.planner import PlanEntry, definition_diff, first_line, format_diff, plan_sweep
 from flexrun.util.jsonsafe import json_safe
 
@@ -112,7 +112,8 @@ def run_sweep(sweep: Sweep, store: str | Path | Store = "results",
               force: bool = False, update: bool = False, points: set[int] | None = None,
               fail_fast: bool = False, timeout: float | None = None, dry_run: bool = False,
               on_event: Callable | None = None, command: str = "",
-              save_interval: float = 1.0, analyze: bool = False) -> SweepReport:
+              save_interval: float = 1.0, analyze: bool = False,
+              batch: bool = True) -> SweepReport:
     """Run the points of ``sweep`` that have no good result in ``store``.
 
     Parameters
@@ -144,6 +145,12 @@ def run_sweep(sweep: Sweep, store: str | Path | Store = "results",
         as they happen.
     command : str
         The command line, stored in the manifest.
+    batch : bool
+        Run points that can share batched compiled integrations (same structure,
+        controller kind and solver grid) in groups on one worker
+        (:class:`~flexrun.sweeps.executors.jobs.JobGroup`); each point still writes its own
+        result file, with the same caching, resume and failure isolation. Not with a
+        ``timeout`` (which is per point).
 
     Raises
     ------
@@ -216,6 +223,8 @@ def run_sweep(sweep: Sweep, store: str | Path | Store = "results",
                 backend.warm_config = to_run[0].config
             jobs = [Job(index=p.index, run_id=p.run_id, config=p.config, store=root, force=force,
                         analyze=analyze) for p in to_run]
+            if batch and timeout is None:   # a timeout is per point: points run alone then
+                jobs = group_jobs(jobs, backend.slots)
             try:
                 report.execution = execute(jobs, backend, timeout=timeout,
                                            fail_fast=fail_fast, on_event=on_job)

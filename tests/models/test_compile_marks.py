@@ -10,12 +10,14 @@ import types
 
 import pytest
 
+from flexrun.controllers import _closed_loop as closed_loop
 from flexrun.controllers import _kernels as controller_kernels
 from flexrun.models import _compile, _jit
 from flexrun.models import _kernels as model_kernels
 
 MODULES = {"models": (model_kernels, _jit.kernels),
-           "controllers": (controller_kernels, controller_kernels.kernels)}
+           "controllers": (controller_kernels, controller_kernels.kernels),
+           "closed loop": (closed_loop, closed_loop.kernels)}
 
 
 def _names(code: types.CodeType) -> set[str]:
@@ -72,8 +74,8 @@ def test_compile_lists_come_from_the_marks():
     assert {"rhs_into", "rk4_integrate_into", "mass_bias_into", "tip_position"} <= set(
         _jit.KERNEL_NAMES)
     assert {"rhs", "rk4_integrate", "mass_bias"} <= set(_jit.INTERFACE_NAMES)
-    assert set(_compile.marked(controller_kernels, "kernel")) == {"rest_state",
-                                                                  "slow_control"}
+    assert set(_compile.marked(controller_kernels, "kernel")) == {
+        "rest_state", "slow_control", "pd_torque", "state_feedback", "lqr_torque"}
 
 
 @pytest.mark.skipif(not _jit.JIT_ENABLED, reason="numba not available")
@@ -120,3 +122,21 @@ def test_compile_marked_binds_kernels_of_another_module(tmp_path, monkeypatch):
     ns = _compile.compile_marked(mod, uses={"helper": helper})
     assert ns.apply(3) == 8.0
     assert ns.twice.signatures         # compiled by the call through the interface
+
+
+@pytest.mark.skipif(not _jit.JIT_ENABLED, reason="numba not available")
+def test_kernels_that_use_another_file_are_named_after_its_source():
+    """numba's disk cache follows only a function's own file: the closed loop's clones carry
+    a hash of the model and controller kernels' sources in their names (their cache key),
+    so an edit there cannot load stale compiled code."""
+    import hashlib
+    from pathlib import Path
+
+    tag = hashlib.sha1(b"".join(Path(m.__file__).read_bytes() for m in (
+        model_kernels, controller_kernels))).hexdigest()[:10]
+    assert closed_loop._TAG == tag
+    for name in _compile.marked(closed_loop, "kernel"):
+        assert getattr(closed_loop.kernels, name).py_func.__qualname__ == f"{name}_{tag}"
+    # the interface and the modules' own kernels keep their names
+    assert closed_loop.kernels.closed_loop.__qualname__ == "closed_loop"
+    assert _jit.kernels.rhs_into.py_func.__qualname__ == "rhs_into"

@@ -2,7 +2,8 @@
 
 =================  ===========================================================================
 :mod:`.base`       :class:`Backend` (the protocol and its rules), :class:`BackendEvent`
-:mod:`.jobs`       :class:`Job`, :class:`Outcome`, :func:`run_job` (what runs on a worker)
+:mod:`.jobs`       :class:`Job`, :class:`JobGroup`, :class:`Outcome`, :func:`run_job` (what
+                   runs on a worker)
 :mod:`.local`      :class:`LocalPool`: worker processes on this machine
 :mod:`.dask`       :class:`DaskPool`: a Dask ``distributed`` cluster
 :mod:`.driver`     :func:`execute`: the loop that drives any backend and handles failures
@@ -16,14 +17,18 @@ from flexrun.sweeps.executors.dask import DaskPool
 from flexrun.sweeps.executors.driver import Execution, JobEvent, execute
 from flexrun.sweeps.executors.jobs import (
     Job,
+    JobGroup,
     Outcome,
+    group_jobs,
     record_failure,
+    run_group,
     run_job,
     single_threaded_blas,
     warm_up,
 )
 from flexrun.sweeps.executors.local import LocalPool
 
-__all__ = ["Backend", "BackendEvent", "JobEvent", "Job", "Outcome", "Execution", "run_job",
+__all__ = ["Backend", "BackendEvent", "JobEvent", "Job", "JobGroup", "Outcome", "Execution",
+           "group_jobs", "run_group", "run_job",
            "record_failure", "warm_up", "single_threaded_blas", "LocalPool", "DaskPool",
            "execute", "default_workers"]

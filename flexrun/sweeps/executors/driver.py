@@ -24,7 +24,7 @@ from typing import Any
 
 from flexrun.io.store import Store
 from flexrun.sweeps.executors.base import Backend, BackendEvent
-from flexrun.sweeps.executors.jobs import Job, Outcome, record_failure
+from flexrun.sweeps.executors.jobs import Job, JobGroup, Outcome, members, record_failure
 
 __all__ = ["execute", "Execution", "JobEvent"]
 
@@ -64,14 +64,16 @@ class JobEvent(StrEnum):
     RETRY = "retry"
 
 
-def execute(jobs: list[Job], backend: Backend, *, timeout: float | None = None,
+def execute(jobs: list[Job | JobGroup], backend: Backend, *, timeout: float | None = None,
             fail_fast: bool = False, retries: int = 1, on_event: Callable | None = None,
             poll: float = 0.2) -> Execution:
     """Run ``jobs`` on ``backend`` (a :class:`~.base.Backend`: local pool, Dask).
 
     Parameters
     ----------
-    jobs : list of Job
+    jobs : list of Job or JobGroup
+        A :class:`~.jobs.JobGroup` runs on one worker and counts as its members: one
+        outcome (and one ``on_event``) each; ``not_run`` lists members.
     backend : Backend
         Started here and closed at the end.
     timeout : float, optional
@@ -128,20 +130,26 @@ def execute(jobs: list[Job], backend: Backend, *, timeout: float | None = None,
                 if kind == BackendEvent.REQUEUE:  # was waiting on a worker that died: not its fault
                     pending.appendleft(job)
                     continue
-                if kind == BackendEvent.DONE:
-                    outcome = payload
-                elif kind == BackendEvent.DIED and job.attempt < retries:
-                    emit(JobEvent.RETRY, job, f"{payload}; retrying")
-                    pending.appendleft(dataclasses.replace(job, attempt=job.attempt + 1))
+                if kind == BackendEvent.DIED and job.attempt < retries:
+                    # a group runs again as single jobs: a member that kills its worker
+                    # then fails alone
+                    for j in reversed(members(job)):
+                        emit(JobEvent.RETRY, j, f"{payload}; retrying")
+                        pending.appendleft(dataclasses.replace(j, attempt=j.attempt + 1))
                     continue
+                if kind == BackendEvent.DONE:
+                    done = payload if isinstance(job, JobGroup) else [payload]
                 elif kind == BackendEvent.DIED:
-                    outcome = record_failure(job, f"{payload} (tried {job.attempt + 1} times)")
+                    done = [record_failure(j, f"{payload} (tried {j.attempt + 1} times)")
+                            for j in members(job)]
                 else:
-                    outcome = record_failure(job, f"job raised on the worker: {payload}")
-                outcomes.append(outcome)
-                emit(JobEvent.DONE, job, outcome)
-                if fail_fast and not outcome.ok:
-                    stopped = True
+                    done = [record_failure(j, f"job raised on the worker: {payload}")
+                            for j in members(job)]
+                for j, outcome in zip(members(job), done, strict=True):
+                    outcomes.append(outcome)
+                    emit(JobEvent.DONE, j, outcome)
+                    if fail_fast and not outcome.ok:
+                        stopped = True
             if timeout:
                 now = time.monotonic()
                 for handle, (job, submitted) in list(running.items()):
@@ -150,10 +158,11 @@ def execute(jobs: list[Job], backend: Backend, *, timeout: float | None = None,
                         for other in backend.kill(handle):
                             pending.appendleft(running.pop(other)[0])
                         running.pop(handle)
-                        outcome = record_failure(
-                            job, f"timed out after {timeout:g} s (job stopped)")
-                        outcomes.append(outcome)
-                        emit(JobEvent.DONE, job, outcome)
+                        for j in members(job):
+                            outcome = record_failure(
+                                j, f"timed out after {timeout:g} s (job stopped)")
+                            outcomes.append(outcome)
+                            emit(JobEvent.DONE, j, outcome)
                         if fail_fast:
                             stopped = True
             if stopped:
@@ -162,7 +171,7 @@ def execute(jobs: list[Job], backend: Backend, *, timeout: float | None = None,
         interrupted = True
     finally:
         ctrl_c.install()  # also while stopping: a second Ctrl-C must not cut it short
-        left = [job for job, _ in running.values()]
+        left = [j for job, _ in running.values() for j in members(job)]
         try:
             backend.close()
         except KeyboardInterrupt:
@@ -172,7 +181,8 @@ def execute(jobs: list[Job], backend: Backend, *, timeout: float | None = None,
                 Store(left[0].store).clean_tmp([j.run_id for j in left])
         ctrl_c.restore()
         interrupted = interrupted or ctrl_c.hit
-    return Execution(outcomes=outcomes, not_run=left + list(pending), interrupted=interrupted,
+    not_run = left + [j for job in pending for j in members(job)]
+    return Execution(outcomes=outcomes, not_run=not_run, interrupted=interrupted,
                      stopped=stopped, start_time_s=start_time,
                      wall_time_s=time.perf_counter() - t0)
 

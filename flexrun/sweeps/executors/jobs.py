@@ -15,7 +15,8 @@ import traceback
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["Job", "Outcome", "run_job", "record_failure", "warm_up", "single_threaded_blas"]
+__all__ = ["Job", "JobGroup", "Outcome", "batch_key", "group_jobs", "members", "run_job",
+           "run_group", "record_failure", "warm_up", "single_threaded_blas"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -100,9 +101,6 @@ def _worker_name() -> str:
 
 def _simulate_safely(config, analyze: bool = False):
     """:func:`flexrun.runner.simulate`, turning any exception into a failed result."""
-    import numpy as np
-
-    from flexrun.io.store import failed_result
     from flexrun.runner import simulate
 
     start = time.perf_counter()
@@ -110,9 +108,24 @@ def _simulate_safely(config, analyze: bool = False):
         # the planner checked the limits
         result = simulate(config, allow_large=True, analyze=analyze)
     except Exception as exc:  # a job never raises: the failure is the result
-        first = f"{type(exc).__name__}: {exc}".splitlines()[0]
-        return failed_result(config, f"{first}\n{traceback.format_exc()}",
-                             time.perf_counter() - start)
+        return _failed(config, exc, time.perf_counter() - start)
+    return _checked(result)
+
+
+def _failed(config, exc: BaseException, wall_time_s: float, tb: str | None = None):
+    """The failed result of a run that raised ``exc`` (with its traceback)."""
+    from flexrun.io.store import failed_result
+
+    first = f"{type(exc).__name__}: {exc}".splitlines()[0]
+    if tb is None:
+        tb = traceback.format_exc()
+    return failed_result(config, f"{first}\n{tb}", wall_time_s)
+
+
+def _checked(result):
+    """A result that is ok but holds non-finite values is a failed one."""
+    import numpy as np
+
     if result.ok:
         for key, arr in result.data.items():
             a = np.asarray(arr)
@@ -123,12 +136,15 @@ def _simulate_safely(config, analyze: bool = False):
     return result
 
 
-def run_job(job: Job) -> Outcome:
+def run_job(job: Job | JobGroup) -> Outcome | list[Outcome]:
     """Run one job on a worker: simulate ``job.config`` and write its result file.
 
     Holds the run's file lock while computing, so two sweeps sharing a point compute it once:
-    the second finds the result done (``computed=False``) unless ``job.force``.
+    the second finds the result done (``computed=False``) unless ``job.force``. A
+    :class:`JobGroup` runs through :func:`run_group` (a list of outcomes).
     """
+    if isinstance(job, JobGroup):
+        return run_group(job)
     from flexrun.io.store import Store
     from flexrun.util.jsonsafe import json_safe
 
@@ -149,6 +165,137 @@ def run_job(job: Job) -> Outcome:
                    sim_time_s=float(result.info.get("wall_time_s", 0.0)),
                    job_time_s=time.perf_counter() - t0, computed=True, worker=_worker_name(),
                    attempts=job.attempt + 1, cpu_time_s=time.thread_time() - c0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class JobGroup:
+    """Jobs a worker runs together: their integrations share batched compiled calls
+    (:func:`flexrun.runner.simulate_batch`), and each still writes its own result file.
+
+    The driver treats a group as its members: one outcome each, and a group whose worker
+    died is run again as single jobs (so a member that crashes its worker fails alone).
+
+    Attributes
+    ----------
+    jobs : tuple of Job
+        Distinct runs, in sweep order.
+    """
+
+    jobs: tuple[Job, ...]
+
+    @property
+    def index(self) -> int:
+        return self.jobs[0].index
+
+    @property
+    def run_id(self) -> str:
+        return self.jobs[0].run_id
+
+    @property
+    def store(self) -> str:
+        return self.jobs[0].store
+
+    @property
+    def config(self):
+        return self.jobs[0].config
+
+    @property
+    def attempt(self) -> int:
+        return max(j.attempt for j in self.jobs)
+
+
+def batch_key(config) -> tuple:
+    """What two configs must share to be worth one :class:`JobGroup`: the chain's structure
+    (model, links, modes, joint types), the controller and its sampling, the solver's method,
+    step, horizon and output step. The worker regroups exactly
+    (:func:`flexrun.runner.simulate_batch`); this is the driver's cheap guess."""
+    s, c = config.solver, config.controller
+    return (config.model, config.basis, config.n_modes, tuple(j.type for j in config.joints),
+            len(config.links), c.name, c.sampling, s.method, s.dt, s.t_end, s.output_dt)
+
+
+def group_jobs(jobs: list[Job], slots: int, max_size: int = 32) -> list[Job | JobGroup]:
+    """Jobs with the same :func:`batch_key` in groups of up to ``max_size``, small enough
+    that every slot gets about two (load balance, progress); a lone job stays a Job."""
+    buckets: dict[tuple, list[Job]] = {}
+    for j in jobs:
+        buckets.setdefault(batch_key(j.config), []).append(j)
+    out: list[Job | JobGroup] = []
+    for bucket in buckets.values():
+        size = max(1, min(max_size, -(-len(bucket) // max(2 * slots, 1))))
+        for a in range(0, len(bucket), size):
+            part = bucket[a:a + size]
+            out.append(part[0] if len(part) == 1 else JobGroup(jobs=tuple(part)))
+    return out
+
+
+def members(job: Job | JobGroup) -> tuple[Job, ...]:
+    """The jobs of a job or a group."""
+    return job.jobs if isinstance(job, JobGroup) else (job,)
+
+
+def run_group(group: JobGroup) -> list[Outcome]:
+    """Run a group of jobs on a worker: :func:`run_job` for each, their integrations batched.
+
+    Holds every member's run lock (in run-id order) while computing; members with a good
+    result (and no ``force``) are not recomputed. A member that fails, in its build or its
+    integration, fails alone: its failed result is written like any other. Each member's
+    ``job_time_s`` and ``cpu_time_s`` are its share of the group's.
+    """
+    import contextlib
+
+    from flexrun.io.store import Store
+    from flexrun.runner import simulate_batch
+    from flexrun.util.jsonsafe import json_safe
+
+    store = Store(group.store)
+    t0, c0 = time.perf_counter(), time.thread_time()
+    jobs = group.jobs
+    found: dict[int, Any] = {}
+    results: dict[int, Any] = {}
+    with contextlib.ExitStack() as locks:
+        for j in sorted(jobs, key=lambda j: j.run_id):
+            locks.enter_context(store.run_lock(j.run_id))
+        todo = []
+        for k, j in enumerate(jobs):
+            state = None if j.force else store.status(j.run_id)
+            if state is not None and state.ok:
+                found[k] = state
+            else:
+                todo.append(k)
+        start = time.perf_counter()
+        try:
+            out = simulate_batch([jobs[k].config for k in todo], allow_large=True,
+                                 analyze=group.jobs[0].analyze)
+        except Exception:  # noqa: BLE001 - not one member's fault: each on its own
+            out = [None] * len(todo)
+        for k, res in zip(todo, out, strict=True):
+            if res is None:
+                res = _simulate_safely(jobs[k].config, jobs[k].analyze)
+            elif isinstance(res, BaseException):
+                tb = "".join(traceback.format_exception(res))
+                res = _failed(jobs[k].config, res, time.perf_counter() - start, tb)
+            else:
+                res = _checked(res)
+            store.write(res)
+            results[k] = res
+    share = (time.perf_counter() - t0) / len(jobs)
+    cpu = (time.thread_time() - c0) / len(jobs)
+    worker = _worker_name()
+    outcomes = []
+    for k, j in enumerate(jobs):
+        common = dict(index=j.index, run_id=j.run_id, job_time_s=share, worker=worker,
+                      attempts=j.attempt + 1, cpu_time_s=cpu)
+        if k in found:
+            outcomes.append(Outcome(status="ok", metrics=found[k].metrics, computed=False,
+                                    **common))
+        else:
+            r = results[k]
+            outcomes.append(Outcome(status=r.status, error=r.error,
+                                    metrics=json_safe(r.metrics),
+                                    sim_time_s=float(r.info.get("wall_time_s", 0.0)),
+                                    computed=True, **common))
+    return outcomes
 
 
 def warm_up(config=None) -> None:

@@ -1,0 +1,511 @@
+"""The compiled closed loop: the built-in control laws inside a compiled RK4 loop.
+
+A controller that can run compiled describes its law as data, a
+:class:`~flexrun.controllers.compiled.CompiledLaw`: a flat float64 array ``lp`` (gains,
+reference data, tables) and a flat int64 array ``li`` whose first entries are a
+:data:`LawHeader` (the kind of law, its flags, sizes, and the offset of every block in
+``lp``). :func:`law_into` evaluates the law at one time and state; :func:`closed_loop_into`
+runs the whole fixed-step RK4 loop with it, sampling (zero-order hold or every stage),
+saturation, the open-loop input and the output rows included, without returning to Python.
+
+The arithmetic is the Python path's (:mod:`flexrun.integrators` ``_rk4_closed_loop`` with
+the controllers' ``feedback``), operation for operation: the same kernels for the laws, the
+same one-sided, tolerance-free sampling of the open-loop input, the same held RK4 step, the
+same linear output rows (tests hold the two paths to 1e-10 of each signal's range; they
+agree bit for bit on the shipped cases).
+
+Kinds of law (``LawHeader.kind``):
+
+- :data:`KIND_PD`: ``tau = Kp (theta_d - y) + Kd (theta_dot_d - y_dot)`` (``pd``);
+- :data:`KIND_SLOW`: eq 106 (``computed-torque``) and, with ``fast``, the fast state
+  feedback about a quasi-steady or planned elastic motion (``composite-sp``,
+  ``paper-gains``), on the quintic or on a planned path (``ref``);
+- :data:`KIND_LQR`: ``tau = tau_ff(t) - K (x - x_ref(t))`` from a table (``lqr-tracking``).
+
+These functions call the chain's compiled kernels (:mod:`flexrun.models._kernels`) and the
+controllers' (:mod:`flexrun.controllers._kernels`, the arithmetic the Python ``feedback``
+does too, so both paths compute the same numbers), which live in other files. numba's disk
+cache keys a function on its own file only, so the compiled clones here are named after a
+hash of those files' sources too (``_TAG``): editing them recompiles these functions
+instead of loading stale code.
+
+Shapes: n links, ``nd`` = n_dof coordinates, ``nx = 2 nd + 2`` augmented state, ``ne``
+elastic coordinates. States given to a law are in Q order (the chain's), the RK4 loop runs
+in the kernels' internal order.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import sys
+from collections import namedtuple
+from pathlib import Path
+
+import numpy as np
+
+from flexrun.controllers import _kernels as _controller_source
+from flexrun.controllers._kernels import kernels as _ck
+from flexrun.controllers._kernels import (
+    lqr_torque,
+    pd_torque,
+    rest_state,
+    slow_control,
+    state_feedback,
+)
+from flexrun.models import _kernels as _model_source
+from flexrun.models._compile import compile_marked, interface, kernel
+from flexrun.models._jit import kernels as _mk
+from flexrun.models._kernels import (
+    _S_HEADER,
+    from_internal,
+    input_value,
+    mass_bias_rows_into,
+    rhs_into,
+    rk4_step_into,
+    to_internal,
+    work,
+)
+
+__all__ = ["LawHeader", "KIND_PD", "KIND_SLOW", "KIND_LQR", "REF_QUINTIC", "REF_TABLE",
+           "QSS_NONE", "QSS_REFERENCE", "QSS_COMMANDED", "kernels"]
+
+KIND_PD, KIND_SLOW, KIND_LQR = 1, 2, 3
+REF_QUINTIC, REF_TABLE = 0, 1
+QSS_NONE, QSS_REFERENCE, QSS_COMMANDED = 0, 1, 2
+
+#: The header at the start of ``li``. Sizes and flags: ``kind``, ``n``, ``nd``, ``ne``,
+#: ``th0`` (index of theta_1 in Q; the link angles are contiguous), ``q0`` (index of the
+#: first modal coordinate in Q; they come last), ``ref`` (:data:`REF_QUINTIC` or
+#: :data:`REF_TABLE`), ``f1`` (velocity terms in the slow torque), ``fast`` (a fast
+#: part), ``qss`` (:data:`QSS_NONE`, :data:`QSS_REFERENCE`, :data:`QSS_COMMANDED`),
+#: ``rates`` (quasi-steady rates subtracted), ``n_gain`` (scheduled gains), ``n_grid`` and
+#: ``n_col`` (intervals and width of the reference or LQR table), ``e_grid`` (intervals of
+#: the quasi-steady table). Offsets in ``li``: ``i_iy`` (the measured angles of pd, n),
+#: ``i_where`` (internal index of each Q index, nd). Offsets in ``lp``: ``o_ref``
+#: (quintic: theta_0, span, theta_f (n each), t_d; table: t_d, h), ``o_tab`` (the
+#: reference or LQR table, (n_grid + 1, n_col)), ``o_after`` (its row after t_d, for an
+#: LQR table the row before 0 follows), ``o_kp``, ``o_kd``, ``o_kps``, ``o_kvs`` (n, n),
+#: ``o_jflex`` (n), ``o_sdef`` (ne, nd), ``o_sz`` (2 ne, nx), ``o_gt`` (n_gain),
+#: ``o_gains`` (n_gain, n, 2 ne), ``o_etab`` (t_d, h, then the quasi-steady table
+#: (e_grid + 1, 3 ne)), ``o_k`` (LQR gain (n, 2 nd)). Unused offsets are 0.
+LawHeader = namedtuple("LawHeader", "kind n nd ne th0 q0 ref f1 fast qss rates n_gain n_grid "
+                       "n_col e_grid i_iy i_where o_ref o_tab o_after o_kp o_kd o_kps o_kvs "
+                       "o_jflex o_sdef o_sz o_gt o_gains o_etab o_k")
+N_HEADER = len(LawHeader._fields)
+
+#: Offsets in a law's work array (from :func:`law_layout`): the reference row ``w_ref``
+#: (position, rate, acceleration, jerk, or a whole table row), the mass matrix and velocity
+#: terms at the rest state ``w_m`` (nd, nd), ``w_h`` (nd), the gain in use ``w_k``
+#: (n, 2 ne), the fast state ``w_z`` (2 ne), its targets ``w_tg``, ``w_tgd`` (ne each), a
+#: quasi-steady row ``w_row`` (3 ne), and the size ``w_size``.
+LawLayout = namedtuple("LawLayout", "w_ref w_m w_h w_k w_z w_tg w_tgd w_row w_size")
+
+
+@kernel
+def law_header(li):
+    """The :data:`LawHeader` at the start of ``li``."""
+    return LawHeader(li[0], li[1], li[2], li[3], li[4], li[5], li[6], li[7], li[8], li[9],
+                     li[10], li[11], li[12], li[13], li[14], li[15], li[16], li[17], li[18],
+                     li[19], li[20], li[21], li[22], li[23], li[24], li[25], li[26], li[27],
+                     li[28], li[29], li[30])
+
+
+@kernel
+def law_layout(hd):
+    """The :data:`LawLayout` of the law with header ``hd``."""
+    n, nd, ne = hd.n, hd.nd, hd.ne
+    w_ref = 0
+    w_m = w_ref + max(4 * n, hd.n_col)
+    w_h = w_m + nd * nd
+    w_k = w_h + nd
+    w_z = w_k + 2 * n * ne
+    w_tg = w_z + 2 * ne
+    w_tgd = w_tg + ne
+    w_row = w_tgd + ne
+    w_size = w_row + 3 * ne
+    return LawLayout(w_ref, w_m, w_h, w_k, w_z, w_tg, w_tgd, w_row, w_size)
+
+
+# ---------------------------------------------------------------- pieces of the laws
+@kernel
+def interp_row(lp, o_tab, ncol, n_grid, h, t, out, oo):
+    """Row of the table ``lp[o_tab:]`` ((n_grid + 1, ncol), spacing h) at t in [0, n_grid h],
+    linear between rows, into ``out[oo:oo + ncol]`` (``Reference.interpolate``)."""
+    x = t / h
+    i = min(int(x), n_grid - 1)
+    f = x - i
+    a = o_tab + i * ncol
+    b = a + ncol
+    for c in range(ncol):
+        out[oo + c] = (1.0 - f) * lp[a + c] + f * lp[b + c]
+
+
+@kernel
+def reference_into(t, lp, hd, wl):
+    """The reference at t into ``wl`` (from ``w_ref = 0``): theta_d, theta_dot_d,
+    theta_dd_d and the jerk (n each), for a planned path the whole table row.
+
+    The quintic is ``Reference.theta`` and ``Reference.jerk``; a table is
+    ``PlannedReference`` (its after-row from t_d on).
+    """
+    n = hd.n
+    r = hd.o_ref
+    if hd.ref == REF_QUINTIC:
+        t_d = lp[r + 3 * n]
+        if not 0.0 < t < t_d:
+            for i in range(n):
+                wl[i] = lp[r + i] if t <= 0.0 else lp[r + 2 * n + i]
+                wl[n + i] = 0.0
+                wl[2 * n + i] = 0.0
+                wl[3 * n + i] = 0.0
+            return
+        s = t / t_d
+        s2 = s * s
+        cp = s2 * s * (10.0 - 15.0 * s + 6.0 * s2)
+        cv = 30.0 * s2 * (1.0 - 2.0 * s + s2) / t_d
+        ca = 60.0 * s * (1.0 - 3.0 * s + 2.0 * s2) / t_d**2
+        cj = 60.0 * (1.0 - 6.0 * s + 6.0 * s * s) / t_d**3
+        for i in range(n):
+            span = lp[r + n + i]
+            wl[i] = lp[r + i] + cp * span
+            wl[n + i] = cv * span
+            wl[2 * n + i] = ca * span
+            wl[3 * n + i] = cj * span
+        return
+    t_d = lp[r]
+    if t >= t_d:
+        for c in range(hd.n_col):
+            wl[c] = lp[hd.o_after + c]
+    else:
+        interp_row(lp, hd.o_tab, hd.n_col, hd.n_grid, lp[r + 1], max(t, 0.0), wl, 0)
+
+
+@kernel
+def gain_into(t, lp, hd, K):
+    """The fast gain in use at t into K (n, 2 ne): linear between the schedule's times, the
+    ends held (``CompositeSP.gain_at``)."""
+    ng, gt, og = hd.n_gain, hd.o_gt, hd.o_gains
+    size = K.shape[0] * K.shape[1]
+    k0 = ng - 1
+    f = -1.0
+    if ng > 1 and t < lp[gt + ng - 1]:
+        k0 = 0
+        if t > lp[gt]:
+            while k0 < ng - 2 and lp[gt + k0 + 1] <= t:
+                k0 += 1
+            f = (t - lp[gt + k0]) / (lp[gt + k0 + 1] - lp[gt + k0])
+    G = lp[og + k0 * size:og + (k0 + 1) * size].reshape(K.shape)
+    if f < 0.0:
+        K[:, :] = G
+    else:
+        G1 = lp[og + (k0 + 1) * size:og + (k0 + 2) * size].reshape(K.shape)
+        for i in range(K.shape[0]):
+            for c in range(K.shape[1]):
+                K[i, c] = (1.0 - f) * G[i, c] + f * G1[i, c]
+
+
+@kernel
+def law_into(t, xq, lp, li, prm, ix, wl, wf, sz, tau):
+    """The controller's torque [N m] at time t and Q-order state xq into ``tau`` (n,).
+
+    ``wl`` is the law's work array (:func:`law_layout`), ``wf`` the chain's
+    (:func:`flexrun.models._kernels.work`). The arithmetic is done by the same kernels the
+    controllers' ``feedback`` calls (:mod:`flexrun.controllers._kernels`).
+    """
+    hd = law_header(li)
+    ll = law_layout(hd)
+    n, nd, ne = hd.n, hd.nd, hd.ne
+    if hd.kind == KIND_LQR:
+        ncol = hd.n_col
+        if 0.0 <= t < lp[hd.o_ref]:
+            interp_row(lp, hd.o_tab, ncol, hd.n_grid, lp[hd.o_ref + 1], t, wl, 0)
+        else:
+            src = hd.o_after + ncol if t < 0.0 else hd.o_after
+            for c in range(ncol):
+                wl[c] = lp[src + c]
+        K = lp[hd.o_k:hd.o_k + 2 * n * nd].reshape((n, 2 * nd))
+        tau[:] = lqr_torque(K, xq, wl[:2 * nd], wl[2 * nd:2 * nd + n])
+        return
+    reference_into(t, lp, hd, wl)
+    pos, vel, acc, jerk = wl[:n], wl[n:2 * n], wl[2 * n:3 * n], wl[3 * n:4 * n]
+    if hd.kind == KIND_PD:
+        Kp = lp[hd.o_kp:hd.o_kp + n * n].reshape((n, n))
+        Kd = lp[hd.o_kd:hd.o_kd + n * n].reshape((n, n))
+        tau[:] = pd_torque(Kp, Kd, pos, vel, xq, li[hd.i_iy:hd.i_iy + n], nd)
+        return
+    # eq 106 at the measured angles and rates, q = 0 (ComputedTorque.slow_parts)
+    Q, Qd = rest_state(xq, nd, hd.q0)
+    M = wl[ll.w_m:ll.w_m + nd * nd].reshape((1, nd, nd))
+    h = wl[ll.w_h:ll.w_h + nd].reshape((1, nd))
+    mass_bias_rows_into(Q.reshape((1, nd)), Qd.reshape((1, nd)), prm, ix, wf, sz, M, h)
+    tau_s, e_bar, e_bar_dot = slow_control(
+        xq, M[0], h[0], pos, vel, acc, jerk, lp[hd.o_kps:hd.o_kps + n * n].reshape((n, n)),
+        lp[hd.o_kvs:hd.o_kvs + n * n].reshape((n, n)), lp[hd.o_jflex:hd.o_jflex + n],
+        lp[hd.o_sdef:hd.o_sdef + ne * nd].reshape((ne, nd)), hd.th0, nd, hd.f1 != 0)
+    if not hd.fast:
+        tau[:] = tau_s
+        return
+    # the fast part about its targets (CompositeSP.feedback, _planned_feedback)
+    tg = wl[ll.w_tg:ll.w_tg + ne]
+    tgd = wl[ll.w_tgd:ll.w_tgd + ne]
+    if hd.ref == REF_TABLE:
+        # planned path: row = theta (4 n) | e, e_dot, e_ddot | qs, qs_dot | ff | f1
+        c1 = 4 * n
+        c2 = c1 + 3 * ne
+        c3 = c2 + 2 * ne
+        for k in range(ne):
+            tg[k] = wl[c1 + k]
+            tgd[k] = wl[c1 + ne + k]
+        if hd.qss == QSS_COMMANDED:
+            for k in range(ne):
+                tg[k] = tg[k] + (e_bar[k] - wl[c2 + k])
+                if hd.rates:
+                    tgd[k] = tgd[k] + (e_bar_dot[k] - wl[c2 + ne + k])
+        for i in range(n):
+            tau_s[i] = tau_s[i] + (wl[c3 + i] - wl[c3 + n + i] if hd.f1 else wl[c3 + i])
+    elif hd.qss == QSS_REFERENCE:
+        oe = hd.o_etab
+        inside = 0.0 <= t < lp[oe]
+        if inside:
+            interp_row(lp, oe + 2, 3 * ne, hd.e_grid, lp[oe + 1], t, wl, ll.w_row)
+        for k in range(ne):
+            tg[k] = wl[ll.w_row + k] if inside else 0.0
+            tgd[k] = wl[ll.w_row + ne + k] if inside and hd.rates else 0.0
+    elif hd.qss == QSS_COMMANDED:
+        for k in range(ne):
+            tg[k] = e_bar[k]
+            tgd[k] = e_bar_dot[k] if hd.rates else 0.0
+    else:
+        tg[:] = 0.0
+        tgd[:] = 0.0
+    nz = 2 * ne
+    nx = 2 * nd + 2
+    z = wl[ll.w_z:ll.w_z + nz]
+    Sz = lp[hd.o_sz:hd.o_sz + nz * nx].reshape((nz, nx))
+    for r in range(nz):          # one or two non-zeros per row: exact in any order
+        acc_r = 0.0
+        for c in range(nx):
+            acc_r += Sz[r, c] * xq[c]
+        z[r] = acc_r
+    for k in range(ne):
+        z[k] -= tg[k]
+        z[ne + k] -= tgd[k]
+    K = wl[ll.w_k:ll.w_k + n * nz].reshape((n, nz))
+    gain_into(t, lp, hd, K)
+    fast = state_feedback(K, z)
+    for i in range(n):
+        tau[i] = tau_s[i] + fast[i]
+
+
+# ---------------------------------------------------------------- the loop
+@kernel
+def signal_value(sig, j, t, side):
+    """Torque of joint j at t from the flat open-loop signal, one-sided without tolerance:
+    the semantics of ``PiecewiseLinear.__call__`` (``side`` +1: the last knot <= t; -1: the
+    last knot < t), which the Python closed loop samples. For -1 the knots are searched at
+    the float just below t (``knot <= prev(t)`` is ``knot < t``)."""
+    if side >= 0:
+        return input_value(sig, j, t, 1.0, 0.0)
+    return input_value(sig, j, t, -1.0, t - np.nextafter(t, -np.inf))
+
+
+@kernel
+def torque_into(t, xs, side, sig, limit, lp, li, prm, ix, wl, wf, sz, xq, fb, tau):
+    """Applied torque at t for the internal-order state xs: the open-loop input sampled on
+    ``side`` plus the law, with the total clipped to ``limit`` when ``limit[0] >= 0``
+    (``runner._feedback`` and the integrator's ``tau_at``)."""
+    from_internal(xs, ix, xq)
+    law_into(t, xq, lp, li, prm, ix, wl, wf, sz, fb)
+    sat = limit[0] >= 0.0
+    for j in range(tau.shape[0]):
+        u = signal_value(sig, j, t, side)
+        if sat:
+            u0 = signal_value(sig, j, t, 1)
+            v = u0 + fb[j]
+            lim = limit[j]
+            if v > lim:
+                v = lim
+            elif v < -lim:
+                v = -lim
+            tau[j] = u + (v - u0)
+        else:
+            tau[j] = u + fb[j]
+
+
+@kernel
+def closed_loop_into(x0, dt, n_steps, t_out, prm, ix, sig, limit, lp, li, hold, sz, X, TAU,
+                     last):
+    """Fixed-step RK4 of the chain under the law ``(lp, li)`` from t = 0 over n_steps.
+
+    Parameters
+    ----------
+    x0 : (nx,)
+        Initial state, Q order.
+    t_out : (N,)
+        Output times; rows of X (N, nx) and TAU (N, n) must be NaN on entry.
+    sig : flat open-loop signal (:func:`flexrun.models._kernels.compact_input`)
+    limit : (n,)
+        Saturation of the total torque [N m]; ``limit[0] < 0``: none.
+    hold : bool
+        Zero-order hold of the torque over each step; else the law at every stage.
+    last : (nx,)
+        Gets the state before the step that became non-finite (Q order).
+
+    Returns
+    -------
+    n_filled, steps, nfev : int
+    ok : bool
+        False when a state became non-finite (then steps is the failing step's index).
+
+    Output rows on the step grid take the state and the torque of the step they start;
+    rows between take the linear interpolant of the step and its torque (the Python loop's
+    rules, rows pending until the next torque is known).
+    """
+    n = len(sz[0])
+    nx = x0.shape[0]
+    nout = t_out.shape[0]
+    tol = 1e-6 * dt
+    wf = work(sz)
+    hd = law_header(li)
+    wl = np.zeros(law_layout(hd).w_size)
+    xq = np.empty(nx)
+    fb = np.empty(n)
+    tau = np.empty(n)       # the step's torque (held, and the torque of its rows)
+    ts = np.empty(n)        # a stage's torque (continuous sampling)
+    # the held torque as a constant flat signal (one knot per joint, equal limits)
+    hsig = np.zeros(_S_HEADER + 4 * n)
+    hsig[0] = n
+    hsig[1] = 1
+    for j in range(n):
+        hsig[_S_HEADER + 3 * n + j] = 1.0
+    x = np.empty(nx)
+    xn = np.empty(nx)
+    k1 = np.empty(nx)
+    k2 = np.empty(nx)
+    k3 = np.empty(nx)
+    k4 = np.empty(nx)
+    xs = np.empty(nx)
+    pending = np.empty(nout, dtype=np.int64)
+    npend = 0
+    to_internal(x0, ix, x)
+    jo = 0
+    while jo < nout and t_out[jo] <= tol:
+        X[jo] = x0
+        pending[npend] = jo
+        npend += 1
+        jo += 1
+    nfev = 0
+    for step in range(n_steps):
+        t = step * dt
+        t1 = (step + 1) * dt
+        torque_into(t, x, 1, sig, limit, lp, li, prm, ix, wl, wf, sz, xq, fb, tau)
+        for p in range(npend):
+            for j in range(n):
+                TAU[pending[p], j] = tau[j]
+        npend = 0
+        if hold:
+            for j in range(n):
+                hsig[_S_HEADER + n + j] = tau[j]
+                hsig[_S_HEADER + 2 * n + j] = tau[j]
+            rk4_step_into(x, 0.0, dt, prm, ix, hsig, 0.0, wf, sz, xn)
+        else:
+            rhs_into(x, tau, prm, ix, wf, sz, k1)
+            tm = t + 0.5 * dt
+            for a in range(nx):
+                xs[a] = x[a] + 0.5 * dt * k1[a]
+            torque_into(tm, xs, 1, sig, limit, lp, li, prm, ix, wl, wf, sz, xq, fb, ts)
+            rhs_into(xs, ts, prm, ix, wf, sz, k2)
+            for a in range(nx):
+                xs[a] = x[a] + 0.5 * dt * k2[a]
+            torque_into(tm, xs, 1, sig, limit, lp, li, prm, ix, wl, wf, sz, xq, fb, ts)
+            rhs_into(xs, ts, prm, ix, wf, sz, k3)
+            for a in range(nx):
+                xs[a] = x[a] + dt * k3[a]
+            torque_into(t1, xs, -1, sig, limit, lp, li, prm, ix, wl, wf, sz, xq, fb, ts)
+            rhs_into(xs, ts, prm, ix, wf, sz, k4)
+            for a in range(nx):
+                xn[a] = x[a] + (dt / 6) * (k1[a] + 2 * k2[a] + 2 * k3[a] + k4[a])
+        nfev += 4
+        for a in range(nx):
+            if not math.isfinite(xn[a]):
+                from_internal(x, ix, last)
+                return jo, step, nfev, False
+        while jo < nout and t_out[jo] <= t1 + tol:
+            s = (t_out[jo] - t) / dt
+            if abs(t_out[jo] - t1) <= tol:
+                from_internal(xn, ix, X[jo])
+                pending[npend] = jo
+                npend += 1
+            else:
+                for a in range(nx):
+                    xs[a] = (1 - s) * x[a] + s * xn[a]
+                from_internal(xs, ix, X[jo])
+                for j in range(n):
+                    TAU[jo, j] = tau[j]
+            jo += 1
+        for a in range(nx):
+            x[a] = xn[a]
+    if npend:
+        torque_into(n_steps * dt, x, 1, sig, limit, lp, li, prm, ix, wl, wf, sz, xq, fb, tau)
+        for p in range(npend):
+            for j in range(n):
+                TAU[pending[p], j] = tau[j]
+    return jo, n_steps, nfev, True
+
+
+@kernel
+def closed_loop_batch(X0, dt, n_steps, t_out, prm, ix, sig, limit, lp, lp_at, li, li_at,
+                      hold, sz, X, TAU, last, info):
+    """:func:`closed_loop_into` for each member of a batch of same-structure chains.
+
+    Parameters
+    ----------
+    X0 : (batch, nx)
+    prm : (batch, len_prm)
+        Rows from :func:`flexrun.models._kernels.compact` sharing one ``ix``.
+    sig : (batch, len_sig)
+        Flat open-loop signals of one width.
+    limit : (batch, n)
+    lp, li : 1-D
+        The members' laws one after the other; member b's are ``lp[lp_at[b]:lp_at[b + 1]]``
+        and ``li[li_at[b]:li_at[b + 1]]`` (laws of any kind).
+    X, TAU, last : (batch, N, nx), (batch, N, n), (batch, nx)
+        Outputs (NaN-filled by the caller).
+    info : int64 (batch, 4)
+        ``(n_filled, steps, nfev, ok)`` per member.
+    """
+    for b in range(X0.shape[0]):
+        filled, steps, nfev, ok = closed_loop_into(
+            X0[b], dt, n_steps, t_out, prm[b], ix, sig[b], limit[b],
+            lp[lp_at[b]:lp_at[b + 1]], li[li_at[b]:li_at[b + 1]], hold, sz, X[b], TAU[b],
+            last[b])
+        info[b, 0] = filled
+        info[b, 1] = steps
+        info[b, 2] = nfev
+        info[b, 3] = 1 if ok else 0
+
+
+@interface
+def closed_loop(x0, dt, n_steps, t_out, P, sig, limit, lp, li, hold):
+    """Run :func:`closed_loop_into` for the chain with kernel parameters P (Q order in and
+    out). Returns ``(X, TAU, n_filled, steps, nfev, ok, last)``."""
+    prm, ix, sz = _mk.prepare(P)
+    n = int(P.n)
+    X = np.full((t_out.shape[0], x0.shape[0]), np.nan)
+    TAU = np.full((t_out.shape[0], n), np.nan)
+    last = np.full(x0.shape[0], np.nan)
+    filled, steps, nfev, ok = closed_loop_into(
+        np.ascontiguousarray(x0, dtype=float), float(dt), int(n_steps),
+        np.ascontiguousarray(t_out, dtype=float), prm, ix, sig,
+        np.ascontiguousarray(limit, dtype=float), lp, li, bool(hold), sz, X, TAU, last)
+    return X, TAU, int(filled), int(steps), int(nfev), bool(ok), last
+
+
+# numba's disk cache sees edits of this file only: the clones are named after a hash of the
+# kernels' sources they call too (module docstring), so an edit there recompiles them.
+_TAG = hashlib.sha1(b"".join(Path(m.__file__).read_bytes() for m in (
+    _model_source, _controller_source))).hexdigest()[:10]
+_compiled = compile_marked(sys.modules[__name__], uses={**vars(_mk), **vars(_ck)}, salt=_TAG)
+#: The functions in use: compiled when numba is available, else the Python ones above.
+kernels = _compiled if _compiled is not None else sys.modules[__name__]

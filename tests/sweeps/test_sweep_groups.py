@@ -1,0 +1,114 @@
+"""Sweeps through the batch: points of one structure and controller kind run in groups on a
+worker (JobGroup, runner.simulate_batch); every point still writes its own result file, with
+the same results, caching, resume and failure isolation as single jobs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from test_sweep_backend_protocol import InlineBackend
+
+from flexrun.io.hdf5 import read_result
+from flexrun.io.store import Store
+from flexrun.sweeps import build_sweep, run_sweep
+from flexrun.sweeps.executors import (
+    BackendEvent,
+    Job,
+    JobEvent,
+    JobGroup,
+    LocalPool,
+    Outcome,
+    execute,
+    group_jobs,
+)
+
+PAPER = Path(__file__).resolve().parents[2] / "experiments" / "paper"
+
+
+def _jobs(tmp_path, configs):
+    return [Job(index=i, run_id=f"{i:016x}", config=c, store=str(tmp_path))
+            for i, c in enumerate(configs)]
+
+
+def test_jobs_are_grouped_by_structure_controller_and_solver(tmp_path):
+    from flexrun.config import parse_config
+
+    open3 = [parse_config({"preset": "III", "payload": {"mass": 0.1 * k}}) for k in range(10)]
+    pd4 = [parse_config({"preset": "IV", "reference": {"theta0": [0.0, 0.0], "t_d": 1.0,
+                                                      "thetaf": [1.0, 0.5]},
+                         "controller": {"name": "pd", "Kp": 5.0 + k}}) for k in range(3)]
+    lone = [parse_config({"preset": "III", "solver": {"dt": 5e-4}})]
+    groups = group_jobs(_jobs(tmp_path, open3 + pd4 + lone), slots=2)
+    sizes = [len(g.jobs) if isinstance(g, JobGroup) else 1 for g in groups]
+    # ceil(10 / 4) = 3 per group; 3 jobs for 2 slots: too few to group
+    assert sizes == [3, 3, 3, 1, 1, 1, 1, 1]
+    assert isinstance(groups[-1], Job) and groups[-1].index == 13
+    assert [j.index for g in groups[:4] for j in (g.jobs if isinstance(g, JobGroup) else [g])
+            ] == list(range(10))
+    assert all(len(g.jobs) <= 32 for g in group_jobs(_jobs(tmp_path, open3 * 40), 1)
+               if isinstance(g, JobGroup))
+
+
+class GroupBackend(InlineBackend):
+    """InlineBackend that answers a group with one outcome per member."""
+
+    def submit(self, job):
+        if not isinstance(job, JobGroup):
+            return super().submit(job)
+        self._next += 1
+        self.submitted.append(("group", tuple(j.index for j in job.jobs), job.attempt))
+        kind = self.script.get(("group", job.index, job.attempt), BackendEvent.DONE)
+        payload = ([Outcome(index=j.index, run_id=j.run_id, status="ok") for j in job.jobs]
+                   if kind == BackendEvent.DONE else "worker process died (test)")
+        self.queue.append((self._next, kind, payload))
+        return self._next
+
+
+def test_a_group_counts_as_its_members_and_is_retried_as_single_jobs(tmp_path):
+    jobs = _jobs(tmp_path, [None] * 5)
+    work = [JobGroup(jobs=tuple(jobs[:3])), JobGroup(jobs=tuple(jobs[3:]))]
+    events = []
+    backend = GroupBackend({("group", 3, 0): BackendEvent.DIED})
+    ex = execute(work, backend, on_event=lambda k, j, p: events.append((k, j.index)))
+    assert sorted(o.index for o in ex.outcomes) == [0, 1, 2, 3, 4]
+    assert backend.submitted == [("group", (0, 1, 2), 0), ("group", (3, 4), 0), (3, 1),
+                                 (4, 1)]
+    assert (JobEvent.RETRY, 3) in events and (JobEvent.RETRY, 4) in events
+    assert [i for k, i in events if k == JobEvent.DONE] == [0, 1, 2, 3, 4]
+
+
+def _sweep(params, base):
+    data = {"sweep": {"params": params}, **base}
+    return build_sweep(data, "groups.toml")
+
+
+def _files(store: Path) -> dict[str, dict]:
+    return {p.name: read_result(p).data for p in sorted(store.glob("*.h5"))}
+
+
+def test_grouped_sweep_equals_single_jobs_and_a_bad_point_fails_alone(tmp_path):
+    from flexrun.config import load_config
+
+    pd = load_config(PAPER / "model4_pd.toml").resolved()
+    pd["solver"]["t_end"] = 0.4
+    kps = [10.0, 1e9, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0]
+    sweep = _sweep({"controller.Kp": kps}, pd)
+    stores = {}
+    for batch in (True, False):
+        store = tmp_path / f"batch-{batch}"
+        report = run_sweep(sweep, Store(store), LocalPool(1, warm=False), batch=batch)
+        assert [report.outcomes[i].status for i in range(8)] == ["ok", "failed"] + ["ok"] * 6
+        assert "non-finite" in report.outcomes[1].error
+        stores[batch] = _files(store)
+        # 8 points, 2 slots: groups of 2, whose members share the group's job time
+        shared = [report.outcomes[i].job_time_s == report.outcomes[i + 1].job_time_s
+                  for i in range(0, 8, 2)]
+        assert all(shared) if batch else not any(shared)
+    assert stores[True].keys() == stores[False].keys() and len(stores[True]) == 8
+    for name, data in stores[True].items():
+        for key, arr in data.items():
+            np.testing.assert_array_equal(arr, stores[False][name][key], err_msg=key)
+    # resume: nothing to compute again, the failed point runs again (and fails again)
+    again = run_sweep(sweep, Store(tmp_path / "batch-True"), LocalPool(2, warm=False))
+    assert sorted(i for i, o in again.outcomes.items() if o.computed) == [1]
