@@ -352,11 +352,43 @@ def closed_loop(repeats: int) -> None:
         row("  the same in CPU time [s]", f"{c_p:.4f}", f"{c_open:.4f} (open)",
             f"{c_p / c_open:.1f}x")
     print(f"|   load average: {os.getloadavg()[0]:.1f}")
-    # the parts of the composite run: controller build (plan included), integration
+    # flexrun.analysis's closed-loop metrics (poles, margins through python-control), which
+    # every controlled run computes: the same runs without them
+    import flexrun.runner as runner
+
+    metrics = runner._closed_loop_metrics
+    runner._closed_loop_metrics = lambda *args: {}
+    try:
+        for name in ("pd", "computed_torque", "composite"):
+            cfg = cfgs[name]
+            t_c, c_c = _median_wall_cpu(lambda cfg=cfg: simulate(cfg), repeats)
+            row(f"{name}: compiled, no closed-loop metrics [s]", f"{t_c:.4f}",
+                f"{t_open:.4f} (open)", f"{t_c / t_open:.1f}x")
+            row("  the same in CPU time [s]", f"{c_c:.4f}", f"{c_open:.4f} (open)",
+                f"{c_c / c_open:.1f}x")
+    finally:
+        runner._closed_loop_metrics = metrics
+    # a plan is made once per distinct input (a repeat reuses it): the same with a new plan
+    from flexrun.controllers import planning
+
     cfg = cfgs["composite"]
+
+    def fresh_plan():
+        planning._PLANS.clear()
+        simulate(cfg)
+    t_c, c_c = _median_wall_cpu(fresh_plan, repeats)
+    row("composite, the plan made anew each run [s]", f"{t_c:.4f}", f"{t_open:.4f} (open)",
+        f"{t_c / t_open:.1f}x")
+    row("  the same in CPU time [s]", f"{c_c:.4f}", f"{c_open:.4f} (open)",
+        f"{c_c / c_open:.1f}x")
+    # the parts of the composite run: controller build (plan included), integration
     model, ref = build_model(cfg), build_reference(cfg)
-    t_build = _sb.median_time(lambda: build_controller(cfg, model, ref), repeats)
-    row("composite: controller build (plan) [s]", f"{t_build:.4f}", "", "")
+
+    def build():
+        planning._PLANS.clear()
+        build_controller(cfg, model, ref)
+    t_build = _sb.median_time(build, repeats)
+    row("composite: controller build, new plan [s]", f"{t_build:.4f}", "", "")
     _integration_rows(cfgs, repeats)
 
 
