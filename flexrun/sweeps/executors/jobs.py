@@ -237,14 +237,14 @@ def members(job: Job | JobGroup) -> tuple[Job, ...]:
 def run_group(group: JobGroup) -> list[Outcome]:
     """Run a group of jobs on a worker: :func:`run_job` for each, their integrations batched.
 
-    Holds every member's run lock (in run-id order) while computing; members with a good
-    result (and no ``force``) are not recomputed. A member that fails, in its build or its
+    Holds every member's run lock (each lock file once, in order) while computing; members
+    with a good result (and no ``force``) are not recomputed. A member that fails, in its build or its
     integration, fails alone: its failed result is written like any other. Each member's
     ``job_time_s`` and ``cpu_time_s`` are its share of the group's.
     """
     import contextlib
 
-    from flexrun.io.store import Store
+    from flexrun.io.store import RUN_LOCK_PREFIX, Store
     from flexrun.runner import simulate_batch
     from flexrun.util.jsonsafe import json_safe
 
@@ -254,8 +254,9 @@ def run_group(group: JobGroup) -> list[Outcome]:
     found: dict[int, Any] = {}
     results: dict[int, Any] = {}
     with contextlib.ExitStack() as locks:
-        for j in sorted(jobs, key=lambda j: j.run_id):
-            locks.enter_context(store.run_lock(j.run_id))
+        # each distinct lock once (run ids share striped lock files), in one order
+        for stripe in sorted({j.run_id[:RUN_LOCK_PREFIX] for j in jobs}):
+            locks.enter_context(store.run_lock(stripe))
         todo = []
         for k, j in enumerate(jobs):
             state = None if j.force else store.status(j.run_id)
