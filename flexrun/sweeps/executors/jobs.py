@@ -238,9 +238,9 @@ def run_group(group: JobGroup) -> list[Outcome]:
     """Run a group of jobs on a worker: :func:`run_job` for each, their integrations batched.
 
     Holds every member's run lock (each lock file once, in order) while computing; members
-    with a good result (and no ``force``) are not recomputed. A member that fails, in its build or its
-    integration, fails alone: its failed result is written like any other. Each member's
-    ``job_time_s`` and ``cpu_time_s`` are its share of the group's.
+    with a good result (and no ``force``) are not recomputed. A member that fails, in its
+    build or its integration, fails alone: its failed result is written like any other.
+    Each member's ``job_time_s`` and ``cpu_time_s`` are its share of the group's.
     """
     import contextlib
 
