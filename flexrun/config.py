@@ -257,6 +257,12 @@ class SolverConfig(_Strict):
             raise ValueError("output_dt is longer than t_end")
         return self
 
+    def n_outputs(self) -> int:
+        """Length of :meth:`output_times`, counted without building it."""
+        h = self.output_dt or self.dt
+        k = int(np.floor(self.t_end / h + 1e-9))
+        return k + 1 + int(self.t_end - k * h > 1e-9 * h)
+
     def output_times(self) -> np.ndarray:
         h = self.output_dt or self.dt
         k = int(np.floor(self.t_end / h + 1e-9))

@@ -19,6 +19,7 @@ Hierarchy::
       SimulationError (RuntimeError)    a run failed (NaN, Inf, solver failure)
         RunTimeout                      a run over its wall-time limit
       StoreError (OSError)              the result store cannot be read or written
+        InvalidResult                   a result file is not whole (damaged, foreign)
       SweepChanged                      a sweep's definition differs from its manifest
 """
 
@@ -26,7 +27,7 @@ from __future__ import annotations
 
 __all__ = ["FlexrunError", "ConfigError", "LimitError", "ModelError", "StepTooLarge",
            "BatchStepTooLarge", "InputError", "UnknownPlugin", "UnknownPreset", "SimulationError",
-           "RunTimeout", "StoreError", "SweepChanged"]
+           "RunTimeout", "StoreError", "InvalidResult", "SweepChanged"]
 
 
 class FlexrunError(Exception):
@@ -138,6 +139,11 @@ class RunTimeout(SimulationError):
 
 class StoreError(FlexrunError, OSError):
     """The result store cannot be read or written."""
+
+
+class InvalidResult(StoreError):
+    """A result file is not whole: damaged, cut, foreign or crafted (see
+    :mod:`flexrun.io.validity`)."""
 
 
 class SweepChanged(FlexrunError):

@@ -61,8 +61,7 @@ def estimate_run(config) -> dict[str, float]:
         grid and ``bytes`` of the time series.
     """
     s = config.solver
-    h = s.output_dt or s.dt
-    samples = math.floor(s.t_end / h + 1e-9) + 2
+    samples = s.n_outputs()
     steps = s.t_end / s.dt if s.method == "rk4" else math.nan
     per = _values_per_sample(len(config.links), config.n_modes)
     return {"steps": steps, "samples": float(samples), "bytes": 8.0 * per * samples}

@@ -11,7 +11,7 @@ import click
 from flexrun.errors import ConfigError, FlexrunError, StoreError, SweepChanged
 from flexrun.version import __version__
 
-__all__ = ["main", "handle_errors", "printable", "allow_large_option", "EXIT_CONFIG",
+__all__ = ["main", "handle_errors", "printable", "echo", "allow_large_option", "EXIT_CONFIG",
            "EXIT_FAILED"]
 
 #: Bad input: a config, an override, a file that cannot be read.
@@ -31,6 +31,12 @@ def printable(text: object) -> str:
     """``text`` safe for a terminal: control characters other than newline and tab (escape
     sequences, NUL, carriage return) become ``?``."""
     return _CONTROL.sub("?", str(text))
+
+
+def echo(text: object = "", err: bool = False) -> None:
+    """``click.echo`` of :func:`printable` text: what comes from files (labels, errors,
+    parameters) cannot send escape sequences to the terminal."""
+    click.echo(printable(text), err=err)
 
 
 def handle_errors(fn):

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from flexrun.cli.common import handle_errors, main, printable
+from flexrun.cli.common import echo, handle_errors, main, printable
 
 store_option = click.option("--store", type=click.Path(file_okay=False, path_type=Path),
                             default=Path("results"), show_default=True,
@@ -30,7 +30,7 @@ def _is_config(col: str) -> bool:
 
 def _warn_problems(store) -> None:
     for p in store.problems:
-        click.echo(f"warning: skipped {p}", err=True)
+        echo(f"warning: skipped {p}", err=True)
 
 
 def _default_columns(df, sweep_keys: list[str]) -> list[str]:
@@ -90,7 +90,7 @@ def ls(store: Path, sweep_id, where, columns) -> None:
     df = st.runs(sweep=sweep_id, where=where)
     _warn_problems(st)
     if df.empty:
-        click.echo(f"no runs in {store}" + (" match" if where else ""))
+        echo(f"no runs in {store}" + (" match" if where else ""))
         return
     if columns:
         cols = [c.strip() for c in columns.split(",") if c.strip()]
@@ -105,65 +105,69 @@ def ls(store: Path, sweep_id, where, columns) -> None:
             m = st.load_manifest(sweep_id)
             keys = list(m.identity.get("definition", {}).get("params", {})) if m else []
         cols = _default_columns(df, keys)
-    click.echo(_format(df[cols]))
+    echo(_format(df[cols]))
 
 
 def _show_sweep(st, m) -> None:
     from flexrun.sweeps.grammar import format_value
 
-    click.echo(f"sweep {m.sweep_id}  ({st.manifest_path(m.sweep_id)})")
-    click.echo(f"  source        {m.source}")
+    echo(f"sweep {m.sweep_id}  ({st.manifest_path(m.sweep_id)})")
+    echo(f"  source        {m.source}")
     state = m.state
     if state == "running" and not st.sweep_running(m.sweep_id):
         state = "running when its runner stopped (killed?); run its command again to resume"
-    click.echo(f"  state         {state}")
-    click.echo(f"  created       {m.created_utc}   updated {m.updated_utc}")
+    echo(f"  state         {state}")
+    echo(f"  created       {m.created_utc}   updated {m.updated_utc}")
     d = m.identity.get("definition", {})
-    click.echo(f"  method        {d.get('method')}" + (
+    echo(f"  method        {d.get('method')}" + (
         f" ({d.get('samples')} samples, seed {d.get('seed')})" if "samples" in d else ""))
     for k, v in d.get("params", {}).items():
         vals = (", ".join(format_value(x) for x in v[:8]) + (" ..." if len(v) > 8 else "")
                 if isinstance(v, list) else str(v))
         n = f"[{len(v)}]" if isinstance(v, list) else ""
-        click.echo(f"  param         {k}{n}: {vals}")
+        echo(f"  param         {k}{n}: {vals}")
     counts = ", ".join(f"{n} {s}" for s, n in sorted(m.counts().items()))
-    click.echo(f"  points        {len(m.points)}: {counts}")
-    click.echo(f"  command       {m.command}")
+    echo(f"  points        {len(m.points)}: {counts}")
+    echo(f"  command       {m.command}")
     df = st.runs(sweep=m.sweep_id)
     _warn_problems(st)
-    click.echo("")
-    click.echo(_format(df[_default_columns(df, list(d.get("params", {})))]))
+    echo("")
+    echo(_format(df[_default_columns(df, list(d.get("params", {})))]))
 
 
 def _show_run(path: Path) -> None:
-    from flexrun.io.hdf5 import read_attrs
+    from flexrun.errors import StoreError
+    from flexrun.io.validity import inspect_result
 
-    attrs, metrics = read_attrs(path)
-    click.echo(f"run {attrs.get('run_id')}  ({path})")
+    v = inspect_result(path, path.stem)  # the planner's check: what it recomputes is bad
+    if not v.whole:
+        raise StoreError(f"{path}: not a readable flexrun result ({v.reason})")
+    attrs, metrics = v.attrs, v.metrics
+    echo(f"run {attrs.get('run_id')}  ({path})")
     for k in ("label", "status", "model", "controller", "solver", "created_utc", "wall_time_s",
               "config_hash", "flexrun_version", "git_commit", "git_dirty", "config_file",
               "config_git_commit", "config_git_dirty", "platform", "python", "numpy", "scipy",
               "numba", "h5py"):
         if k in attrs:
-            click.echo(f"  {k:<18}{attrs[k]}")
+            echo(f"  {k:<18}{attrs[k]}")
     if attrs.get("error"):
-        click.echo("  error:")
+        echo("  error:")
         for line in str(attrs["error"]).rstrip().splitlines():
-            click.echo(f"    {line}")
+            echo(f"    {line}")
     if metrics:
         from flexrun.catalogue import metric_info
 
-        click.echo("  metrics:")
+        echo("  metrics:")
         for k, v in sorted(metrics.items()):
             if hasattr(v, "tolist"):
                 v = v.tolist()
             txt = (", ".join(f"{x:.6g}" for x in v) if isinstance(v, list)
                    else f"{v:.6g}" if isinstance(v, float) else str(v))
             unit = metric_info(k, v).unit
-            click.echo(f"    {k:<26}{txt}" + (f" {unit}" if unit and unit != "-" else ""))
-    click.echo("  config:")
+            echo(f"    {k:<26}{txt}" + (f" {unit}" if unit and unit != "-" else ""))
+    echo("  config:")
     for line in str(attrs.get("config_toml", "")).rstrip().splitlines():
-        click.echo(f"    {line}")
+        echo(f"    {line}")
 
 
 @runs.command("show")
@@ -180,6 +184,35 @@ def show(ident: str, store: Path) -> None:
         _show_sweep(st, m)
     else:
         _show_run(st.find(ident))
+
+
+@runs.command("verify")
+@store_option
+@click.option("--repair", is_flag=True,
+              help="Move bad files to STORE/.damaged/ so that the next sweep recomputes them.")
+@handle_errors
+def verify(store: Path, repair: bool) -> None:
+    """Check every result file of the store (layout, time axis, checksums).
+
+    Exit code 0 when every file is whole (or, with --repair, the bad ones were moved aside),
+    1 when a bad file is left in the store.
+    """
+    from flexrun.io.store import Store
+
+    st = Store(store)
+    checked = st.verify()
+    bad = [(p, v) for p, v in checked if not v.whole]
+    unchecked = sum(1 for _, v in checked if v.whole and not v.checksummed)
+    for p, v in bad:
+        echo(f"BAD  {p.name}: {v.reason}")
+    echo(f"{len(checked)} result files in {store}: {len(checked) - len(bad)} whole, "
+         f"{len(bad)} bad" + (f" ({unchecked} whole ones have no checksums: written before "
+                              "checksums were added)" if unchecked else ""))
+    if bad and repair:
+        dest = st.quarantine([p for p, _ in bad])
+        echo(f"moved {len(bad)} bad files to {dest}; the next sweep recomputes their points")
+    elif bad:
+        sys.exit(1)
 
 
 @runs.command("export")
@@ -206,6 +239,7 @@ def export(fmt: str, output: Path | None, series: bool, signals: str | None, wid
     import io
 
     from flexrun.errors import StoreError
+    from flexrun.io.atomic import write_bytes
     from flexrun.io.store import Store
 
     if not series and (fmt == "mat" or signals or wide):
@@ -222,7 +256,7 @@ def export(fmt: str, output: Path | None, series: bool, signals: str | None, wid
             from flexrun.io.export import series_mat
 
             series_mat(paths, output, patterns)
-            click.echo(f"{len(paths)} runs -> {output}", err=True)
+            echo(f"{len(paths)} runs -> {output}", err=True)
             return
         from flexrun.io.export import series_table
 
@@ -248,11 +282,11 @@ def export(fmt: str, output: Path | None, series: bool, signals: str | None, wid
         sys.stdout.buffer.write(data)
         sys.stdout.flush()
         return
-    from flexrun.io.atomic import atomic_path
-
-    with atomic_path(output) as tmp:
-        tmp.write_bytes(data)
-    click.echo(f"{what} -> {output}", err=True)
+    try:
+        write_bytes(output, data)
+    except OSError as exc:
+        raise StoreError(f"cannot write {output}: {exc.strerror or exc}") from None
+    echo(f"{what} -> {output}", err=True)
 
 
 def _list_paths(title: str, paths, root: Path, dry_run: bool) -> None:

@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from flexrun.cli.common import EXIT_FAILED, allow_large_option, handle_errors, main
+from flexrun.cli.common import EXIT_FAILED, allow_large_option, echo, handle_errors, main
 
 set_option = click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
                           help="Override a config field (dotted path, TOML literal value). "
@@ -114,21 +114,21 @@ def info(result: Path) -> None:
 
     r = read_result(result)
     a = r.attrs
-    click.echo(f"{result}")
+    echo(f"{result}")
     for k in ("run_id", "label", "model", "controller", "status", "solver", "created_utc",
               "wall_time_s", "compile_time_s", "flexrun_version"):
         if k in a:
-            click.echo(f"  {k:<16}{a[k]}")
+            echo(f"  {k:<16}{a[k]}")
     if a.get("error"):
-        click.echo(f"  {'error':<16}{a['error'].splitlines()[0]}")
+        echo(f"  {'error':<16}{a['error'].splitlines()[0]}")
     t = r.time
     if len(t):
-        click.echo(f"  {'time':<16}{t[0]:g} .. {t[-1]:g} s, {len(t)} samples")
+        echo(f"  {'time':<16}{t[0]:g} .. {t[-1]:g} s, {len(t)} samples")
     if "modes/omega" in r:
-        click.echo(f"  {'omega [rad/s]':<16}{_fmt(r['modes/omega'].ravel())}")
+        echo(f"  {'omega [rad/s]':<16}{_fmt(r['modes/omega'].ravel())}")
     width = max((len(k) for k in r.metrics), default=0) + 2
     for k, v in sorted(r.metrics.items()):
-        click.echo(f"  {k:<{width}}{_with_unit(k, v)}")
+        echo(f"  {k:<{width}}{_with_unit(k, v)}")
 
 
 @main.command()

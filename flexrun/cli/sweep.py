@@ -10,6 +10,7 @@ from pathlib import Path
 import click
 
 from flexrun.cli.common import EXIT_CONFIG, EXIT_FAILED, allow_large_option, handle_errors, main
+from flexrun.errors import ConfigError
 
 EXIT_INTERRUPTED = 130
 
@@ -30,7 +31,7 @@ def _compact(indices) -> str:
 
 
 def _command(config, params, overrides, store, jobs, executor, scheduler, sweep_id, timeout,
-             points=None, allow_large=False, analyze=False) -> str:
+             points=None, allow_large=False, analyze=False, security=None) -> str:
     args = ["flexrun", "sweep", str(config)]
     for p in params:
         args += ["--param", p]
@@ -42,6 +43,7 @@ def _command(config, params, overrides, store, jobs, executor, scheduler, sweep_
         args += ["-j", str(jobs)]
     if executor == "dask":
         args += ["--executor", "dask"] + (["--scheduler", scheduler] if scheduler else [])
+        args += ["--security", str(security)] if security else []
     if sweep_id:
         args += ["--sweep-id", sweep_id]
     if timeout:
@@ -150,8 +152,14 @@ def _print_summary(report, progress, rerun: str, quiet: bool) -> int:
                  (o.error or "").strip().splitlines()[0][:80]] for p, o in failed]
         click.echo(f"{len(failed)} failed point{'s' if len(failed) != 1 else ''}:", err=True)
         click.echo(_table(rows, ["point", *keys, "run id", "error"]), err=True)
-        click.echo("rerun just those with:", err=True)
-        click.echo(f"  {rerun}{_compact(p.index for p, _ in failed)}", err=True)
+        if not report.store_error:  # else every pending point needs the rerun
+            click.echo("rerun just those with:", err=True)
+            click.echo(f"  {rerun}{_compact(p.index for p, _ in failed)}", err=True)
+    if report.store_error:
+        click.echo(f"error: {report.store_error}", err=True)
+        click.echo("the points not written stay pending: free space (or make the store "
+                   "writable) and run the same command to finish", err=True)
+        return EXIT_CONFIG
     if ex and ex.interrupted:
         click.echo(f"interrupted: {len(report.outcomes)} of {n} points finished "
                    "in this run; run the same command to resume", err=True)
@@ -202,6 +210,10 @@ def _summarise_large(config, params, overrides, allow_large) -> bool:
 @click.option("--scheduler", metavar="ADDRESS",
               help="Dask scheduler, e.g. tcp://host:8786 (implies --executor dask; without "
                    "it, dask starts a LocalCluster of -j workers).")
+@click.option("--security", "security_file", type=click.Path(path_type=Path), metavar="FILE",
+              help="TLS settings for the Dask scheduler: a TOML file with tls_ca_file, "
+                   "tls_client_cert, tls_client_key (the scheduler must be trusted: jobs and "
+                   "results travel pickled).")
 @click.option("--store", type=click.Path(file_okay=False, path_type=Path),
               default=Path("results"), show_default=True, help="Result store directory.")
 @click.option("--sweep-id", metavar="ID", help="Manifest name (default: [sweep] name or the "
@@ -226,9 +238,9 @@ def _summarise_large(config, params, overrides, allow_large) -> bool:
                    "(docs/analysis.md). Points already in the store are kept unless --force.")
 @allow_large_option
 @handle_errors
-def sweep(config: Path, params, overrides, jobs, executor, scheduler, store: Path, sweep_id,
-          points_text, force, update, dry_run, fail_fast, job_timeout, no_batch, quiet, analyze,
-          allow_large) -> None:
+def sweep(config: Path, params, overrides, jobs, executor, scheduler, security_file,
+          store: Path, sweep_id, points_text, force, update, dry_run, fail_fast, job_timeout,
+          no_batch, quiet, analyze, allow_large) -> None:
     """Run CONFIG over the points of its [sweep] table and --param values.
 
     Points with a good result in the store are not run again; an interrupted sweep resumes
@@ -238,7 +250,10 @@ def sweep(config: Path, params, overrides, jobs, executor, scheduler, store: Pat
     from flexrun.io.store import Store
     from flexrun.sweeps import Action, SweepEvent, load_sweep, parse_points, run_sweep
 
-    executor = executor or ("dask" if scheduler else "local")
+    if scheduler is not None and not scheduler.strip():
+        raise ConfigError("empty scheduler address (give tcp://HOST:PORT or tls://..., or "
+                          "leave --scheduler out for a local cluster)", source="--scheduler")
+    executor = executor or ("dask" if scheduler is not None or security_file else "local")
     if scheduler and executor != "dask":
         raise click.UsageError("--scheduler needs --executor dask")
     if dry_run and _summarise_large(config, params, overrides, allow_large):
@@ -246,9 +261,10 @@ def sweep(config: Path, params, overrides, jobs, executor, scheduler, store: Pat
     sw = load_sweep(config, list(params), list(overrides), sweep_id, allow_large=allow_large)
     selected = parse_points(points_text, len(sw.points)) if points_text else None
     command = _command(config, params, overrides, store, jobs, executor, scheduler, sweep_id,
-                       job_timeout, points_text, allow_large, analyze)
+                       job_timeout, points_text, allow_large, analyze, security_file)
     rerun = _command(config, params, overrides, store, jobs, executor, scheduler, sweep_id,
-                     job_timeout, allow_large=allow_large, analyze=analyze) + " --points "
+                     job_timeout, allow_large=allow_large, analyze=analyze,
+                     security=security_file) + " --points "
 
     backend = None
     if not dry_run:
@@ -260,7 +276,10 @@ def sweep(config: Path, params, overrides, jobs, executor, scheduler, store: Pat
             except ImportError:
                 raise click.UsageError("--executor dask needs dask[distributed] "
                                        "(pip install 'flexrun[dask]')") from None
-            backend = DaskPool(address=scheduler, n_workers=jobs)
+            from flexrun.sweeps.executors.dask import load_security
+
+            security = load_security(security_file) if security_file else None
+            backend = DaskPool(address=scheduler, n_workers=jobs, security=security)
         else:
             backend = LocalPool(jobs)
 

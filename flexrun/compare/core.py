@@ -154,7 +154,8 @@ def compare_results(baseline, new, rtol: float = DEFAULT_RTOL, atol: float = DEF
         raise ValueError(f"norm must be 'max' or 'rms', not {norm!r}")
     tol = tolerances if isinstance(tolerances, ToleranceTable) else ToleranceTable(
         rtol, atol, tolerances)
-    b, n = read_result(baseline), read_result(new)
+    # layout=False: missing datasets and other shapes are reported as incomparable below
+    b, n = read_result(baseline, layout=False), read_result(new, layout=False)
     rc = RunComparison(b.path, n.path, run_id=b.run_id, label=b.label)
     _check_identity(b, n, rc)
     if rc.status == "pass":

@@ -1,7 +1,9 @@
 """Atomic file writes: write under a temporary name in the target's directory, then rename.
 
 An interrupted write never leaves a partial file under the final name, and a reader never
-sees one half-written (``os.replace`` is atomic on POSIX within one file system).
+sees one half-written (``os.replace`` is atomic on POSIX within one file system). Writes are
+durable: the temporary file is flushed and fsync'ed before the rename and its directory
+after it, so a power cut leaves either the old file or the whole new one.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["atomic_path", "atomic_write_text"]
+__all__ = ["atomic_path", "atomic_write_text", "write_bytes", "fsync_path"]
 
 
 def _read_umask() -> int:
@@ -46,7 +48,9 @@ def atomic_path(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
     os.chmod(tmp, 0o666 & ~_UMASK)
     try:
         yield Path(tmp)
+        fsync_path(tmp)
         os.replace(tmp, path)
+        fsync_path(path.parent)
     except BaseException:
         try:
             os.unlink(tmp)
@@ -59,3 +63,34 @@ def atomic_write_text(path: str | Path, text: str) -> None:
     """Write ``text`` (UTF-8) to ``path`` atomically (see :func:`atomic_path`)."""
     with atomic_path(path) as tmp:
         tmp.write_text(text, encoding="utf-8")
+
+
+def fsync_path(path: str | Path) -> None:
+    """fsync a file or a directory by name (a directory that refuses is left as it is)."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        if Path(path).is_dir():
+            return  # some file systems do not open directories for reading
+        raise
+    try:
+        os.fsync(fd)
+    except OSError:
+        if not Path(path).is_dir():
+            raise
+    finally:
+        os.close(fd)
+
+
+def write_bytes(path: str | Path, data: bytes | memoryview, suffix: str = ".tmp") -> Path:
+    """Write ``data`` to ``path`` atomically and durably with ordinary file I/O.
+
+    Every error (``ENOSPC``, ``EROFS``, ``EACCES``) is an :class:`OSError` raised here,
+    with nothing left behind: neither the temporary file nor a partial ``path``.
+    """
+    path = Path(path)
+    with atomic_path(path, suffix) as tmp:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+    return path

@@ -27,8 +27,13 @@ writer: results through :func:`write_result`, golden baselines through
 :func:`flexrun.io.baseline.write_baseline`), :func:`read_attrs` (root and metric attributes
 only, for the store index and run matching) and :func:`read_result` (the whole file).
 
-Writes are atomic: the file is written under a temporary name in the same directory and
-renamed into place, so an interrupted run never leaves a partial file under the final name.
+Writes are atomic and durable: the file is built in memory (HDF5's core driver), then
+written with ordinary file I/O under a temporary name in the same directory, fsync'ed and
+renamed into place, so an interrupted run never leaves a partial file under the final name
+and a full disk or a read-only store is an :class:`~flexrun.errors.StoreError`, not a
+crash inside the HDF5 library. Every non-empty numeric dataset carries a fletcher32
+checksum, so flipped bytes fail on read; :func:`read_result` reads a file only after
+:func:`flexrun.io.validity.inspect_result` found it whole.
 """
 
 from __future__ import annotations
@@ -41,8 +46,9 @@ from typing import Any
 import numpy as np
 
 from flexrun.errors import StoreError
-from flexrun.io.atomic import atomic_path
+from flexrun.io.atomic import write_bytes
 from flexrun.io.layout import VARIABLES, is_dimension_path, variable_info, write_datasets
+from flexrun.io.validity import decode_attr, inspect_result
 from flexrun.provenance import flexrun_git, provenance
 from flexrun.util.timestamps import utc_timestamp
 from flexrun.util.tomlvalues import parse_stored_config
@@ -175,18 +181,27 @@ def write_file(path: str | Path, attrs: Mapping[str, Any], time: np.ndarray,
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise StoreError(f"cannot write in {path.parent}: {exc}") from None
+        raise StoreError(f"cannot write {path.parent}: {exc.strerror or exc}") from None
     file_opts = {"libver": ("v108", "latest")} if compact else {}
-    with atomic_path(path, ".h5.tmp") as tmp, h5py.File(tmp, "w", **file_opts) as f:
+    # built in memory: no HDF5 call touches the disk, so a write error is an ordinary OSError
+    with h5py.File(f"{path.name}.image", "w", driver="core", backing_store=False,
+                   **file_opts) as f:
         for k, v in attrs.items():
             f.attrs[k] = v
         n, n_modes = _sizes(attrs, static or {}, series)
         numeric = {k: v for k, v in (metrics or {}).items()
                    if v is not None and not isinstance(v, str | bytes)}
-        write_datasets(f, time, series, static or {}, numeric, n, n_modes, units, **opts)
+        write_datasets(f, time, series, static or {}, numeric, n, n_modes, units, **opts,
+                       fletcher32=True)
         g = f.require_group("metrics")
         for k, v in (metrics or {}).items():
             g.attrs[k] = _attr_value(v)
+        f.flush()
+        image = f.id.get_file_image()
+    try:
+        write_bytes(path, image, ".h5.tmp")
+    except OSError as exc:
+        raise StoreError(f"cannot write {path.parent}: {exc.strerror or exc}") from None
     return path
 
 
@@ -268,34 +283,23 @@ class ResultFile:
         Attributes of ``/metrics`` (and any metric stored only as a dataset).
     """
 
-    def __init__(self, path: str | Path):
-        import h5py
-
+    def __init__(self, path: str | Path, layout: bool = True):
         self.path = Path(path)
-        try:
-            with h5py.File(self.path, "r") as f:
-                self.attrs, self.metrics = _attrs(f)
-                self.data: dict[str, np.ndarray] = {}
-                self.coords: dict[str, np.ndarray] = {}
-                f.visititems(self._visit)
-        except (OSError, KeyError) as exc:
-            raise StoreError(f"{self.path}: not a readable flexrun result ({exc})") from None
-        if "schema" not in self.attrs or "time" not in self.data:
-            raise StoreError(f"{self.path}: not a flexrun result file (no schema or /time)")
-        self.time = self.data["time"]
-
-    def _visit(self, name, obj):
-        import h5py
-
-        if not isinstance(obj, h5py.Dataset):
-            return
-        if is_dimension_path(name):
-            if "/" not in name:
-                self.coords[name] = _plain_array(obj[()])
-        elif name.startswith("metrics/"):
-            self.metrics.setdefault(name.split("/", 1)[1], _plain(_plain_array(obj[()])))
-        else:
-            self.data[name] = obj[()]
+        verdict = inspect_result(self.path, load=True, layout=layout)
+        if not verdict.whole:
+            raise StoreError(f"{self.path}: not a readable flexrun result ({verdict.reason})")
+        self.attrs, self.metrics = verdict.attrs, verdict.metrics
+        self.data: dict[str, np.ndarray] = {}
+        self.coords: dict[str, np.ndarray] = {}
+        for name, arr in verdict.data.items():
+            if is_dimension_path(name):
+                if "/" not in name:
+                    self.coords[name] = _plain_array(arr)
+            elif name.startswith("metrics/"):
+                self.metrics.setdefault(name.split("/", 1)[1], _plain(_plain_array(arr)))
+            else:
+                self.data[name] = arr
+        self.time = self.data.get("time", np.empty(0))
 
     @functools.cached_property
     def units(self) -> dict[str, str]:
@@ -362,26 +366,27 @@ class ResultFile:
 
 
 def _plain_array(v):
-    """A string dataset's values as ``str``."""
+    """A string dataset's values as ``str`` (decoded with replacement)."""
     if isinstance(v, np.ndarray) and v.dtype.kind in "OS":
-        return np.array([x.decode() if isinstance(x, bytes) else x for x in v.ravel()],
-                        dtype=object).reshape(v.shape)
+        return np.array([x.decode("utf-8", errors="replace") if isinstance(x, bytes) else x
+                         for x in v.ravel()], dtype=object).reshape(v.shape)
     return v
 
 
-def _plain(v):
-    if isinstance(v, bytes):
-        return v.decode()
-    if isinstance(v, np.generic):
-        return v.item()
-    return v
+_plain = decode_attr  # text decoded with replacement: a crafted attribute never raises
 
 
-def read_result(path: str | Path | ResultFile) -> ResultFile:
-    """Read a result file (raises :class:`StoreError` for a corrupt or foreign file).
+def read_result(path: str | Path | ResultFile, layout: bool = True) -> ResultFile:
+    """Read a result file that :func:`~flexrun.io.validity.inspect_result` finds whole.
 
-    A :class:`ResultFile` is returned as it is, so callers accept either.
+    A :class:`ResultFile` is returned as it is, so callers accept either. ``layout=False``
+    skips the layout checks against the stored config (see ``inspect_result``).
+
+    Raises
+    ------
+    StoreError
+        A damaged, cut, foreign or crafted file, with the reason.
     """
     if isinstance(path, ResultFile):
         return path
-    return ResultFile(path)
+    return ResultFile(path, layout)

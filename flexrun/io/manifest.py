@@ -11,6 +11,7 @@ lock.
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,6 +22,8 @@ from flexrun.util.jsonsafe import json_safe
 from flexrun.util.timestamps import utc_timestamp
 
 __all__ = ["Manifest", "MANIFEST_VERSION"]
+
+_RUN_ID = re.compile(r"[0-9a-f]{16}")
 
 #: Version of the manifest format; a manifest of another version is not read.
 MANIFEST_VERSION = 1
@@ -88,7 +91,15 @@ class Manifest:
             data = json.loads(text)
             if data.get("manifest_version") != MANIFEST_VERSION:
                 raise ValueError(f"manifest version {data.get('manifest_version')!r}")
+            points = data.get("points", [])
+            for i, p in enumerate(points if isinstance(points, list) else [None]):
+                rid = p.get("run_id") if isinstance(p, dict) else None
+                if not isinstance(rid, str) or not _RUN_ID.fullmatch(rid):
+                    raise ValueError(f"point {i} has no valid run_id")  # it names a file
             return cls(**data)
+        except RecursionError:
+            raise StoreError(f"{where}: not a readable sweep manifest (nested too "
+                             "deeply)") from None
         except (ValueError, TypeError, AttributeError) as exc:
             raise StoreError(f"{where}: not a readable sweep manifest ({exc})") from None
 
@@ -139,6 +150,7 @@ class Manifest:
         self.updated_utc = utc_timestamp()
         try:
             atomic_write_text(path, self.to_json())
-        except OSError as exc:
-            raise StoreError(f"cannot write {path}: {exc}") from None
+        except OSError as exc:  # the store is the folder above sweeps/
+            raise StoreError(f"cannot write {path.parent.parent}: {exc.strerror or exc}"
+                             ) from None
         return path

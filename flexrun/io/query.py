@@ -50,7 +50,8 @@ class Column:
 
 
 def _error(text: str, msg: str) -> ConfigError:
-    return ConfigError(f"{msg} in {text!r}", source="--where")
+    shown = text if len(text) <= 80 else text[:77] + "..."
+    return ConfigError(f"{msg} in {shown!r}", source="--where")
 
 
 def _tokenize(text: str) -> list[tuple[str, Any]]:
@@ -78,11 +79,18 @@ def _tokenize(text: str) -> list[tuple[str, Any]]:
     return out
 
 
+#: Deepest nesting of parentheses and ``not``, and most comparisons, in one expression.
+MAX_NESTING, MAX_TERMS, MAX_LENGTH = 32, 256, 10_000
+
+
 class _Parser:
     def __init__(self, text: str):
+        if len(text) > MAX_LENGTH:
+            raise _error(text, f"longer than {MAX_LENGTH} characters")
         self.text = text
         self.toks = _tokenize(text)
         self.i = 0
+        self.depth = self.terms = 0
 
     def peek(self, kind=None, val=None):
         if self.i >= len(self.toks):
@@ -123,14 +131,23 @@ class _Parser:
         return node
 
     def factor(self):
-        if self.peek("kw", "not"):
-            self.i += 1
-            return ("not", self.factor())
-        if self.peek("punct", "("):
-            self.i += 1
-            node = self.expr()
-            self.take("punct", ")", what="')'")
-            return node
+        if self.peek("kw", "not") or self.peek("punct", "("):
+            self.depth += 1
+            if self.depth > MAX_NESTING:
+                raise _error(self.text, f"nested more than {MAX_NESTING} levels deep")
+            try:
+                if self.peek("kw", "not"):
+                    self.i += 1
+                    return ("not", self.factor())
+                self.i += 1
+                node = self.expr()
+                self.take("punct", ")", what="')'")
+                return node
+            finally:
+                self.depth -= 1
+        self.terms += 1
+        if self.terms > MAX_TERMS:
+            raise _error(self.text, f"more than {MAX_TERMS} comparisons")
         return self.comparison()
 
     def value(self):

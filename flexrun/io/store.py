@@ -32,16 +32,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from flexrun.errors import StoreError
+from flexrun.errors import ConfigError, StoreError
 from flexrun.io.atomic import atomic_write_text
-from flexrun.io.hdf5 import read_attrs, write_result
+from flexrun.io.hdf5 import write_result
 from flexrun.io.manifest import Manifest
+from flexrun.io.validity import inspect_result
 from flexrun.util.dotted import flatten
 from flexrun.util.jsonsafe import json_safe
 from flexrun.util.tomlvalues import parse_stored_config
 
 __all__ = ["Store", "RunState", "Problem", "Removal", "load_runs", "failed_result",
-           "result_files", "RUN_LOCK_PREFIX"]
+           "result_files", "RUN_LOCK_PREFIX", "check_sweep_id"]
 
 _RUN_FILE = re.compile(r"[0-9a-f]{16}\.h5")
 _OLD_RUN_LOCK = re.compile(r"run-[0-9a-f]{16}\.lock")
@@ -114,6 +115,31 @@ class Removal:
     locks: list[Path] = field(default_factory=list)
 
 
+#: The one rule for sweep ids (the default id from a file name follows it too): letters,
+#: digits, ``_ . -``, not starting with a dot, no ``..``, at most :data:`MAX_SWEEP_ID` long.
+SWEEP_ID = re.compile(r"(?!\.)(?!.*\.\.)[\w.-]+")
+MAX_SWEEP_ID = 128
+_LOCK_NAME = re.compile(r"[\w.-]+")
+
+
+def check_sweep_id(sweep_id: str) -> str:
+    """``sweep_id`` if it is a valid sweep id (a plain file name inside the store).
+
+    Raises
+    ------
+    ConfigError
+        An absolute path, a path separator, ``..``, a control character, or over-long.
+    """
+    if not isinstance(sweep_id, str) or not SWEEP_ID.fullmatch(sweep_id) or len(
+            sweep_id) > MAX_SWEEP_ID:
+        shown = re.sub(r"[\x00-\x1f\x7f-\x9f]", "?", str(sweep_id))
+        shown = shown if len(shown) <= 60 else shown[:57] + "..."
+        raise ConfigError(f"bad sweep id {shown!r}: use letters, digits and _ . - only "
+                          f"(no path, no '..', at most {MAX_SWEEP_ID} characters)",
+                          source="--sweep-id")
+    return sweep_id
+
+
 class Store:
     """A result store directory.
 
@@ -138,13 +164,15 @@ class Store:
         return self.root / f"{run_id}.h5"
 
     def _lock(self, name: str, timeout: float = -1):
+        if not _LOCK_NAME.fullmatch(name):  # every lock is a file directly in .locks
+            raise ConfigError(f"bad lock name {name[:40]!r}", source=str(self.root))
         from filelock import FileLock
 
         d = self.root / ".locks"
         try:
             d.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
-            raise StoreError(f"cannot write in {self.root}: {exc}") from None
+            raise StoreError(f"cannot write {self.root}: {exc.strerror or exc}") from None
         return FileLock(str(d / f"{name}.lock"), timeout=timeout)
 
     def run_lock(self, run_id: str, timeout: float = -1):
@@ -164,7 +192,7 @@ class Store:
         """
         from filelock import Timeout
 
-        lock = self._lock(f"sweep-{sweep_id}", timeout=wait)
+        lock = self._lock(f"sweep-{check_sweep_id(sweep_id)}", timeout=wait)
         try:
             lock.acquire()
         except Timeout:
@@ -179,7 +207,7 @@ class Store:
         """Whether a process holds the sweep's lock (is running it) right now."""
         from filelock import Timeout
 
-        if not (self.root / ".locks" / f"sweep-{sweep_id}.lock").exists():
+        if not (self.root / ".locks" / f"sweep-{check_sweep_id(sweep_id)}.lock").exists():
             return False
         try:
             with self._lock(f"sweep-{sweep_id}", timeout=0):
@@ -189,19 +217,13 @@ class Store:
 
     # ------------------------------------------------------------------ runs
     def status(self, run_id: str) -> RunState:
-        """State of ``run_id`` in the store (reads only the file's attributes)."""
-        path = self.path(run_id)
-        if not path.exists():
+        """State of ``run_id`` in the store, by :func:`~flexrun.io.validity.inspect_result`."""
+        v = inspect_result(self.path(run_id), run_id)
+        if v.state == "missing":
             return RunState("missing")
-        try:
-            attrs, metrics = read_attrs(path)
-        except StoreError as exc:
-            return RunState("unreadable", str(exc).split(": ", 1)[-1])
-        if attrs.get("run_id") != run_id:
-            return RunState("unreadable", f"holds run {attrs.get('run_id')!r}, not {run_id}")
-        if attrs.get("status") == "ok":
-            return RunState("ok", None, json_safe(metrics))
-        return RunState("failed", str(attrs.get("error") or "failed"), json_safe(metrics))
+        if not v.whole:  # damaged, cut, foreign or crafted: recomputed like a missing one
+            return RunState("unreadable", v.reason)
+        return RunState(v.state, None if v.ok else str(v.reason), json_safe(v.metrics))
 
     def write(self, result) -> Path:
         """Write a :class:`flexrun.runner.RunResult` as ``<run_id>.h5`` (atomic)."""
@@ -210,6 +232,45 @@ class Store:
     def write_failed(self, config, error: str, wall_time_s: float = 0.0) -> Path:
         """Record ``config`` as failed with ``error`` and no data (e.g. after a timeout)."""
         return self.write(failed_result(config, error, wall_time_s))
+
+    def verify(self) -> list[tuple[Path, Any]]:
+        """Check every result file (checksums included) with the planner's check.
+
+        Returns
+        -------
+        list of (Path, Verdict)
+            One per result file, in name order (see :func:`~flexrun.io.validity.inspect_result`).
+        """
+        return [(p, inspect_result(p, p.stem)) for p in self.result_files()]
+
+    def quarantine(self, paths) -> Path:
+        """Move result files out of the store's "done" set into ``STORE/.damaged/``.
+
+        The next sweep recomputes their points (a missing file is a point to run); sweep
+        manifests are set back to ``pending`` for their run ids. Returns the folder.
+        """
+        dest = self.root / ".damaged"
+        ids = set()
+        try:
+            dest.mkdir(exist_ok=True)
+            for p in paths:
+                p = Path(p)
+                ids.add(p.stem)
+                with self.run_lock(p.stem, timeout=30):
+                    p.replace(dest / p.name)
+            for sid in self.sweep_ids():
+                try:
+                    m = self.load_manifest(sid)
+                except (StoreError, ConfigError):
+                    continue
+                hit = [pt for pt in m.points if pt.get("run_id") in ids] if m else []
+                for pt in hit:
+                    pt.update(status="pending", error=None)
+                if hit:
+                    self.save_manifest(m)
+        except OSError as exc:
+            raise StoreError(f"cannot write {self.root}: {exc.strerror or exc}") from None
+        return dest
 
     def clean_tmp(self, run_ids=None) -> list[Path]:
         """Remove temporary files left by killed writers (those whose run lock is free).
@@ -491,7 +552,8 @@ class Store:
 
     # ------------------------------------------------------------------ manifests
     def manifest_path(self, sweep_id: str) -> Path:
-        return self.sweeps_dir / f"{sweep_id}.json"
+        """``sweeps/<sweep_id>.json``, for an id that :func:`check_sweep_id` accepts."""
+        return self.sweeps_dir / f"{check_sweep_id(sweep_id)}.json"
 
     def sweep_ids(self) -> list[str]:
         if not self.sweeps_dir.is_dir():
@@ -515,8 +577,10 @@ class Store:
         try:
             with self._lock(f"manifest-{manifest.sweep_id}", timeout=60):
                 return manifest.write(path)
+        except StoreError:
+            raise
         except OSError as exc:
-            raise StoreError(f"cannot write {path}: {exc}") from None
+            raise StoreError(f"cannot write {self.root}: {exc.strerror or exc}") from None
 
     # ------------------------------------------------------------------ queries
     def runs(self, sweep: str | None = None, where: str | None = None):
@@ -600,7 +664,10 @@ def _ordered(columns) -> list[str]:
 
 
 def _row_from_file(path: Path) -> dict[str, Any]:
-    attrs, metrics = read_attrs(path)
+    v = inspect_result(path)  # the planner's check: a file it would recompute is no row
+    if not v.whole:
+        raise StoreError(f"{path}: {v.reason}")
+    attrs, metrics = v.attrs, v.metrics
     error = str(attrs.get("error") or "")
     row: dict[str, Any] = {
         "run_id": attrs["run_id"], "status": attrs.get("status", "?"),

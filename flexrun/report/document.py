@@ -148,10 +148,15 @@ def write_report(inputs: Iterable, output: str | Path, fmt: str | None = None,
         raise StoreError(f"{output} is a directory; give a .pdf file name or --format png")
     if fmt == "png" and output.exists() and not output.is_dir():
         raise StoreError(f"{output} is a file; PNG output needs a directory")
-    pages = build_figures(inputs, separate=separate, sweep=sweep, store=store, notes=notes)
+    import matplotlib
+
+    # labels come from result files: drawn as plain text, never parsed as mathtext
+    with matplotlib.rc_context({"text.parse_math": False}):
+        pages = build_figures(inputs, separate=separate, sweep=sweep, store=store, notes=notes)
     try:
-        if fmt == "pdf":
-            return [write_pdf(pages, output)]
-        return write_pngs(pages, output, dpi=dpi)
+        with matplotlib.rc_context({"text.parse_math": False}):
+            if fmt == "pdf":
+                return [write_pdf(pages, output)]
+            return write_pngs(pages, output, dpi=dpi)
     except OSError as exc:
         raise StoreError(f"cannot write the report to {output}: {exc}") from None

@@ -15,6 +15,7 @@ from typing import Any
 
 from flexrun.config import Config, parse_config, read_config_data, run_id
 from flexrun.errors import ConfigError, UnknownPlugin
+from flexrun.io.store import check_sweep_id
 from flexrun.limits import check_run, check_sweep_points
 from flexrun.sweeps.grammar import params_text
 from flexrun.sweeps.spec import SweepSpec, parse_spec
@@ -95,7 +96,8 @@ def sweep_id_for(source: str, spec: SweepSpec) -> str:
         base = spec.name
     else:
         base = Path(source).stem or "sweep"
-    return re.sub(r"[^\w.-]+", "_", base).strip("._") or "sweep"
+    sid = re.sub(r"[^\w.-]+", "_", base).strip("._") or "sweep"
+    return re.sub(r"\.\.+", ".", sid)[:128].rstrip("._") or "sweep"  # the rule of check_sweep_id
 
 
 def sweep_size(data: dict, source: str = "config", params: list[str] = (),
@@ -164,7 +166,7 @@ def build_sweep(data: dict, source: str = "config", params: list[str] = (),
         points.append(Point(index=i, params=dict(combo), config=cfg, run_id=run_id(cfg),
                             delta=delta))
     _check_plugins(points, source)
-    sid = sweep_id or sweep_id_for(source, spec)
+    sid = check_sweep_id(sweep_id) if sweep_id is not None else sweep_id_for(source, spec)
     return Sweep(id=sid, source=source, spec=spec, base=base, overrides=list(overrides),
                  points=points)
 

@@ -47,6 +47,9 @@ class SweepReport:
         Definition differences against the earlier manifest (``{key: (old, new)}``).
     outcomes : dict of int to Outcome
         By point index (duplicates share their outcome).
+    store_error : str or None
+        Why the store could not be written (full disk, read-only): the sweep stopped, and
+        the points not written stay ``pending``.
     """
 
     sweep: Sweep
@@ -55,6 +58,7 @@ class SweepReport:
     execution: Any = None
     changed: dict = field(default_factory=dict)
     outcomes: dict = field(default_factory=dict)
+    store_error: str | None = None
 
     @property
     def failed(self) -> list[tuple[Point, Any]]:
@@ -192,10 +196,16 @@ def run_sweep(sweep: Sweep, store: str | Path | Store = "results",
     points_by_index = {p.index: p for p in sweep.points}
     root = str(Path(store.root).resolve())
     last_save = [0.0]
+    started = False
 
     def save(final: bool = False):
         if final or time.monotonic() - last_save[0] >= save_interval:
-            store.save_manifest(manifest)
+            try:
+                store.save_manifest(manifest)
+            except StoreError as exc:  # a full disk: the manifest on disk stays as it was
+                if not started:
+                    raise  # nothing has run yet: a plain error
+                report.store_error = report.store_error or str(exc)
             last_save[0] = time.monotonic()
 
     def on_job(kind, job, payload):
@@ -204,6 +214,11 @@ def run_sweep(sweep: Sweep, store: str | Path | Store = "results",
             emit(SweepEvent.RETRY, (point, payload))
             return
         outcome = payload
+        if outcome.store_error:  # nothing was written: the point stays pending
+            report.store_error = report.store_error or outcome.error
+            report.outcomes[job.index] = outcome
+            emit(SweepEvent.DONE, (point, outcome))
+            return
         for dup in by_run.get(job.run_id, []):
             dup.update(status=outcome.status, error=first_line(outcome.error) or None,
                        metrics=json_safe(outcome.metrics), wall_time_s=outcome.sim_time_s,
@@ -223,6 +238,7 @@ def run_sweep(sweep: Sweep, store: str | Path | Store = "results",
                 backend.warm_config = to_run[0].config
             jobs = [Job(index=p.index, run_id=p.run_id, config=p.config, store=root, force=force,
                         analyze=analyze) for p in to_run]
+            started = True
             if batch and timeout is None:   # a timeout is per point: points run alone then
                 jobs = group_jobs(jobs, backend.slots)
             try:

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from flexrun.config import parse_config
-from flexrun.io.hdf5 import read_result, write_result
+from flexrun.errors import StoreError
+from flexrun.io.hdf5 import read_attrs, read_result, write_result
 from flexrun.runner import run_to_store, simulate
 
 SERIES = {"inputs/torque": ("n",), "states/theta": ("n",), "states/theta_dot": ("n",),
@@ -149,14 +150,18 @@ def test_write_file_round_trips_and_compacts(tmp_path):
     metrics = {"flag": True, "none": None, "per_link": [1, 2], "x": 0.5}
     path = write_file(tmp_path / "sub" / "r.h5", {"schema": 1, "run_id": "abc"}, t, series,
                       static, metrics, units={"states/theta": "rad"}, compact=True)
-    r = read_result(path)
-    np.testing.assert_array_equal(r["states/theta"], series["states/theta"])
-    np.testing.assert_array_equal(r["modes/omega"], static["modes/omega"])
-    assert r.units == {"time": "s", "states/theta": "rad", "modes/omega": ""}
-    assert r.metrics["flag"] == 1 and r.metrics["none"] == "none" and r.metrics["x"] == 0.5
-    assert r.metrics["per_link"].dtype == float
-    assert r.series_keys() == ["states/theta"]
+    # not a whole result (no status, no config): read_result refuses it, so read it raw
+    with pytest.raises(StoreError, match="not a readable flexrun result"):
+        read_result(path)
+    _, metrics = read_attrs(path, validate=False)
+    assert metrics["flag"] == 1 and metrics["none"] == "none" and metrics["x"] == 0.5
+    assert metrics["per_link"].dtype == float
     with h5py.File(path) as f:
+        np.testing.assert_array_equal(f["states/theta"][()], series["states/theta"])
+        np.testing.assert_array_equal(f["modes/omega"][()], static["modes/omega"])
+        assert {k: f[k].attrs["units"] for k in ("time", "states/theta", "modes/omega")} == {
+            "time": "s", "states/theta": "rad", "modes/omega": ""}
+        assert f["states/theta"].fletcher32 and f["time"].fletcher32
         assert f["states/theta"].compression == "gzip"
         assert f["states/theta"].dims[0][0].name == "/time"
         assert [d.label for d in f["modes/omega"].dims] == ["link", "mode"]

@@ -12,13 +12,50 @@ import contextlib
 import time
 import traceback
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 from flexrun.errors import ConfigError
 from flexrun.sweeps.executors.base import BackendEvent, default_workers
 from flexrun.sweeps.executors.jobs import Job, run_job, warm_up
 
-__all__ = ["DaskPool"]
+__all__ = ["DaskPool", "load_security"]
+
+_SECURITY_KEYS = {"tls_ca_file", "tls_client_cert", "tls_client_key", "require_encryption",
+                  "tls_min_version"}
+
+
+def load_security(path: str | Path):
+    """A ``distributed.Security`` from a TOML file of TLS settings.
+
+    The file holds ``tls_ca_file``, ``tls_client_cert``, ``tls_client_key`` (paths) and
+    optionally ``require_encryption`` (true/false); nothing in it is evaluated.
+
+    Raises
+    ------
+    ConfigError
+        Unknown keys, values of the wrong type, or files that do not exist.
+    """
+    from distributed import Security  # heavy: only for a Dask run
+
+    from flexrun.config import read_config_data
+
+    source = f"--security {path}"
+    data = read_config_data(path)
+    for key, value in data.items():
+        if key not in _SECURITY_KEYS:
+            raise ConfigError(f"unknown key; expected one of {sorted(_SECURITY_KEYS)}",
+                              source=source, field=key)
+        want = bool if key == "require_encryption" else str
+        if not isinstance(value, want):
+            raise ConfigError(f"expected {'true or false' if want is bool else 'a path'}",
+                              source=source, field=key)
+        if key.endswith(("_file", "_cert", "_key")) and not Path(value).is_file():
+            raise ConfigError(f"no such file {value!r}", source=source, field=key)
+    try:
+        return Security(**data)
+    except (TypeError, ValueError, OSError) as exc:
+        raise ConfigError(f"bad TLS settings: {exc}", source=source) from None
 
 
 class DaskPool:
@@ -38,9 +75,17 @@ class DaskPool:
     prefetch : int
         Jobs in flight per cluster thread (2: a worker finds its next job waiting at the
         scheduler instead of idling for a round trip to the driver).
+    security : distributed.Security, optional
+        TLS settings for ``address`` (see :func:`load_security`); default: Dask's own
+        configuration (``distributed.comm.tls.*``).
 
     Notes
     -----
+    Jobs (configs) and outcomes travel between driver, scheduler and workers *pickled*:
+    the scheduler and every worker must be trusted, as anything that can talk to the
+    scheduler can run code on the driver and the workers. Use TLS (``tls://`` with
+    ``security``) on a network that others share.
+
     Workers write result files straight into the store, so the store must be on a file
     system every worker sees (the usual shared home or scratch directory of a Slurm/PBS
     cluster). A job's timeout counts from when the scheduler is first seen running it
@@ -48,8 +93,12 @@ class DaskPool:
     """
 
     def __init__(self, address: str | None = None, client=None, n_workers: int | None = None,
-                 fn: Callable = run_job, warm_config=None, prefetch: int = 2):
+                 fn: Callable = run_job, warm_config=None, prefetch: int = 2, security=None):
+        if address is not None and not address.strip():
+            raise ConfigError("empty scheduler address (give tcp://HOST:PORT or tls://..., or "
+                              "leave --scheduler out for a local cluster)", source="--scheduler")
         self.address, self.client, self.n_workers = address, client, n_workers
+        self.security = security
         self.fn = fn
         self.warm_config = warm_config
         self.prefetch = max(1, prefetch)
@@ -76,7 +125,8 @@ class DaskPool:
         if self.client is None:
             if self.address:
                 try:
-                    self.client = Client(self.address, timeout="30s")
+                    kw = {"security": self.security} if self.security is not None else {}
+                    self.client = Client(self.address, timeout="30s", **kw)
                 except (OSError, ValueError, TypeError) as exc:
                     raise ConfigError(f"cannot connect to the Dask scheduler: {exc}",
                                       source=f"--scheduler {self.address}") from None

@@ -148,8 +148,8 @@ def execute(jobs: list[Job | JobGroup], backend: Backend, *, timeout: float | No
                 for j, outcome in zip(members(job), done, strict=True):
                     outcomes.append(outcome)
                     emit(JobEvent.DONE, j, outcome)
-                    if fail_fast and not outcome.ok:
-                        stopped = True
+                    if (fail_fast and not outcome.ok) or outcome.store_error:
+                        stopped = True  # a store that cannot be written fails every job
             if timeout:
                 now = time.monotonic()
                 for handle, (job, submitted) in list(running.items()):

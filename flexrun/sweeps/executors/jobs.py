@@ -74,6 +74,9 @@ class Outcome:
     cpu_time_s : float
         CPU time of the job's thread on the worker [s] (against ``job_time_s``: how much of
         the job the worker actually had a core for).
+    store_error : bool
+        The store could not be written (full disk, read-only): ``error`` says why, nothing
+        of the job was kept, and the driver stops scheduling.
     """
 
     index: int
@@ -87,6 +90,7 @@ class Outcome:
     worker: str = ""
     attempts: int = 1
     cpu_time_s: float = 0.0
+    store_error: bool = False
 
     @property
     def ok(self) -> bool:
@@ -143,8 +147,24 @@ def run_job(job: Job | JobGroup) -> Outcome | list[Outcome]:
     the second finds the result done (``computed=False``) unless ``job.force``. A
     :class:`JobGroup` runs through :func:`run_group` (a list of outcomes).
     """
-    if isinstance(job, JobGroup):
-        return run_group(job)
+    from flexrun.errors import StoreError
+
+    t0 = time.perf_counter()
+    try:
+        return run_group(job) if isinstance(job, JobGroup) else _run_job(job)
+    except StoreError as exc:  # full disk, read-only store: nothing of the job was kept
+        lost = [_store_failure(j, exc, time.perf_counter() - t0) for j in members(job)]
+        return lost if isinstance(job, JobGroup) else lost[0]
+
+
+def _store_failure(job: Job, exc: Exception, job_time_s: float) -> Outcome:
+    """The outcome of a job whose result could not be written (the driver stops)."""
+    return Outcome(index=job.index, run_id=job.run_id, status="failed", error=str(exc),
+                   job_time_s=job_time_s, worker=_worker_name(), attempts=job.attempt + 1,
+                   store_error=True)
+
+
+def _run_job(job: Job) -> Outcome:
     from flexrun.io.store import Store
     from flexrun.util.jsonsafe import json_safe
 
@@ -244,6 +264,7 @@ def run_group(group: JobGroup) -> list[Outcome]:
     """
     import contextlib
 
+    from flexrun.errors import StoreError
     from flexrun.io.store import RUN_LOCK_PREFIX, Store
     from flexrun.runner import simulate_batch
     from flexrun.util.jsonsafe import json_safe
@@ -253,6 +274,7 @@ def run_group(group: JobGroup) -> list[Outcome]:
     jobs = group.jobs
     found: dict[int, Any] = {}
     results: dict[int, Any] = {}
+    unwritten: StoreError | None = None
     with contextlib.ExitStack() as locks:
         # each distinct lock once (run ids share striped lock files), in one order
         for stripe in sorted({j.run_id[:RUN_LOCK_PREFIX] for j in jobs}):
@@ -278,7 +300,11 @@ def run_group(group: JobGroup) -> list[Outcome]:
                 res = _failed(jobs[k].config, res, time.perf_counter() - start, tb)
             else:
                 res = _checked(res)
-            store.write(res)
+            try:
+                store.write(res)
+            except StoreError as exc:  # full disk: this member and the rest are not kept
+                unwritten = exc
+                break
             results[k] = res
     share = (time.perf_counter() - t0) / len(jobs)
     cpu = (time.thread_time() - c0) / len(jobs)
@@ -290,6 +316,8 @@ def run_group(group: JobGroup) -> list[Outcome]:
         if k in found:
             outcomes.append(Outcome(status="ok", metrics=found[k].metrics, computed=False,
                                     **common))
+        elif k not in results:
+            outcomes.append(_store_failure(j, unwritten, share))
         else:
             r = results[k]
             outcomes.append(Outcome(status=r.status, error=r.error,

@@ -1,0 +1,277 @@
+"""Is a result file whole? The one check the sweep planner, ``info``, ``report``, ``compare``,
+``runs ls`` and ``runs verify`` share, so that they never disagree about a file.
+
+A result is *whole* when
+
+- it opens as HDF5 and its root attributes have the types of the layout (``schema`` 1,
+  ``run_id``, ``status`` ``"ok"`` or ``"failed"``, ``error``, ``config_toml`` text);
+- its stored config is a valid config, and every dataset of the layout is present with the
+  shape that config implies: ``N`` output samples, ``n`` links, ``m`` modes
+  (a failed run may stop early: its series have at most ``N`` samples; a golden baseline,
+  marked by ``baseline_downsample``, keeps a subset of the samples);
+- its time axis is finite and strictly increasing;
+- every dataset reads back (HDF5's fletcher32 checksum, where the file has one, catches
+  flipped bytes) and the metrics are numbers, arrays of numbers or text.
+
+Shapes are checked from the file's metadata before any data is read, so a crafted file
+that declares a huge dataset is refused without allocating it: nothing larger than the
+config implies is ever read.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flexrun.errors import InvalidResult
+
+__all__ = ["Verdict", "inspect_result", "expected_shapes", "decode_attr", "LAYOUT"]
+
+#: Shape of every dataset of the layout: ``N`` samples, ``n`` links, ``m`` modes per link.
+LAYOUT: dict[str, tuple[str | int, ...]] = {
+    "time": ("N",),
+    "inputs/torque": ("N", "n"),
+    "states/theta": ("N", "n"), "states/theta_dot": ("N", "n"),
+    "states/alpha": ("N", "n"), "states/alpha_dot": ("N", "n"),
+    "states/q": ("N", "n", "m"), "states/q_dot": ("N", "n", "m"),
+    "outputs/tip_deflection": ("N", "n"), "outputs/joint_deflection": ("N", "n"),
+    "outputs/end_effector": ("N", 2),
+    "outputs/energy/kinetic": ("N",), "outputs/energy/potential": ("N",),
+    "outputs/energy/input_work": ("N",), "outputs/energy/dissipated": ("N",),
+    "modes/beta": ("n", "m"), "modes/omega": ("n", "m"), "modes/phi_tip": ("n", "m"),
+    "modes/phi_tip_slope": ("n", "m"),
+}
+#: Present when the config has a reference.
+REFERENCE = {"reference/theta_d": ("N", "n"), "reference/theta_dot_d": ("N", "n")}
+_STATUSES = ("ok", "failed")
+
+
+@dataclass
+class Verdict:
+    """What :func:`inspect_result` found.
+
+    Attributes
+    ----------
+    state : str
+        ``"ok"`` (whole, run ok), ``"failed"`` (whole, a recorded failure), ``"invalid"``
+        (damaged, foreign or crafted: recompute it) or ``"missing"``.
+    reason : str or None
+        Why a file is invalid (one line), or the stored error of a failed run.
+    attrs, metrics : dict
+        Root and ``/metrics`` attributes, decoded (text with replacement characters).
+    data : dict of str to ndarray
+        Every dataset, when ``load=True`` and the file is whole.
+    checksummed : bool
+        Every non-empty dataset carries a fletcher32 checksum.
+    """
+
+    state: str
+    reason: str | None = None
+    attrs: dict = field(default_factory=dict)
+    metrics: dict = field(default_factory=dict)
+    data: dict = field(default_factory=dict)
+    checksummed: bool = False
+
+    @property
+    def ok(self) -> bool:
+        return self.state == "ok"
+
+    @property
+    def whole(self) -> bool:
+        return self.state in _STATUSES
+
+
+def decode_attr(v: Any) -> Any:
+    """An HDF5 attribute as plain Python: text decoded with replacement, numbers as numbers."""
+    if isinstance(v, bytes):
+        return v.decode("utf-8", errors="replace")
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, np.ndarray) and v.dtype.kind in "SO":
+        return [decode_attr(x) for x in v.ravel().tolist()]
+    return v
+
+
+def expected_shapes(config_data: dict) -> tuple[dict[str, tuple[int, ...]], int]:
+    """Shapes of the layout's datasets for a stored (resolved) config, and ``N``.
+
+    Raises
+    ------
+    ValueError
+        The stored config lacks what the shapes need (pydantic's ``ValidationError`` is one).
+    """
+    from flexrun.config import SolverConfig
+
+    # only what the shapes need is validated: a full parse_config would cost more than
+    # reading the file (the planner checks every point of a sweep)
+    links, n_modes = config_data.get("links"), config_data.get("n_modes")
+    if not isinstance(links, list) or not links or isinstance(n_modes, bool) or not isinstance(
+            n_modes, int) or not 1 <= n_modes <= 12:
+        raise ValueError("links or n_modes missing or malformed")
+    solver = SolverConfig.model_validate(config_data.get("solver", {}))
+    sizes = {"N": solver.n_outputs(), "n": len(links), "m": n_modes}
+    layout = dict(LAYOUT)
+    if config_data.get("reference") is not None:
+        layout.update(REFERENCE)
+    shapes = {k: tuple(sizes[d] if isinstance(d, str) else d for d in v)
+              for k, v in layout.items()}
+    return shapes, sizes["N"]
+
+
+def _text(attrs: dict, key: str, required: bool = True) -> str:
+    v = attrs.get(key)
+    if v is None and not required:
+        return ""
+    if not isinstance(v, str):
+        raise InvalidResult(f"attribute {key!r} is {type(v).__name__}, not text")
+    return v
+
+
+def _check_attrs(attrs: dict, run_id: str | None, layout: bool) -> None:
+    if layout and ("schema" not in attrs or "run_id" not in attrs):
+        raise InvalidResult("not a flexrun result (no schema or run_id attribute)")
+    schema = attrs.get("schema", 1)
+    if isinstance(schema, bool) or not isinstance(schema, int) or (layout and schema != 1):
+        raise InvalidResult(f"attribute 'schema' is {schema!r}, not 1")
+    rid = _text(attrs, "run_id", required=layout)
+    if run_id is not None and rid != run_id:
+        raise InvalidResult(f"holds run {rid!r}, not {run_id}")
+    status = _text(attrs, "status", required=layout) or "ok"
+    if status not in _STATUSES:
+        raise InvalidResult(f"attribute 'status' is {status[:40]!r}, not 'ok' or 'failed'")
+    for key in ("error", "label", "model", "controller", "created_utc"):
+        _text(attrs, key, required=False)
+    _text(attrs, "config_toml", required=layout)
+
+
+def _check_metrics(metrics: dict) -> None:
+    for k, v in metrics.items():
+        if isinstance(v, str | bool | int | float):
+            continue
+        if isinstance(v, np.ndarray) and v.dtype.kind in "fiub":
+            continue
+        raise InvalidResult(f"metric {k!r} is of type {type(v).__name__}"
+                       + (f" {v.dtype}" if isinstance(v, np.ndarray) else ""))
+
+
+#: Most elements of one dataset read from a file whose layout is not checked (2 GB of floats).
+MAX_ELEMENTS = 2**28
+
+
+def inspect_result(path: str | Path, run_id: str | None = None, *, load: bool = False,
+                   layout: bool = True) -> Verdict:
+    """Check that a result file is whole (see the module docstring).
+
+    Parameters
+    ----------
+    path : path
+    run_id : str, optional
+        The run id the file must hold (its name in a store).
+    load : bool
+        Keep every dataset in :attr:`Verdict.data` (they are read anyway, to verify them).
+    layout : bool
+        Check the layout against the stored config (required attributes and datasets,
+        shapes). Without it (``compare``, which reports missing datasets and shape
+        differences itself, and files made by hand) the rest is checked: attribute types,
+        the time axis, checksums, and no dataset over :data:`MAX_ELEMENTS` elements.
+
+    Returns
+    -------
+    Verdict
+        Never raises for a bad file: a damaged one is ``state == "invalid"``.
+    """
+    import h5py
+
+    from flexrun.util.tomlvalues import parse_stored_config
+
+    path = Path(path)
+    if not path.exists():
+        return Verdict("missing", "no such file")
+    attrs: dict = {}
+    metrics: dict = {}
+    try:
+        with h5py.File(path, "r") as f:
+            attrs = {k: decode_attr(f.attrs[k]) for k in f.attrs}
+            _check_attrs(attrs, run_id, layout)
+            metrics = ({k: decode_attr(f["metrics"].attrs[k]) for k in f["metrics"].attrs}
+                       if "metrics" in f else {})
+            _check_metrics(metrics)
+            status = attrs.get("status") or "ok"
+            if layout:
+                stored = parse_stored_config(attrs["config_toml"], where=str(path))
+                try:
+                    shapes, n_samples = expected_shapes(stored)
+                except Exception as exc:  # any failure of a stored config makes the file bad
+                    raise InvalidResult(f"stored config is not valid ({str(exc)[:120]})") from None
+            else:
+                shapes, n_samples = {}, MAX_ELEMENTS
+            found: dict[str, Any] = {}
+
+            def collect(name, obj):  # returns None: visititems stops at any other value
+                if isinstance(obj, h5py.Dataset):
+                    found[name] = obj
+
+            f.visititems(collect)
+            if "baseline_downsample" in attrs and "time" in found and found["time"].ndim == 1:
+                # a golden baseline keeps a subset of the samples (at most all of them)
+                kept = found["time"].shape[0]
+                if kept > n_samples:
+                    raise InvalidResult(f"baseline has {kept} samples, the config implies at most "
+                                   f"{n_samples}")
+                shapes = {k: (kept, *v[1:]) if LAYOUT.get(k, REFERENCE.get(k, ("",)))[0] == "N"
+                          else v for k, v in shapes.items()}
+                n_samples = kept
+            for name, shape in shapes.items():
+                ds = found.get(name)
+                if ds is None:
+                    if status == "ok" or (name == "time" and found):
+                        raise InvalidResult(f"dataset {name!r} is missing")
+                    continue
+                got = tuple(ds.shape)
+                ok = got == shape or (status == "failed" and len(got) == len(shape)
+                                      and got[1:] == shape[1:] and got[:1] <= shape[:1])
+                if not ok:
+                    raise InvalidResult(f"dataset {name!r} has shape {got}, the config implies "
+                                        f"{shape}")
+            for name, ds in found.items():
+                if ds.dtype.kind not in "fiu" and (name in shapes or ds.dtype.kind not in "SOU"):
+                    raise InvalidResult(f"dataset {name!r} has type {ds.dtype}, not numbers")
+                if not layout and ds.size > MAX_ELEMENTS:
+                    raise InvalidResult(f"dataset {name!r} declares {ds.size:.3g} elements")
+                if layout and name not in shapes:  # coordinates, controller series, metrics
+                    bound = max(n_samples, 64)
+                    if ds.ndim and (ds.shape[0] > bound or ds.size > bound * 4096):
+                        raise InvalidResult(f"dataset {name!r} has shape {ds.shape}, more than "
+                                            f"the {n_samples} samples of the config")
+            checksummed = all(ds.fletcher32 for name, ds in found.items()
+                              if ds.ndim and ds.size and ds.dtype.kind in "fiu"
+                              and not re.fullmatch(r"(.*/)?dim\d+", name))
+            data: dict[str, np.ndarray] = {}
+            for name in sorted(found):
+                try:
+                    arr = found[name][()]
+                except (OSError, ValueError) as exc:
+                    raise InvalidResult(f"dataset {name!r} cannot be read (checksum or data "
+                                   f"damaged: {str(exc).splitlines()[0][:80]})") from None
+                if load:
+                    data[name] = arr
+                if name == "time":
+                    t = np.asarray(arr, float)
+                    if not np.all(np.isfinite(t)):
+                        raise InvalidResult("time axis has non-finite values")
+                    if np.any(np.diff(t) <= 0):
+                        raise InvalidResult("time axis is not strictly increasing")
+    except InvalidResult as exc:
+        return Verdict("invalid", str(exc), attrs, metrics)
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
+        # h5py raises these for truncated, zeroed or foreign files; StoreError (an OSError)
+        # for a stored config that is not TOML
+        first = str(exc).splitlines()[0] if str(exc) else ""
+        return Verdict("invalid", f"unreadable HDF5 ({type(exc).__name__}: {first[:120]})",
+                       attrs, metrics)
+    reason = (attrs.get("error") or "failed") if status == "failed" else None
+    return Verdict(status, reason, attrs, metrics, data, checksummed)
