@@ -145,8 +145,10 @@ def test_full_disk_stops_the_sweep_with_its_table_and_a_right_manifest(make_conf
     assert "Segmentation" not in p.stderr and p.returncode != -11
     m = json.loads((store / "sweeps" / "sweep.json").read_text())
     on_disk = {f.stem for f in store.glob("*.h5")}
-    for pt in m["points"]:  # ok exactly for the files that are there and whole
-        assert (pt["status"] == "ok") == (pt["run_id"] in on_disk)
+    for pt in m["points"]:  # never ok for a file that is not there, never a false failure
+        # (a full disk cannot take the last manifest update either: a point written then
+        # may still read pending, and the next run finds it in the store)
+        assert pt["status"] != "ok" or pt["run_id"] in on_disk
         assert pt["status"] in ("ok", "pending")
     assert not list(store.glob(".*.tmp"))
     assert len(on_disk) < 20
