@@ -109,11 +109,8 @@ def check_page(page) -> None:
                     assert not _overlap(ext, other.bbox), (page.name, lab.get_text())
 
 
-def test_one_run_report_pages_are_readable(simulate_case):
-    from conftest import REFERENCE, SHORT
-
-    path = simulate_case("model4_bangbang", SHORT, *REFERENCE)
-    pages = build_figures([path])
+def test_one_run_report_pages_are_readable(tracking):
+    pages = build_figures([tracking])
     assert [p.kind for p in pages] == ["response", "response", "control", "control", "energy",
                                        "snapshots"]
     for page in pages:
@@ -166,15 +163,13 @@ def test_ordered_parameter_gets_a_colour_bar(tmp_path, base):
         check_page(page)
 
 
-def test_animation_has_the_requested_frames(simulate_case, tmp_path):
-    from conftest import REFERENCE, SHORT
+def test_animation_has_the_requested_frames(tracking, model4, tmp_path):
     from PIL import Image
 
     from flexrun.report.animation import write_animation
     from flexrun.report.runs import load_runs
 
-    path = simulate_case("model4_bangbang", SHORT, *REFERENCE)
-    runs = load_runs([path, simulate_case("model4_bangbang", SHORT)])
+    runs = load_runs([tracking, model4])
     out, frames, k = write_animation(runs, tmp_path / "arm.gif", fps=10, duration=1.2,
                                      dpi=40)
     assert frames == 12 and k >= 1
@@ -183,25 +178,20 @@ def test_animation_has_the_requested_frames(simulate_case, tmp_path):
     assert not list(tmp_path.glob(".*"))                     # no temporary file left
 
 
-def test_arm_lines_follow_the_tip_deflection(simulate_case):
-    from conftest import SHORT
-
+def test_arm_lines_follow_the_tip_deflection(model4):
     from flexrun.report.arm import arm_lines
     from flexrun.report.runs import load_runs
 
-    (run,) = load_runs([simulate_case("model4_bangbang", SHORT)])
+    (run,) = load_runs([model4])
     idx = np.array([0, len(run.t) // 2, len(run.t) - 1])
     line, joints = arm_lines(run, idx, k=1.0)
     # at true scale the tip of the centre line is the stored end effector
     np.testing.assert_allclose(joints[:, -1], run.get("outputs/end_effector")[idx], atol=1e-9)
 
 
-def test_categorical_comparison_pages_are_readable(simulate_case):
+def test_categorical_comparison_pages_are_readable(model1, model2):
     """Two presets: distinct colours, a categorical sweep page (points, no lines)."""
-    from conftest import SHORT
-
-    pages = build_figures([simulate_case("model1_bangbang", SHORT),
-                           simulate_case("model2_bangbang", SHORT)])
+    pages = build_figures([model1, model2])
     sweep = next(p for p in pages if p.kind == "sweep")
     assert all(not ax.lines for ax in sweep.figure.axes)
     for page in pages:
