@@ -112,7 +112,7 @@ def structure_key(chain: Chain) -> tuple:
     return tuple(len(s) for s in sz), ix.tobytes()
 
 
-def _common(chains, x0, t_end, dt, t_out, signals, check_step):
+def _common(chains, x0, t_end, dt, t_out, signals, check_step, n_sub=1):
     """What both batched integrations check and prepare: one structure, the model rows,
     the initial states, the step count, the output grid, the signals, the step check."""
     chains = list(chains)
@@ -145,8 +145,8 @@ def _common(chains, x0, t_end, dt, t_out, signals, check_step):
             lam = np.linalg.eigvals(c.linearize(X0[b, :c.n_dof]))
             # conjugates have the same RK4 amplification: check one of each pair
             dt_max, worst = rk4_max_stable_step(lam[lam.imag >= 0])
-            if dt > dt_max:
-                raise BatchStepTooLarge(b, dt, dt_max, worst)
+            if dt / n_sub > dt_max:
+                raise BatchStepTooLarge(b, dt / n_sub, dt_max, worst)
     return chains, prm, ix, sz, X0, n_steps, t_out, sigs
 
 
@@ -194,7 +194,8 @@ def _chunks(count: int, parts: int) -> list[slice]:
 def integrate_batch(chains: Sequence[Chain], x0: np.ndarray | None, t_end: float, *,
                     dt: float = 1e-3, t_out: np.ndarray | None = None,
                     signals: InputSignal | Sequence[InputSignal] | None = None,
-                    check_step: bool = True, n_threads: int | None = None) -> BatchResult:
+                    check_step: bool = True, n_threads: int | None = None,
+                    n_sub: int = 1) -> BatchResult:
     """Open-loop RK4 of many same-structure chains over ``[0, t_end]``.
 
     Parameters
@@ -216,6 +217,9 @@ def integrate_batch(chains: Sequence[Chain], x0: np.ndarray | None, t_end: float
         x0 (raises :class:`BatchStepTooLarge`), as :func:`~flexrun.integrators.integrate` does.
     n_threads : int, optional
         Threads to run members in parallel (default: the cores available, at most batch).
+    n_sub : int
+        Equal RK4 sub-steps per ``dt`` (:func:`~flexrun.integrators.rk4_substeps`); the
+        outputs stay on ``t_out``.
 
     Returns
     -------
@@ -228,22 +232,23 @@ def integrate_batch(chains: Sequence[Chain], x0: np.ndarray | None, t_end: float
     """
     start = time.perf_counter()
     chains, prm, ix, sz, X0, n_steps, t_out, sigs = _common(chains, x0, t_end, dt, t_out,
-                                                           signals, check_step)
+                                                           signals, check_step, n_sub)
     count, nx = len(chains), chains[0].n_state
     sig = _flat_signals(sigs)
     X = np.full((count, len(t_out), nx), np.nan)
     info = np.zeros((count, 3), dtype=np.int64)
+    h = dt / n_sub
 
     def run(sl: slice) -> None:
-        kernels.rk4_integrate_batch(X0[sl], 0.0, dt, n_steps, t_out, prm[sl], ix, sig[sl], sz,
-                                    X[sl], info[sl])
+        kernels.rk4_integrate_batch(X0[sl], 0.0, h, n_steps * n_sub, t_out, prm[sl], ix,
+                                    sig[sl], sz, X[sl], info[sl])
 
     _in_threads(run, count, n_threads)
     tau = np.stack([s(t_out, side=1) for s in sigs])
     for b in range(count):
         tau[b, info[b, 0]:] = np.nan
     return BatchResult(t_out, X, tau, info[:, 0].copy(), info[:, 1].copy(), info[:, 2].copy(),
-                       dt, time.perf_counter() - start)
+                       h, time.perf_counter() - start)
 
 
 def integrate_closed_loop_batch(chains: Sequence[Chain], x0: np.ndarray | None, t_end: float,
@@ -251,7 +256,7 @@ def integrate_closed_loop_batch(chains: Sequence[Chain], x0: np.ndarray | None, 
                                 t_out: np.ndarray | None = None,
                                 signals: InputSignal | Sequence[InputSignal] | None = None,
                                 hold: bool = True, saturation=None, check_step: bool = True,
-                                n_threads: int | None = None) -> BatchResult:
+                                n_threads: int | None = None, n_sub: int = 1) -> BatchResult:
     """Closed-loop RK4 of many same-structure chains, each under its own compiled law.
 
     Each member executes exactly the arithmetic of
@@ -278,7 +283,7 @@ def integrate_closed_loop_batch(chains: Sequence[Chain], x0: np.ndarray | None, 
 
     start = time.perf_counter()
     chains, prm, ix, sz, X0, n_steps, t_out, sigs = _common(chains, x0, t_end, dt, t_out,
-                                                           signals, check_step)
+                                                           signals, check_step, n_sub)
     count, n, nx = len(chains), chains[0].n, chains[0].n_state
     laws = list(laws)
     if len(laws) != count:
@@ -300,7 +305,8 @@ def integrate_closed_loop_batch(chains: Sequence[Chain], x0: np.ndarray | None, 
         a, b = sl.start, sl.stop
         loop.closed_loop_batch(X0[sl], float(dt), n_steps, t_out, prm[sl], ix, sig[sl],
                                limit[sl], lp, lp_at[a:b + 1], li, li_at[a:b + 1],
-                               bool(hold), sz, X[sl], TAU[sl], last[sl], info[sl])
+                               bool(hold), sz, X[sl], TAU[sl], last[sl], info[sl],
+                               int(n_sub))
 
     _in_threads(run, count, n_threads)
     return BatchResult(t_out, X, TAU, info[:, 0].copy(), info[:, 1].copy(), info[:, 2].copy(),

@@ -71,6 +71,8 @@ METRICS: dict[str, MetricInfo] = dict([
     # flexrun.metrics.run_metrics
     _m("energy_residual", "-", "max |E - E0 - (W_in - W_d)| / max(E, W_in): energy balance "
        "error relative to the energy scale"),
+    _m("energy_warning", "-", "1 when energy_residual is above its bound 1e-6 (the run is "
+       "less accurate than documented), else 0"),
     _m("max_tip_deflection", "m", "max_t |w_i(l_i)|: largest elastic tip deflection", "link"),
     _m("final_tip_deflection", "m", "w_i(l_i) at the last sample", "link"),
     _m("max_joint_deflection", "rad", "max_t |alpha_i - theta_i|: largest joint deflection",

@@ -206,7 +206,8 @@ class SolverConfig(_Strict):
 
     ``method`` is ``rk4`` (fixed step ``dt``) or a scipy ``solve_ivp`` method with
     ``rtol``/``atol``; ``t_end`` is the horizon [s]; ``output_dt`` the output spacing [s]
-    (default: ``dt``); ``check_step`` refuses an RK4 step outside the stability region.
+    (default: ``dt``); ``check_step`` says what an RK4 step outside the stability region
+    does (``"substep"``: split into stable sub-steps; ``"refuse"``; ``"off"``).
     """
 
     method: Literal[METHODS] = _field(  # type: ignore[valid-type]
@@ -221,8 +222,15 @@ class SolverConfig(_Strict):
                             unit="-")
     atol: Positive = _field(1e-10, description="absolute tolerance of the adaptive methods "
                             "(on the state: rad, m and their rates)", unit="-")
-    check_step: bool = _field(True, description="refuse an RK4 step outside the stability "
-                              "region of the model's fastest mode")
+    check_step: Literal["substep", "refuse", "off"] | bool = _field(
+        "substep", description="what an RK4 step outside the stability region of the "
+        "model's fastest mode does: split each step into equal stable sub-steps (substep), "
+        "refuse the run (refuse, also true), or nothing (off, also false)")
+
+    @field_validator("check_step")
+    @classmethod
+    def _step_policy(cls, v):
+        return ("refuse" if v else "off") if isinstance(v, bool) else v
     max_steps: Annotated[int, Field(ge=1)] | None = _field(
         None, description="largest number of integration steps allowed (default: the "
         "built-in limit)", unit="-")

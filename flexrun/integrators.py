@@ -31,13 +31,20 @@ from flexrun.models._jit import kernels
 from flexrun.models.chain import Chain
 
 __all__ = ["IntegrationResult", "integrate", "rk4_max_stable_step", "check_rk4_step",
-           "ADAPTIVE_METHODS", "METHODS", "StepTooLarge"]
+           "SubSteps", "rk4_substeps", "step_policy", "ADAPTIVE_METHODS", "METHODS",
+           "STEP_POLICIES", "SUBSTEP_MARGIN", "StepTooLarge"]
 
 ADAPTIVE_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 METHODS = ("rk4",) + ADAPTIVE_METHODS
 
 #: |lambda dt| limit of classical RK4 on the negative real axis (for reference).
 RK4_REAL_LIMIT = 2.785
+
+#: What a fixed RK4 step outside the stability region does: split into sub-steps
+#: (``"substep"``), raise :class:`StepTooLarge` (``"refuse"``), or go unchecked (``"off"``).
+STEP_POLICIES = ("substep", "refuse", "off")
+#: Sub-steps are chosen stable with this relative margin: ``(dt / m) (1 + margin) <= dt_max``.
+SUBSTEP_MARGIN = 0.1
 
 Feedback = Callable[[float, np.ndarray], np.ndarray]
 
@@ -77,8 +84,9 @@ class IntegrationResult:
     extra: dict = field(default_factory=dict)
 
 
-def _rk4_amplification(z: complex) -> float:
-    return abs(1 + z + z * z / 2 + z**3 / 6 + z**4 / 24)
+def _rk4_amplification(z):
+    """|R(z)| of classical RK4, elementwise."""
+    return np.abs(1 + z + z * z / 2 + z**3 / 6 + z**4 / 24)
 
 
 def rk4_max_stable_step(eigenvalues: np.ndarray) -> tuple[float, complex]:
@@ -96,35 +104,98 @@ def rk4_max_stable_step(eigenvalues: np.ndarray) -> tuple[float, complex]:
     limiting : complex
         The eigenvalue that sets the limit.
     """
-    best, lim = math.inf, 0j
-    for lam in np.asarray(eigenvalues, dtype=complex):
-        r = abs(lam)
-        if r < 1e-12 or lam.real > 1e-9 * r:
-            continue  # zero or unstable modes are not a step-size question
-        unit = lam / r
-        # march along the ray to the first exit, then bisect
-        hs = np.linspace(0, 3.2, 3201)[1:]
-        amp = _rk4_amplification(hs * unit)   # vectorised over the ray
-        out = np.nonzero(amp > 1 + 1e-12)[0]
-        if len(out) == 0:
-            continue
-        lo, hi = (hs[out[0] - 1] if out[0] > 0 else 0.0), hs[out[0]]
-        for _ in range(60):
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if _rk4_amplification(mid * unit) <= 1 + 1e-12 else (lo, mid)
-        dt = lo / r
-        if dt < best:
-            best, lim = dt, complex(lam)
-    return best, lim
+    lam = np.asarray(eigenvalues, dtype=complex).ravel()
+    r = np.abs(lam)
+    # zero or unstable modes are not a step-size question
+    lam, r = lam[(r >= 1e-12) & ~(lam.real > 1e-9 * r)], r[(r >= 1e-12) & ~(lam.real > 1e-9 * r)]
+    if lam.size == 0:
+        return math.inf, 0j
+    unit = lam / r
+    # march along each ray to its first exit, then bisect (all rays at once)
+    hs = np.linspace(0, 3.2, 3201)[1:]
+    amp = _rk4_amplification(hs[None, :] * unit[:, None])
+    out = amp > 1 + 1e-12
+    exits = out.any(axis=1)
+    if not exits.any():
+        return math.inf, 0j
+    unit, r = unit[exits], r[exits]
+    first = np.argmax(out[exits], axis=1)
+    lo = np.where(first > 0, hs[np.maximum(first - 1, 0)], 0.0)
+    hi = hs[first]
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        inside = _rk4_amplification(mid * unit) <= 1 + 1e-12
+        lo, hi = np.where(inside, mid, lo), np.where(inside, hi, mid)
+    dt = lo / r
+    k = int(np.argmin(dt))
+    return float(dt[k]), complex(lam[exits][k])
+
+
+@dataclass(frozen=True)
+class SubSteps:
+    """How a fixed RK4 step ``dt`` is taken.
+
+    Attributes
+    ----------
+    count : int
+        Equal sub-steps per ``dt`` (1: the step as given).
+    dt : float
+        The requested step [s] (outputs and controller sampling stay on its grid).
+    dt_max : float
+        Largest stable RK4 step of the linearisation at the initial state [s]
+        (``nan`` when not checked).
+    limiting : complex
+        The eigenvalue that sets ``dt_max`` [1/s].
+    """
+
+    count: int
+    dt: float
+    dt_max: float = math.nan
+    limiting: complex = 0j
+
+    @property
+    def internal_dt(self) -> float:
+        """The step actually taken [s]."""
+        return self.dt / self.count
+
+
+def step_policy(check_step: str | bool) -> str:
+    """The policy name of ``check_step``: a name of :data:`STEP_POLICIES`, or a bool
+    (``True`` = ``"refuse"``, the check of earlier versions; ``False`` = ``"off"``)."""
+    if isinstance(check_step, bool):
+        return "refuse" if check_step else "off"
+    if check_step not in STEP_POLICIES:
+        raise ModelError(f"unknown check_step {check_step!r}; expected one of {STEP_POLICIES}")
+    return check_step
+
+
+def rk4_substeps(chain: Chain, x0: np.ndarray, dt: float, check_step: str | bool = "substep",
+                 margin: float = SUBSTEP_MARGIN) -> SubSteps:
+    """The RK4 sub-steps for step ``dt`` [s] on the chain linearised at ``x0``.
+
+    A step inside the stability region is taken as it is (``count = 1``, so the run is the
+    same as without the check). A step outside it is split into the smallest whole number
+    of equal sub-steps that is stable with the relative ``margin``
+    (``"substep"``), or refused with :class:`StepTooLarge` (``"refuse"``); ``"off"``
+    checks nothing.
+    """
+    policy = step_policy(check_step)
+    if policy == "off":
+        return SubSteps(1, dt)
+    lam = np.linalg.eigvals(chain.linearize(np.asarray(x0)[:chain.n_dof]))
+    # conjugates have the same RK4 amplification: check one of each pair
+    dt_max, worst = rk4_max_stable_step(lam[lam.imag >= 0])
+    if dt <= dt_max:
+        return SubSteps(1, dt, dt_max, worst)
+    if policy == "refuse" or not math.isfinite(dt_max) or dt_max <= 0:
+        raise StepTooLarge(dt, dt_max, worst)
+    return SubSteps(max(2, math.ceil(dt * (1 + margin) / dt_max)), dt, dt_max, worst)
 
 
 def check_rk4_step(chain: Chain, x0: np.ndarray, dt: float) -> None:
     """Raise :class:`StepTooLarge` when the RK4 step ``dt`` [s] is outside the stability
     region of the chain's linearisation at ``x0``."""
-    lam = np.linalg.eigvals(chain.linearize(np.asarray(x0)[:chain.n_dof]))
-    dt_max, worst = rk4_max_stable_step(lam)
-    if dt > dt_max:
-        raise StepTooLarge(dt, dt_max, worst)
+    rk4_substeps(chain, x0, dt, "refuse")
 
 
 def _failure_message(t: float, x: np.ndarray) -> str:
@@ -135,7 +206,7 @@ def integrate(chain: Chain, x0: np.ndarray, t_end: float, *, method: str = "rk4"
               dt: float = 1e-3, t_out: np.ndarray | None = None,
               signal: InputSignal | None = None, feedback: Feedback | None = None,
               hold: bool = True, rtol: float = 1e-8, atol: float = 1e-10,
-              check_step: bool = True, law=None,
+              check_step: str | bool = "substep", law=None,
               saturation: np.ndarray | None = None) -> IntegrationResult:
     """Integrate the chain from ``x0`` over ``[0, t_end]``.
 
@@ -160,9 +231,12 @@ def integrate(chain: Chain, x0: np.ndarray, t_end: float, *, method: str = "rk4"
         Zero-order hold of ``feedback`` over each RK4 step (True) or evaluation at every stage.
     rtol, atol : float
         Tolerances of adaptive methods.
-    check_step : bool
-        Refuse an RK4 step outside the stability region of the linearisation at ``x0``
-        (raises :class:`StepTooLarge`).
+    check_step : {"substep", "refuse", "off"} or bool
+        What an RK4 step outside the stability region of the linearisation at ``x0`` does
+        (:func:`rk4_substeps`): split into equal sub-steps (outputs, input sampling at the
+        ``dt`` grid and a held controller torque stay on the ``dt`` grid), raise
+        :class:`StepTooLarge`, or nothing. ``True`` means ``"refuse"``, ``False`` ``"off"``.
+        ``extra["substeps"]`` of the result records the :class:`SubSteps`.
     law : CompiledLaw, optional
         The controller's law as data (:meth:`Controller.compiled_law`): RK4 then runs the
         closed loop compiled, ``feedback`` unused (adaptive methods still call it, so pass
@@ -186,36 +260,45 @@ def integrate(chain: Chain, x0: np.ndarray, t_end: float, *, method: str = "rk4"
     x0 = np.ascontiguousarray(x0, dtype=float)
     start = time.perf_counter()
     if method == "rk4":
-        if check_step:
-            check_rk4_step(chain, x0, dt)
+        sub = rk4_substeps(chain, x0, dt, check_step)
         if law is not None:
             res = _rk4_closed_loop_compiled(chain, x0, t_end, dt, t_out, signal, law, hold,
-                                            saturation)
+                                            saturation, sub.count)
         else:
             res = (_rk4_open_loop if feedback is None else _rk4_closed_loop)(
-                chain, x0, t_end, dt, t_out, signal, feedback, hold)
+                chain, x0, t_end, dt, t_out, signal, feedback, hold, sub.count)
+        res.extra["substeps"] = sub
     else:
         res = _adaptive(chain, x0, t_end, method, t_out, signal, feedback, rtol, atol)
     res.wall_time_s = time.perf_counter() - start
     return res
 
 
-def _rk4_open_loop(chain, x0, t_end, dt, t_out, signal, feedback, hold):
+def _whole_steps(t_end: float, dt: float) -> int:
     n_steps = int(round(t_end / dt))
     if abs(n_steps * dt - t_end) > 1e-9 * max(t_end, dt):
         raise ModelError(f"t_end = {t_end:g} s is not a whole number of steps dt = {dt:g} s")
-    X, filled, steps, nfev = kernels.rk4_integrate(x0, 0.0, dt, n_steps, t_out,
+    return n_steps
+
+
+def _rk4_open_loop(chain, x0, t_end, dt, t_out, signal, feedback, hold, n_sub=1):
+    # sub-steps: the internal step h = dt / n_sub; the input is sampled one-sidedly in each
+    # sub-step, so switches on the dt grid still act exactly at their instant
+    h = dt / n_sub
+    n_steps = _whole_steps(t_end, dt) * n_sub
+    X, filled, steps, nfev = kernels.rk4_integrate(x0, 0.0, h, n_steps, t_out,
                                                    chain.kernel_params, signal.packed())
     t = t_out[:filled]
     ok = filled == len(t_out)
-    msg = "finished" if ok else _failure_message((steps + 1) * dt, X[max(filled - 1, 0)])
+    msg = "finished" if ok else _failure_message((steps + 1) * h, X[max(filled - 1, 0)])
     return IntegrationResult(t, X[:filled], signal(t, side=1), ok, 0 if ok else -1, msg,
                              nfev, steps)
 
 
-def _rk4_closed_loop(chain, x0, t_end, dt, t_out, signal, feedback, hold):
+def _rk4_closed_loop(chain, x0, t_end, dt, t_out, signal, feedback, hold, n_sub=1):
     P = chain.kernel_params
     n_steps = int(round(t_end / dt))
+    h = dt / n_sub
     tol = 1e-6 * dt
     nx = len(x0)
     X = np.full((len(t_out), nx), np.nan)
@@ -239,16 +322,19 @@ def _rk4_closed_loop(chain, x0, t_end, dt, t_out, signal, feedback, hold):
         tau_k = tau_at(t, x, 1)
         TAU[pending] = tau_k
         pending.clear()
-        if hold:
-            xn = kernels.rk4_step_held(x, dt, tau_k, P)
-        else:
-            k1 = kernels.rhs(x, tau_k, P)
-            tm = t + 0.5 * dt
-            k2 = kernels.rhs(x + 0.5 * dt * k1, tau_at(tm, x + 0.5 * dt * k1, 1), P)
-            k3 = kernels.rhs(x + 0.5 * dt * k2, tau_at(tm, x + 0.5 * dt * k2, 1), P)
-            k4 = kernels.rhs(x + dt * k3, tau_at(t1, x + dt * k3, -1), P)
-            xn = x + (dt / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
-        nfev += 4
+        xn = x
+        for i in range(n_sub):  # the held torque stays for the whole dt
+            if hold:
+                xn = kernels.rk4_step_held(xn, h, tau_k, P)
+            else:
+                ts = t + i * h
+                k1 = kernels.rhs(xn, tau_k if i == 0 else tau_at(ts, xn, 1), P)
+                tm, te = ts + 0.5 * h, (t1 if i == n_sub - 1 else ts + h)
+                k2 = kernels.rhs(xn + 0.5 * h * k1, tau_at(tm, xn + 0.5 * h * k1, 1), P)
+                k3 = kernels.rhs(xn + 0.5 * h * k2, tau_at(tm, xn + 0.5 * h * k2, 1), P)
+                k4 = kernels.rhs(xn + h * k3, tau_at(te, xn + h * k3, -1), P)
+                xn = xn + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
+        nfev += 4 * n_sub
         if not np.all(np.isfinite(xn)):
             return IntegrationResult(t_out[:jo], X[:jo], TAU[:jo], False, -1,
                                      _failure_message(t1, x), nfev, k)
@@ -267,7 +353,8 @@ def _rk4_closed_loop(chain, x0, t_end, dt, t_out, signal, feedback, hold):
     return IntegrationResult(t_out[:jo], X[:jo], TAU[:jo], True, 0, "finished", nfev, n_steps)
 
 
-def _rk4_closed_loop_compiled(chain, x0, t_end, dt, t_out, signal, law, hold, saturation):
+def _rk4_closed_loop_compiled(chain, x0, t_end, dt, t_out, signal, law, hold, saturation,
+                              n_sub=1):
     """The closed loop of :func:`_rk4_closed_loop` with the law compiled: one call of
     :func:`flexrun.controllers._closed_loop.closed_loop_into`."""
     from flexrun.controllers._closed_loop import kernels as loop
@@ -279,7 +366,8 @@ def _rk4_closed_loop_compiled(chain, x0, t_end, dt, t_out, signal, law, hold, sa
     limit = (np.full(n, -1.0) if saturation is None
              else np.array(np.broadcast_to(np.asarray(saturation, float), (n,))))
     X, TAU, filled, steps, nfev, ok, last = loop.closed_loop(
-        x0, dt, n_steps, t_out, chain.kernel_params, sig, limit, law.reals, law.ints, hold)
+        x0, dt, n_steps, t_out, chain.kernel_params, sig, limit, law.reals, law.ints, hold,
+        n_sub)
     t = t_out[:filled]
     if ok:
         return IntegrationResult(t, X[:filled], TAU[:filled], True, 0, "finished", nfev, steps)

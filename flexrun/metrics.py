@@ -10,11 +10,25 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["energy_residual", "run_metrics", "rigid_end_effector", "settling_time",
+__all__ = ["ENERGY_RESIDUAL_BOUND", "energy_warning", "energy_residual", "run_metrics", "rigid_end_effector", "settling_time",
            "overshoot", "DEFAULT_SETTLE_BAND"]
 
 #: Default band of :func:`settling_time` [rad] (1 mrad).
 DEFAULT_SETTLE_BAND = 1e-3
+
+
+#: Relative energy-balance residual above which a run is flagged (docs/model.md: the paper's
+#: cases stay below it at RK4 1 ms; a larger one says the step is too coarse for the model).
+ENERGY_RESIDUAL_BOUND = 1e-6
+
+
+def energy_warning(metrics: dict[str, Any]) -> str | None:
+    """The warning text of a run whose ``energy_residual`` is above the bound, else None."""
+    r = metrics.get("energy_residual")
+    if r is None or not np.isfinite(r) or r <= ENERGY_RESIDUAL_BOUND:
+        return None
+    return (f"energy residual {r:.3g} is above {ENERGY_RESIDUAL_BOUND:g}: the results are "
+            "less accurate than documented (try a smaller solver.dt or an adaptive method)")
 
 
 def energy_residual(kinetic, potential, input_work, dissipated) -> float:
@@ -128,6 +142,7 @@ def run_metrics(t: np.ndarray, data: dict[str, np.ndarray], t_settle: float | No
         "final_energy": float(data[e + "kinetic"][-1] + data[e + "potential"][-1]),
         "t_end": float(t[-1]),
     }
+    m["energy_warning"] = float(energy_warning(m) is not None)
     if "reference/theta_d" in data:
         err = data["reference/theta_d"] - data["states/theta"]
         m["rms_tracking_error"] = np.sqrt(np.mean(err**2, axis=0))

@@ -24,7 +24,7 @@ from flexrun.compilation import structure_label
 from flexrun.compilation import watch as watch_compilation
 from flexrun.config import Config, config_hash, load_config, run_id
 from flexrun.errors import ConfigError, FlexrunError, RunTimeout
-from flexrun.integrators import StepTooLarge, check_rk4_step, integrate
+from flexrun.integrators import StepTooLarge, integrate, rk4_substeps
 from flexrun.limits import check_run
 from flexrun.metrics import DEFAULT_SETTLE_BAND, rigid_end_effector, run_metrics
 from flexrun.registry import UnknownPlugin, controller_registry, input_registry, model_registry
@@ -272,6 +272,7 @@ class _Run:
     law: Any
     start: float
     busy_s: float = 0.0         # time spent on this run alone (batched runs)
+    substeps: Any = None        # the RK4 SubSteps of a batched run
 
 
 def _prepare(config: Config, model, start: float, compiled: bool) -> _Run:
@@ -323,6 +324,15 @@ def _finish(run: _Run, integ, error, compile_s: float, wall_s: float | None = No
         data = _series(model, integ, reference, lengths)
         data.update(controller.series(t))
         info = {"nfev": integ.nfev, "n_steps": integ.n_steps, "message": integ.message}
+        sub = integ.extra.get("substeps")
+        if sub is not None:
+            info["substeps"] = sub.count
+            info["internal_dt"] = sub.internal_dt
+            if sub.count > 1:
+                info["substep_reason"] = (
+                    f"dt = {sub.dt:g} s is above the largest stable RK4 step "
+                    f"{sub.dt_max:.3g} s: {sub.count} sub-steps of {sub.internal_dt:.3g} s "
+                    "per step (outputs and controller sampling stay on the dt grid)")
     if run.feedback is not None:
         info["closed_loop"] = "compiled" if run.law is not None else "python"
     t_settle = reference.t_d + 0.5 if reference is not None else None
@@ -378,12 +388,14 @@ def simulate_batch(configs, *, allow_large: bool = False, compiled: bool = True,
             with watch_compilation(structure_label(model)) as compiling:
                 run = _prepare(config, model, t0, compiled)
                 key = _batch_key(run, structure_key(model))
-                if key is not None and config.solver.check_step:
+                if key is not None:
                     try:
-                        check_rk4_step(model, run.x0, config.solver.dt)
+                        run.substeps = rk4_substeps(model, run.x0, config.solver.dt,
+                                                    config.solver.check_step)
                     except StepTooLarge as exc:
                         raise ConfigError(str(exc), source=config.source,
                                           field="solver.dt") from None
+                    key = key + (run.substeps.count,)
                 if key is None:
                     integ, error = _integrate(run)
                     out[i] = _finish(run, integ, error, compiling.seconds, analyze=analyze)
@@ -404,7 +416,7 @@ def simulate_batch(configs, *, allow_large: bool = False, compiled: bool = True,
                 t0 = time.perf_counter()
                 common = dict(dt=s.dt, t_out=s.output_times(),
                               signals=[r.signal for r in runs], check_step=False,
-                              n_threads=n_threads)
+                              n_threads=n_threads, n_sub=first.substeps.count)
                 chains, x0 = [r.model for r in runs], np.stack([r.x0 for r in runs])
                 if first.law is None:
                     batch = integrate_batch(chains, x0, s.t_end, **common)
@@ -430,6 +442,7 @@ def simulate_batch(configs, *, allow_large: bool = False, compiled: bool = True,
                     continue
                 integ = batch.member(b)
                 integ.wall_time_s = share
+                integ.extra["substeps"] = run.substeps
                 error = None if integ.success else integ.message
                 with watch_compilation(label) as compiling:
                     res = _finish(run, integ, error, 0.0, 0.0, analyze=analyze)

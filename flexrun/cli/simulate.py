@@ -10,6 +10,7 @@ import click
 import numpy as np
 
 from flexrun.cli.common import EXIT_FAILED, allow_large_option, echo, handle_errors, main
+from flexrun.metrics import energy_warning
 
 set_option = click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
                           help="Override a config field (dotted path, TOML literal value). "
@@ -74,6 +75,8 @@ def simulate(config: Path, store: Path, overrides: tuple[str, ...], quiet: bool,
                 ("wall time", f"{result.info.get('wall_time_s', 0):.3f} s "
                               f"({result.info.get('nfev', 0)} rhs evaluations)"
                               + _compile_note(result.info))]
+        if result.info.get("substeps", 1) > 1:
+            rows.append(("rk4 sub-steps", result.info["substep_reason"]))
         if m:
             rows += [("max |tip defl.|", f"{_fmt(m['max_tip_deflection'])} m"),
                      ("energy residual", f"{m['energy_residual']:.3g}")]
@@ -82,6 +85,9 @@ def simulate(config: Path, store: Path, overrides: tuple[str, ...], quiet: bool,
         width = max(19, *(len(label) + 2 for label, _ in rows))
         for label, value in rows:
             click.echo(f"{label + ':':<{width}}{value}")
+    warning = energy_warning(result.metrics)
+    if warning:
+        click.echo(f"warning: {warning}", err=True)
     if not result.ok:
         click.echo(f"error: run failed: {result.error.splitlines()[0]}", err=True)
         sys.exit(EXIT_FAILED)

@@ -335,7 +335,7 @@ def torque_into(t, xs, side, sig, limit, lp, li, prm, ix, wl, wf, sz, xq, fb, ta
 
 @kernel
 def closed_loop_into(x0, dt, n_steps, t_out, prm, ix, sig, limit, lp, li, hold, sz, X, TAU,
-                     last):
+                     last, n_sub):
     """Fixed-step RK4 of the chain under the law ``(lp, li)`` from t = 0 over n_steps.
 
     Parameters
@@ -351,6 +351,9 @@ def closed_loop_into(x0, dt, n_steps, t_out, prm, ix, sig, limit, lp, li, hold, 
         Zero-order hold of the torque over each step; else the law at every stage.
     last : (nx,)
         Gets the state before the step that became non-finite (Q order).
+    n_sub : int
+        Equal RK4 sub-steps per step (1: none); a held torque is held over the whole step,
+        continuous sampling evaluates the law at every stage of every sub-step.
 
     Returns
     -------
@@ -386,6 +389,8 @@ def closed_loop_into(x0, dt, n_steps, t_out, prm, ix, sig, limit, lp, li, hold, 
     k3 = np.empty(nx)
     k4 = np.empty(nx)
     xs = np.empty(nx)
+    xb = np.empty(nx)
+    h = dt / n_sub
     pending = np.empty(nout, dtype=np.int64)
     npend = 0
     to_internal(x0, ix, x)
@@ -408,25 +413,45 @@ def closed_loop_into(x0, dt, n_steps, t_out, prm, ix, sig, limit, lp, li, hold, 
             for j in range(n):
                 hsig[_S_HEADER + n + j] = tau[j]
                 hsig[_S_HEADER + 2 * n + j] = tau[j]
-            rk4_step_into(x, 0.0, dt, prm, ix, hsig, 0.0, wf, sz, xn)
+            if n_sub == 1:
+                rk4_step_into(x, 0.0, dt, prm, ix, hsig, 0.0, wf, sz, xn)
+            else:
+                for a in range(nx):
+                    xs[a] = x[a]
+                for i in range(n_sub):
+                    rk4_step_into(xs, 0.0, h, prm, ix, hsig, 0.0, wf, sz, xn)
+                    for a in range(nx):
+                        xs[a] = xn[a]
         else:
-            rhs_into(x, tau, prm, ix, wf, sz, k1)
-            tm = t + 0.5 * dt
             for a in range(nx):
-                xs[a] = x[a] + 0.5 * dt * k1[a]
-            torque_into(tm, xs, 1, sig, limit, lp, li, prm, ix, wl, wf, sz, xq, fb, ts)
-            rhs_into(xs, ts, prm, ix, wf, sz, k2)
-            for a in range(nx):
-                xs[a] = x[a] + 0.5 * dt * k2[a]
-            torque_into(tm, xs, 1, sig, limit, lp, li, prm, ix, wl, wf, sz, xq, fb, ts)
-            rhs_into(xs, ts, prm, ix, wf, sz, k3)
-            for a in range(nx):
-                xs[a] = x[a] + dt * k3[a]
-            torque_into(t1, xs, -1, sig, limit, lp, li, prm, ix, wl, wf, sz, xq, fb, ts)
-            rhs_into(xs, ts, prm, ix, wf, sz, k4)
-            for a in range(nx):
-                xn[a] = x[a] + (dt / 6) * (k1[a] + 2 * k2[a] + 2 * k3[a] + k4[a])
-        nfev += 4
+                xn[a] = x[a]
+            for i in range(n_sub):
+                t_s = t + i * h
+                t_e = t1 if i == n_sub - 1 else t_s + h
+                for a in range(nx):
+                    xb[a] = xn[a]
+                if i == 0:
+                    rhs_into(xb, tau, prm, ix, wf, sz, k1)
+                else:
+                    torque_into(t_s, xb, 1, sig, limit, lp, li, prm, ix, wl, wf, sz, xq, fb,
+                                ts)
+                    rhs_into(xb, ts, prm, ix, wf, sz, k1)
+                tm = t_s + 0.5 * h
+                for a in range(nx):
+                    xs[a] = xb[a] + 0.5 * h * k1[a]
+                torque_into(tm, xs, 1, sig, limit, lp, li, prm, ix, wl, wf, sz, xq, fb, ts)
+                rhs_into(xs, ts, prm, ix, wf, sz, k2)
+                for a in range(nx):
+                    xs[a] = xb[a] + 0.5 * h * k2[a]
+                torque_into(tm, xs, 1, sig, limit, lp, li, prm, ix, wl, wf, sz, xq, fb, ts)
+                rhs_into(xs, ts, prm, ix, wf, sz, k3)
+                for a in range(nx):
+                    xs[a] = xb[a] + h * k3[a]
+                torque_into(t_e, xs, -1, sig, limit, lp, li, prm, ix, wl, wf, sz, xq, fb, ts)
+                rhs_into(xs, ts, prm, ix, wf, sz, k4)
+                for a in range(nx):
+                    xn[a] = xb[a] + (h / 6) * (k1[a] + 2 * k2[a] + 2 * k3[a] + k4[a])
+        nfev += 4 * n_sub
         for a in range(nx):
             if not math.isfinite(xn[a]):
                 from_internal(x, ix, last)
@@ -456,7 +481,7 @@ def closed_loop_into(x0, dt, n_steps, t_out, prm, ix, sig, limit, lp, li, hold, 
 
 @kernel
 def closed_loop_batch(X0, dt, n_steps, t_out, prm, ix, sig, limit, lp, lp_at, li, li_at,
-                      hold, sz, X, TAU, last, info):
+                      hold, sz, X, TAU, last, info, n_sub):
     """:func:`closed_loop_into` for each member of a batch of same-structure chains.
 
     Parameters
@@ -474,12 +499,14 @@ def closed_loop_batch(X0, dt, n_steps, t_out, prm, ix, sig, limit, lp, lp_at, li
         Outputs (NaN-filled by the caller).
     info : int64 (batch, 4)
         ``(n_filled, steps, nfev, ok)`` per member.
+    n_sub : int
+        RK4 sub-steps per step, for all members.
     """
     for b in range(X0.shape[0]):
         filled, steps, nfev, ok = closed_loop_into(
             X0[b], dt, n_steps, t_out, prm[b], ix, sig[b], limit[b],
             lp[lp_at[b]:lp_at[b + 1]], li[li_at[b]:li_at[b + 1]], hold, sz, X[b], TAU[b],
-            last[b])
+            last[b], n_sub)
         info[b, 0] = filled
         info[b, 1] = steps
         info[b, 2] = nfev
@@ -487,7 +514,7 @@ def closed_loop_batch(X0, dt, n_steps, t_out, prm, ix, sig, limit, lp, lp_at, li
 
 
 @interface
-def closed_loop(x0, dt, n_steps, t_out, P, sig, limit, lp, li, hold):
+def closed_loop(x0, dt, n_steps, t_out, P, sig, limit, lp, li, hold, n_sub=1):
     """Run :func:`closed_loop_into` for the chain with kernel parameters P (Q order in and
     out). Returns ``(X, TAU, n_filled, steps, nfev, ok, last)``."""
     prm, ix, sz = _mk.prepare(P)
@@ -498,7 +525,8 @@ def closed_loop(x0, dt, n_steps, t_out, P, sig, limit, lp, li, hold):
     filled, steps, nfev, ok = closed_loop_into(
         np.ascontiguousarray(x0, dtype=float), float(dt), int(n_steps),
         np.ascontiguousarray(t_out, dtype=float), prm, ix, sig,
-        np.ascontiguousarray(limit, dtype=float), lp, li, bool(hold), sz, X, TAU, last)
+        np.ascontiguousarray(limit, dtype=float), lp, li, bool(hold), sz, X, TAU, last,
+        int(n_sub))
     return X, TAU, int(filled), int(steps), int(nfev), bool(ok), last
 
 

@@ -102,7 +102,7 @@ def result_attrs(result) -> dict[str, Any]:
         "compile_time_s": float(result.info.get("compile_time_s", 0.0)),
         "solver": result.config.solver.method,
     }
-    for k in ("nfev", "n_steps", "message"):
+    for k in ("nfev", "n_steps", "message", "substeps", "internal_dt"):
         if k in result.info:
             v = result.info[k]
             a[f"solver_{k}"] = v if isinstance(v, str) else _number(v)
