@@ -37,6 +37,7 @@ from flexrun.errors import ConfigError
 from flexrun.integrators import METHODS
 from flexrun.models.presets import ALIASES, PRESETS, preset_data
 from flexrun.registry import input_registry
+from flexrun.util.suggest import did_you_mean
 from flexrun.util.tomlvalues import MAX_DEPTH, parse_literal, too_deep
 from flexrun.version import MODEL_VERSION
 
@@ -505,8 +506,10 @@ def _expand_preset(data: dict, source: str) -> dict:
     try:
         base = preset_data(preset)
     except KeyError:
-        raise ConfigError(f"unknown preset {preset!r}; expected one of {sorted(PRESETS)}",
-                          source=source, field="preset") from None
+        raise ConfigError(f"unknown preset {preset!r}"
+                          f"{did_you_mean(str(preset), [*PRESETS, *ALIASES])} (expected one "
+                          f"of {', '.join(sorted(PRESETS))})", source=source,
+                          field="preset") from None
     out = _deep_merge(base, data)
     out["preset"] = ALIASES.get(str(preset).lower(), str(preset).upper())
     return out
@@ -539,6 +542,31 @@ def _pick(errors: list[dict]) -> list[dict]:
     return list(best.values())
 
 
+_QUOTED = re.compile(r"'([^']*)'")
+
+
+def _known_keys(loc: tuple) -> list[str]:
+    """The keys the config table at ``loc`` (a pydantic error location) accepts."""
+    model: Any = Config
+    for part in loc:
+        if isinstance(part, int) or model is None:
+            continue
+        field = model.model_fields.get(part)
+        model = None if field is None else _model_in(field.annotation)
+    return [] if model is None else list(model.model_fields)
+
+
+def _model_in(annotation) -> Any:
+    """The pydantic model inside an annotation (``X``, ``X | None``, ``list[X]``), or None."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    for arg in getattr(annotation, "__args__", ()):
+        found = _model_in(arg)
+        if found is not None:
+            return found
+    return None
+
+
 def _validation_error(err: ValidationError, source: str) -> ConfigError:
     msgs = []
     errors = _pick(err.errors())
@@ -546,7 +574,10 @@ def _validation_error(err: ValidationError, source: str) -> ConfigError:
         field = _format_loc(e["loc"])
         msg = e["msg"].removeprefix("Value error, ")
         if e["type"] == "extra_forbidden":
-            msg = "unknown key"
+            msg = "unknown key" + did_you_mean(str(e["loc"][-1]), _known_keys(e["loc"][:-1]))
+        elif e["type"] == "literal_error":
+            msg += did_you_mean(str(e.get("input")),
+                                _QUOTED.findall(e.get("ctx", {}).get("expected", "")))
         if "input" in e and e["type"] not in ("extra_forbidden", "missing") and not isinstance(
                 e["input"], dict | list):
             got = repr(e["input"])

@@ -10,8 +10,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["ENERGY_RESIDUAL_BOUND", "energy_warning", "energy_residual", "run_metrics", "rigid_end_effector", "settling_time",
-           "overshoot", "DEFAULT_SETTLE_BAND"]
+__all__ = ["ENERGY_RESIDUAL_BOUND", "energy_warning", "energy_residual", "run_metrics",
+           "rigid_end_effector", "settling_time", "overshoot", "DEFAULT_SETTLE_BAND"]
 
 #: Default band of :func:`settling_time` [rad] (1 mrad).
 DEFAULT_SETTLE_BAND = 1e-3

@@ -25,6 +25,7 @@ from importlib.metadata import entry_points
 from typing import Any
 
 from flexrun.errors import UnknownPlugin
+from flexrun.util.suggest import did_you_mean
 
 __all__ = ["Registry", "model_registry", "controller_registry", "input_registry", "UnknownPlugin"]
 
@@ -83,8 +84,9 @@ class Registry:
         try:
             obj = self._entries[name_or_class]
         except KeyError:
-            raise UnknownPlugin(f"unknown {self.kind} {name_or_class!r}; registered: "
-                                f"{', '.join(self.names())}") from None
+            raise UnknownPlugin(f"unknown {self.kind} {name_or_class!r}"
+                                f"{did_you_mean(name_or_class, self.names())} (registered: "
+                                f"{', '.join(self.names())})") from None
         if hasattr(obj, "load") and hasattr(obj, "group"):  # an EntryPoint
             obj = obj.load()
             if not getattr(obj, "name", ""):

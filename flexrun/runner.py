@@ -24,13 +24,14 @@ from flexrun.compilation import structure_label
 from flexrun.compilation import watch as watch_compilation
 from flexrun.config import Config, config_hash, load_config, run_id
 from flexrun.errors import ConfigError, FlexrunError, RunTimeout
-from flexrun.integrators import StepTooLarge, integrate, rk4_substeps
+from flexrun.integrators import StepTooLarge, SubSteps, integrate, rk4_substeps
 from flexrun.limits import check_run
 from flexrun.metrics import DEFAULT_SETTLE_BAND, rigid_end_effector, run_metrics
 from flexrun.registry import UnknownPlugin, controller_registry, input_registry, model_registry
 
-__all__ = ["RunResult", "check_controller_options", "build_model", "build_signal",
-           "build_reference", "build_controller", "simulate", "simulate_batch", "run_to_store"]
+__all__ = ["RunResult", "Preflight", "preflight", "check_controller_options", "build_model",
+           "build_signal", "build_reference", "build_controller", "simulate", "simulate_batch",
+           "run_to_store"]
 
 
 @dataclass
@@ -289,6 +290,62 @@ def _prepare(config: Config, model, start: float, compiled: bool) -> _Run:
     return _Run(config, model, signal, reference, controller, x0, feedback, law, start)
 
 
+@dataclass(kw_only=True)
+class Preflight:
+    """What :func:`simulate` would run for a config, found without integrating.
+
+    Attributes
+    ----------
+    model : Model
+        The built model.
+    controller : Controller
+        The built controller (its options checked by building it: gains, plans, LQR).
+    substeps : SubSteps or None
+        The RK4 sub-steps the run will take (None for adaptive methods).
+    """
+
+    model: Any
+    controller: Any
+    substeps: SubSteps | None
+
+
+def preflight(config: Config, *, allow_large: bool = False, model=None) -> Preflight:
+    """Every check :func:`simulate` makes before it integrates, in the same order and with
+    the same errors: limits, controller options, the model, the input, the reference and
+    the controller built, and the RK4 step (the sub-steps it will take, or the refusal).
+
+    Parameters
+    ----------
+    config : Config
+    allow_large : bool
+        As :func:`simulate`.
+    model : Model, optional
+        The model of ``config`` when the caller has built it already (sweep points that
+        share one model).
+
+    Raises
+    ------
+    ConfigError
+        Anything :func:`simulate` would refuse with exit code 2.
+    """
+    check_run(config, allow_large)
+    check_controller_options(config)
+    model = build_model(config) if model is None else model
+    run = _prepare(config, model, time.perf_counter(), compiled=False)
+    return Preflight(model=model, controller=run.controller, substeps=_substeps(run))
+
+
+def _substeps(run: _Run) -> SubSteps | None:
+    """The RK4 sub-steps of a prepared run; a refused step is a ConfigError on solver.dt."""
+    s = run.config.solver
+    if s.method != "rk4":
+        return None
+    try:
+        return rk4_substeps(run.model, run.x0, s.dt, s.check_step)
+    except StepTooLarge as exc:
+        raise ConfigError(str(exc), source=run.config.source, field="solver.dt") from None
+
+
 def _integrate(run: _Run):
     """``(IntegrationResult or None, error or None)``; a StepTooLarge is a ConfigError."""
     config, s = run.config, run.config.solver
@@ -389,12 +446,7 @@ def simulate_batch(configs, *, allow_large: bool = False, compiled: bool = True,
                 run = _prepare(config, model, t0, compiled)
                 key = _batch_key(run, structure_key(model))
                 if key is not None:
-                    try:
-                        run.substeps = rk4_substeps(model, run.x0, config.solver.dt,
-                                                    config.solver.check_step)
-                    except StepTooLarge as exc:
-                        raise ConfigError(str(exc), source=config.source,
-                                          field="solver.dt") from None
+                    run.substeps = _substeps(run)
                     key = key + (run.substeps.count,)
                 if key is None:
                     integ, error = _integrate(run)

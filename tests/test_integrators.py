@@ -5,7 +5,13 @@ import pytest
 from physics_cases import preset_chain, three_link_mixed
 
 from flexrun.inputs import bang_bang
-from flexrun.integrators import StepTooLarge, integrate, rk4_max_stable_step
+from flexrun.integrators import (
+    SUBSTEP_MARGIN,
+    StepTooLarge,
+    integrate,
+    rk4_max_stable_step,
+    rk4_substeps,
+)
 
 
 def test_rk4_stability_limits_closed_form():
@@ -19,7 +25,7 @@ def test_rk4_stability_limits_closed_form():
 def test_too_large_step_refused_with_stable_step_named():
     chain = three_link_mixed(3)
     with pytest.raises(StepTooLarge) as info:
-        integrate(chain, chain.pack(), 0.1, dt=1e-3)
+        integrate(chain, chain.pack(), 0.1, dt=1e-3, check_step="refuse")
     assert info.value.dt_max < 1e-3
     assert "Radau" in str(info.value)
     # just below the limit it runs and stays finite
@@ -100,3 +106,53 @@ def test_closed_loop_pd_holds_and_damps():
     r = integrate(chain, chain.pack(), 5.0, feedback=pd)
     th = chain.unpack(r.x)["theta"]
     assert np.abs(th[-1] - 0.3).max() < 0.02
+
+
+def test_substeps_by_default_are_the_smallest_stable_count():
+    chain = three_link_mixed(3)
+    x0 = chain.pack()
+    dt_max, _ = rk4_max_stable_step(np.linalg.eigvals(chain.linearize(x0[:chain.n_dof])))
+    sig = bang_bang(3, 0.1, 0.02)
+    r = integrate(chain, x0, 0.05, dt=1e-3, signal=sig)
+    m = r.extra["substeps"].count
+    assert r.success and np.all(np.isfinite(r.x))
+    # smallest whole m with a 10 % margin: m - 1 sub-steps would not have it
+    assert (1e-3 / m) * (1 + SUBSTEP_MARGIN) <= dt_max < (1e-3 / (m - 1)) * (1 + SUBSTEP_MARGIN)
+    assert r.extra["substeps"].internal_dt == pytest.approx(1e-3 / m)
+    # outputs stay on the dt grid, and equal a run at the internal step sampled every dt
+    np.testing.assert_allclose(np.diff(r.t), 1e-3, rtol=1e-9)
+    fine = integrate(chain, x0, 0.05, dt=1e-3 / m, t_out=r.t, signal=sig)
+    assert fine.extra["substeps"].count == 1
+    np.testing.assert_array_equal(r.x, fine.x)
+
+
+def test_stable_step_takes_no_substeps():
+    chain = preset_chain("IV")
+    sub = rk4_substeps(chain, chain.pack(), 1e-3)
+    assert sub.count == 1 and sub.dt_max > 1e-3
+    assert rk4_substeps(chain, chain.pack(), 1e-3, "off").count == 1
+
+
+def test_held_torque_is_held_over_the_whole_step_with_substeps():
+    chain = three_link_mixed(3)
+    x0 = chain.pack()
+    calls = []
+
+    def feedback(t, x):
+        calls.append(t)
+        return -0.5 * x[chain.n_dof:chain.n_dof + 3] - 2.0 * (x[:3] - 0.1)
+
+    r = integrate(chain, x0, 0.02, dt=1e-3, feedback=feedback, hold=True)
+    m = r.extra["substeps"].count
+    assert m > 1 and r.success
+    # sampled once per dt (plus the final output), never at a sub-step instant
+    steps = np.round(np.array(calls) / 1e-3, 9)
+    assert np.all(steps == np.round(steps))
+    # the same held torques applied open loop at the internal step give the same states
+    from flexrun.inputs import table
+    tau = r.tau
+    t_knots = np.repeat(r.t, 2)[1:-1]
+    held = np.repeat(tau[:-1], 2, axis=0)
+    again = integrate(chain, x0, 0.02, dt=1e-3 / m, t_out=r.t,
+                      signal=table(t_knots + np.tile([0, -1e-12], len(r.t) - 1), held))
+    np.testing.assert_allclose(again.x, r.x, rtol=0, atol=1e-9 * np.abs(r.x).max())

@@ -99,16 +99,20 @@ def simulate(config: Path, store: Path, overrides: tuple[str, ...], quiet: bool,
 @allow_large_option
 @handle_errors
 def validate(config: Path, overrides: tuple[str, ...], allow_large: bool) -> None:
-    """Check a CONFIG without running it (the limits of ``simulate`` included)."""
+    """Check a CONFIG without running it: every check ``simulate`` makes before it
+    integrates (limits, model, controller built, RK4 step and its sub-steps)."""
     from flexrun.config import load_config, run_id
-    from flexrun.limits import check_run
-    from flexrun.runner import check_controller_options
+    from flexrun.runner import preflight
 
     cfg = load_config(config, overrides)
-    check_controller_options(cfg)
-    check_run(cfg, allow_large)
+    checked = preflight(cfg, allow_large=allow_large)
     click.echo(f"{config}: ok ({cfg.label}, {len(cfg.links)} links, {cfg.n_modes} modes, "
                f"run id {run_id(cfg)})")
+    sub = checked.substeps
+    if sub is not None and sub.count > 1:
+        click.echo(f"note: dt = {sub.dt:g} s is above the largest stable RK4 step "
+                   f"{sub.dt_max:.3g} s: the run will take {sub.count} sub-steps of "
+                   f"{sub.internal_dt:.3g} s per step")
 
 
 @main.command()

@@ -418,7 +418,7 @@ def closed_loop_into(x0, dt, n_steps, t_out, prm, ix, sig, limit, lp, li, hold, 
             else:
                 for a in range(nx):
                     xs[a] = x[a]
-                for i in range(n_sub):
+                for _ in range(n_sub):
                     rk4_step_into(xs, 0.0, h, prm, ix, hsig, 0.0, wf, sz, xn)
                     for a in range(nx):
                         xs[a] = xn[a]

@@ -21,6 +21,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from flexrun.errors import ConfigError
+from flexrun.util.suggest import did_you_mean
 
 __all__ = ["OptionsModel", "option", "Gain", "option_defaults", "validate_options",
            "options_schema", "field", "check_keys", "as_vector", "as_matrix", "as_weight",
@@ -89,8 +90,9 @@ def check_keys(options: Mapping[str, Any], allowed: Iterable[str], controller: s
     allowed = set(allowed)
     for key in options:
         if key not in allowed:
-            raise ConfigError(f"unknown option for controller {controller!r}; expected one of "
-                              f"{', '.join(sorted(allowed)) or '(none)'}", field=field(key))
+            raise ConfigError(f"unknown option for controller {controller!r}"
+                              f"{did_you_mean(key, allowed)} (expected one of "
+                              f"{', '.join(sorted(allowed)) or '(none)'})", field=field(key))
 
 
 def _array(value: Any, key: str) -> np.ndarray:
