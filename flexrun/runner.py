@@ -360,7 +360,9 @@ def _integrate(run: _Run):
         raise ConfigError(str(exc), source=config.source, field="solver.dt") from None
     except RunTimeout:
         raise
-    except (FlexrunError, ArithmeticError, np.linalg.LinAlgError, ValueError) as exc:
+    except FlexrunError as exc:  # a refusal of the model or controller: its message only
+        return None, f"{type(exc).__name__}: {exc}"
+    except (ArithmeticError, np.linalg.LinAlgError, ValueError) as exc:
         return None, f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"
 
 

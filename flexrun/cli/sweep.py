@@ -57,6 +57,19 @@ def _command(config, params, overrides, store, jobs, executor, scheduler, sweep_
     return shlex.join(args)
 
 
+def _reason(index: int, error: str | None) -> str:
+    """``"  point 7: <reason>"``: the first line of a failure, whole, wrapped to the
+    terminal (never cut)."""
+    import shutil
+    import textwrap
+
+    first = (error or "failed").strip().splitlines()[0]
+    width = max(60, shutil.get_terminal_size((100, 24)).columns - 1)
+    return textwrap.fill(first, width=width, initial_indent=f"  point {index}: ",
+                         subsequent_indent="    ", break_long_words=False,
+                         break_on_hyphens=False)
+
+
 def _table(rows: list[list[str]], header: list[str]) -> str:
     widths = [max(len(str(x)) for x in col) for col in zip(header, *rows, strict=True)]
     lines = ["  ".join(str(h).ljust(w) for h, w in zip(header, widths, strict=True)).rstrip()]
@@ -148,10 +161,13 @@ def _print_summary(report, progress, rerun: str, quiet: bool) -> int:
     failed = report.failed
     if failed:
         keys = list(report.sweep.spec.params)
-        rows = [[p.index, *(format_value(p.params[k]) for k in keys), o.run_id,
-                 (o.error or "").strip().splitlines()[0][:80]] for p, o in failed]
+        rows = [[p.index, *(format_value(p.params[k]) for k in keys), o.run_id]
+                for p, o in failed]
         click.echo(f"{len(failed)} failed point{'s' if len(failed) != 1 else ''}:", err=True)
-        click.echo(_table(rows, ["point", *keys, "run id", "error"]), err=True)
+        click.echo(_table(rows, ["point", *keys, "run id"]), err=True)
+        click.echo("why (the whole reason; `flexrun runs show RUN_ID` for the rest):", err=True)
+        for p, o in failed:
+            click.echo(_reason(p.index, o.error), err=True)
         if not report.store_error:  # else every pending point needs the rerun
             click.echo("rerun just those with:", err=True)
             click.echo(f"  {rerun}{_compact(p.index for p, _ in failed)}", err=True)

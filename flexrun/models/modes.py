@@ -194,7 +194,7 @@ def _rows(lam: float, mu: float, sigma: float, iota: float) -> np.ndarray:
     V = (-ss - th, cs - 1.0)         # phi'(l) / b
     W = (-cs - 1.0, -ss - th)        # phi''(l) / b^2
     X = (ss - th, -cs - 1.0)         # phi'''(l) / b^3
-    R = np.empty((2, 2))
+    R = np.empty((2, 2) + np.shape(lam))
     for k in range(2):
         R[0, k] = X[k] + lam * mu * U[k] + lam**2 * sigma * V[k]
         R[1, k] = W[k] - lam**2 * sigma * U[k] - lam**3 * iota * V[k]
@@ -204,6 +204,18 @@ def _rows(lam: float, mu: float, sigma: float, iota: float) -> np.ndarray:
 def _det(lam, mu, sigma, iota):
     R = _rows(lam, mu, sigma, iota)
     return R[0, 0] * R[1, 1] - R[0, 1] * R[1, 0]
+
+
+def _brackets(mu: float, sigma: float, iota: float, n_modes: int) -> list[tuple]:
+    """Sign changes of the determinant on the grid ``1e-3 + 0.01 k`` (summed step by step,
+    as a scan would), at most ``n_modes``: ``(a, b, det(a), det(b))`` each, ascending."""
+    lam_max = np.pi * (n_modes + 2) + 10.0
+    count = int(np.ceil((lam_max - 1e-3) / 0.01)) + 2
+    grid = np.cumsum(np.concatenate([[1e-3], np.full(count, 0.01)]))  # sequential sums
+    grid = grid[:np.searchsorted(grid, lam_max, side="left") + 1]
+    d = _det(grid, mu, sigma, iota)
+    change = np.nonzero((d[1:] == 0.0) | (np.sign(d[1:]) != np.sign(d[:-1])))[0]
+    return [(grid[k], grid[k + 1], d[k], d[k + 1]) for k in change[:n_modes]]
 
 
 def _bisect(f, a: float, b: float, fa: float, args: tuple) -> float:
@@ -262,19 +274,9 @@ def link_modes(length: float, rho: float, EI: float, n_modes: int, tip: TipBody 
     m = rho * length
     mu, sigma, iota = tip.mass / m, tip.first_moment / (m * length), tip.inertia / (m * length**2)
 
-    roots: list[float] = []
-    step = 0.01
-    lam_prev = 1e-3
-    d_prev = _det(lam_prev, mu, sigma, iota)
-    lam_max = np.pi * (n_modes + 2) + 10.0
-    while len(roots) < n_modes and lam_prev < lam_max:
-        lam = lam_prev + step
-        d = _det(lam, mu, sigma, iota)
-        if d == 0.0:
-            roots.append(lam)
-        elif np.sign(d) != np.sign(d_prev):
-            roots.append(_bisect(_det, lam_prev, lam, d_prev, (mu, sigma, iota)))
-        lam_prev, d_prev = lam, d
+    # the scan is vectorised over the grid; each root is then refined by scalar bisection
+    roots = [b if db == 0.0 else _bisect(_det, a, b, da, (mu, sigma, iota))
+             for a, b, da, db in _brackets(mu, sigma, iota, n_modes)]
     if len(roots) < n_modes:
         raise ModelError(f"found only {len(roots)} of {n_modes} mode eigenvalues")
 

@@ -27,6 +27,7 @@ from flexrun.io.store import Store
 from flexrun.sweeps.build import Point, Sweep
 from flexrun.sweeps.executors import Backend, Job, JobEvent, LocalPool, execute, group_jobs
 from flexrun.sweeps.planner import PlanEntry, definition_diff, first_line, format_diff, plan_sweep
+from flexrun.sweeps.precheck import check_points
 from flexrun.util.jsonsafe import json_safe
 
 __all__ = ["SweepReport", "SweepEvent", "run_sweep"]
@@ -45,6 +46,9 @@ class SweepReport:
         ``None`` for a dry run or when nothing had to run.
     changed : dict
         Definition differences against the earlier manifest (``{key: (old, new)}``).
+    precheck_s : float
+        Wall time of the checks run on the points before any job [s]
+        (:func:`flexrun.sweeps.precheck.check_points`).
     outcomes : dict of int to Outcome
         By point index (duplicates share their outcome).
     store_error : str or None
@@ -57,6 +61,7 @@ class SweepReport:
     manifest: Manifest
     execution: Any = None
     changed: dict = field(default_factory=dict)
+    precheck_s: float = 0.0
     outcomes: dict = field(default_factory=dict)
     store_error: str | None = None
 
@@ -186,10 +191,12 @@ def run_sweep(sweep: Sweep, store: str | Path | Store = "results",
         if on_event is not None:
             on_event(kind, payload)
 
+    to_run = [e.point for e in plan if e.action == "run"]
+    if not dry_run:  # every check simulate makes, before anything runs or is written
+        report.precheck_s = check_points(to_run)
     emit(SweepEvent.PLAN, report)
     if dry_run:
         return report
-    to_run = [e.point for e in plan if e.action == "run"]
     by_run: dict[str, list[dict]] = {}
     for p in manifest.points:
         by_run.setdefault(p["run_id"], []).append(p)

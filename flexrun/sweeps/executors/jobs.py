@@ -117,9 +117,14 @@ def _simulate_safely(config, analyze: bool = False):
 
 
 def _failed(config, exc: BaseException, wall_time_s: float, tb: str | None = None):
-    """The failed result of a run that raised ``exc`` (with its traceback)."""
+    """The failed result of a run that raised ``exc``: a flexrun error (a config the model
+    or controller refuses, a limit) as its message alone, anything else with its traceback
+    (a real crash, for whoever debugs it)."""
+    from flexrun.errors import FlexrunError
     from flexrun.io.store import failed_result
 
+    if isinstance(exc, FlexrunError):
+        return failed_result(config, f"{type(exc).__name__}: {exc}", wall_time_s)
     first = f"{type(exc).__name__}: {exc}".splitlines()[0]
     if tb is None:
         tb = traceback.format_exc()
