@@ -86,9 +86,24 @@ def test_missing_file_exit_2(tmp_path):
 
 
 def test_unstable_step_refused_exit_2(case, tmp_path):
-    r = run("simulate", case, "-o", tmp_path / "s", "--set", "n_modes=3")
+    r = run("simulate", case, "-o", tmp_path / "s", "--set", "n_modes=3",
+            "--set", 'solver.check_step="refuse"')
     assert r.exit_code == 2
     assert "solver.dt" in r.output and "stable only for dt <" in r.output
+    assert not (tmp_path / "s").exists() or not list((tmp_path / "s").glob("*.h5"))
+
+
+def test_unstable_step_substepped_by_default(case, tmp_path):
+    r = run("simulate", case, "-o", tmp_path / "s", "--set", "n_modes=3",
+            "--set", "solver.t_end=0.05")
+    assert r.exit_code == 0, r.output
+    assert "rk4 sub-steps:" in r.output and "above the largest stable RK4 step" in r.output
+    (f,) = (tmp_path / "s").glob("*.h5")
+    from flexrun.io.hdf5 import read_result
+
+    attrs = read_result(f).attrs
+    assert int(attrs["solver_substeps"]) > 1
+    assert float(attrs["solver_internal_dt"]) == pytest.approx(1e-3 / int(attrs["solver_substeps"]))
 
 
 def test_blow_up_recorded_as_failed_exit_1(case, tmp_path):

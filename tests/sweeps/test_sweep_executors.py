@@ -113,7 +113,7 @@ def test_real_jobs_write_results_and_a_second_run_finds_them(tmp_path, method):
 
 @pytest.mark.parametrize("override", [
     {"solver": {"t_end": 0.5, "dt": 0.05, "check_step": False}},   # RK4 far too coarse: NaN
-    {"solver": {"t_end": 0.1, "dt": 0.02}},                          # StepTooLarge, raised
+    {"solver": {"t_end": 0.1, "dt": 0.02, "check_step": "refuse"}},  # StepTooLarge, raised
 ])
 def test_a_failing_simulation_is_a_failed_result_with_its_reason(tmp_path, override):
     cfg = parse_config({**BASE, **override})
