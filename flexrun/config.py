@@ -171,8 +171,8 @@ class InputConfig(_Strict):
     @classmethod
     def _registered(cls, v):
         if v not in input_registry:
-            raise ValueError(f"unknown input {v!r}; registered: "
-                             f"{', '.join(input_registry.names())}")
+            raise ValueError(f"unknown input {v!r}{did_you_mean(v, input_registry.names())} "
+                             f"(registered: {', '.join(input_registry.names())})")
         return v
 
     @model_validator(mode="after")
