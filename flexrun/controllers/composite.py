@@ -1,4 +1,4 @@
-"""``composite-sp``: the composite singular-perturbation controller (spec section 7).
+"""``composite-sp``: the composite singular-perturbation controller (docs/model.md, section 7).
 
     tau   = tau_s + tau_f
     tau_s = eq 106 (:class:`~flexrun.controllers.computed_torque.ComputedTorque`)
@@ -12,7 +12,7 @@ subsystem (:func:`~flexrun.controllers.linear.fast_subsystem`) with the config's
 final configuration (``schedule = "final"``) or at ``schedule_points`` configurations
 along the reference and interpolated linearly in time (``schedule = "trajectory"``).
 
-The quasi-steady state (option ``quasi_static``; the defaults are spec section 7's form,
+The quasi-steady state (option ``quasi_static``; the defaults are docs/model.md section 7,
 ``quasi_static = "reference"`` without rates, the shipped paper case uses
 ``"commanded"`` with rates):
 

@@ -6,7 +6,7 @@ not say how x_f is ordered, scaled or signed beyond eqs 98-104, so this controll
 documents one reading and makes the others selectable:
 
 - ordering: ``x_f = (q11, q12, q21, q22, delta_1, delta_2)`` minus their quasi-steady
-  values, rates ``(q_dot, delta_dot)`` (spec section 7);
+  values, rates ``(q_dot, delta_dot)`` (docs/model.md, section 7);
 - ``scaling = "paper"`` (default): the gains act on the paper's scaled fast variables,
   ``x_f = k_c (e - e_bar)`` and ``dx_f/dt_f = sqrt(mu) k_c e_dot = sqrt(k_c) e_dot``
   (eqs 98-104 with ``mu = 1/k_c``, ``t_f = t / sqrt(mu)``), so the SI gains are

@@ -1,7 +1,7 @@
 """Energy balance and end-effector path, for every run.
 
 (a) E(t) - E(0) (solid) against the net work W_in - W_d (dashed): the two curves must lie
-on each other (spec section 8); (b) their difference, the balance residual; (c) the
+on each other (docs/model.md, section 8); (b) their difference, the balance residual; (c) the
 energy terms: kinetic T, potential U, input work W_in, dissipated work W_d; (d) the path of
 the end effector in the base frame (equal scales; a circle marks the start, a square the end).
 """

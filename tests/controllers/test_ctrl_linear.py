@@ -1,4 +1,4 @@
-"""The fast subsystem, the full linearisation and the LQR design (spec section 7)."""
+"""The fast subsystem, the full linearisation and the LQR design (docs/model.md, section 7)."""
 
 import numpy as np
 import pytest
