@@ -7,10 +7,11 @@ with ``M0 = M(Q0)``. The stiffness acts only on the *elastic coordinates*
     e = (q_11 .. q_n,nm,  delta_j = alpha_j - theta_j for each flexible joint j),
 
 so the dynamics of ``(e, e_dot)`` form a closed subsystem: the rigid angles theta enter
-neither the stiffness nor the damping. This is the *complete fast subsystem* of spec
-section 7 (for all-flexible joints it equals ``q_dd = -H22 K_w q + H21 K_s delta - H22 D
-q_dot``, ``delta_dd = H12 K_w q - (J^-1 + H11) K_s delta + H12 D q_dot + J^-1 tau``, with
-``H = M(theta, q)^-1`` on the link coordinates); with rigid joints e is ``q`` alone.
+neither the stiffness nor the damping. This is the *complete fast subsystem* of
+docs/model.md, section 7 (for all-flexible joints it equals ``q_dd = -H22 K_w q + H21 K_s
+delta - H22 D q_dot``, ``delta_dd = H12 K_w q - (J^-1 + H11) K_s delta + H12 D q_dot +
+J^-1 tau``, with ``H = M(theta, q)^-1`` on the link coordinates); with rigid joints e is
+``q`` alone.
 
 It is formed here without partitioning H: with ``Q = T_theta theta + T_e e`` and
 ``e = S Q``, ``e_dd = S M0^-1 (B tau - K T_e e - D T_e e_dot)``.
