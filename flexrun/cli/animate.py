@@ -7,11 +7,12 @@ from pathlib import Path
 
 import click
 
-from flexrun.cli.common import handle_errors, main
+from flexrun.cli.common import handle_errors, main, store_option
 
 
 @main.command()
-@click.argument("results", nargs=-1, required=True, metavar="RESULT.h5...")
+@click.argument("results", nargs=-1, required=True, metavar="RESULT.h5|RUN_ID|SWEEP_ID...")
+@store_option("Result store in which run ids and sweep ids are looked up.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path),
               default=Path("arm.gif"), show_default=True,
               help="A .gif file, or .mp4 (needs ffmpeg).")
@@ -26,11 +27,12 @@ from flexrun.cli.common import handle_errors, main
                    "8 % of the arm's length, rounded down to 1, 2 or 5 x 10^k, at least 1].")
 @click.option("--dpi", type=click.IntRange(min=20, max=300), default=80, show_default=True)
 @handle_errors
-def animate(results: tuple[str, ...], output: Path, fps: float, duration: float | None,
-            t_end: float | None, scale: float | None, dpi: int) -> None:
-    """Animate the arm of RESULT files: links drawn from the mode shapes, rotors and
-    payload marked, time stamp and exaggeration factor on the frame. Several results are
-    overlaid (compare controllers)."""
+def animate(results: tuple[str, ...], store: Path, output: Path, fps: float,
+            duration: float | None, t_end: float | None, scale: float | None,
+            dpi: int) -> None:
+    """Animate the arm of RESULTs (files, run ids or unique prefixes, sweep ids of
+    --store): links drawn from the mode shapes, rotors and payload marked, time stamp and
+    exaggeration factor on the frame. Several results are overlaid (compare controllers)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -38,7 +40,7 @@ def animate(results: tuple[str, ...], output: Path, fps: float, duration: float 
     from flexrun.report.runs import load_runs
 
     start = time.perf_counter()
-    runs = load_runs(results)
+    runs = load_runs(results, store=store)
     path, frames, k = write_animation(runs, output, fps=fps, duration=duration, t_end=t_end,
                                       scale=scale, dpi=dpi)
     click.echo(f"wrote {path} ({frames} frames at {fps:g} fps, deflection x {k:g}, "

@@ -5,14 +5,15 @@ from __future__ import annotations
 import functools
 import re
 import sys
+from pathlib import Path
 
 import click
 
 from flexrun.errors import ConfigError, FlexrunError, StoreError, SweepChanged
 from flexrun.version import __version__
 
-__all__ = ["main", "handle_errors", "printable", "echo", "allow_large_option", "EXIT_CONFIG",
-           "EXIT_FAILED"]
+__all__ = ["main", "handle_errors", "printable", "echo", "allow_large_option", "store_option",
+           "EXIT_CONFIG", "EXIT_FAILED"]
 
 #: Bad input: a config, an override, a file that cannot be read.
 EXIT_CONFIG = 2
@@ -25,6 +26,14 @@ _CONTROL = re.compile(r"[\x00-\x08\x0b-\x1f\x7f-\x9f]")
 allow_large_option = click.option(
     "--allow-large", is_flag=True,
     help="Go past the limits on steps, result size and sweep points (docs/failure-behaviour.md).")
+
+
+def store_option(help: str = "Result store directory.", *aliases: str):
+    """``--store DIR`` (default ``results``): the one option naming the result store, on
+    every command that reads or writes it. ``aliases`` adds other names (``simulate -o``)."""
+    return click.option("--store", *aliases, "store",
+                        type=click.Path(file_okay=False, path_type=Path),
+                        default=Path("results"), show_default=True, help=help)
 
 
 def printable(text: object) -> str:

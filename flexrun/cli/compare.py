@@ -7,12 +7,13 @@ from pathlib import Path
 
 import click
 
-from flexrun.cli.common import EXIT_CONFIG, handle_errors, main
+from flexrun.cli.common import EXIT_CONFIG, handle_errors, main, store_option
 
 
 @main.command()
-@click.argument("baseline", type=click.Path(path_type=Path))
-@click.argument("new", type=click.Path(path_type=Path))
+@click.argument("baseline", metavar="BASELINE")
+@click.argument("new", metavar="NEW")
+@store_option("Result store in which run ids and sweep ids are looked up.")
 @click.option("--rtol", type=click.FloatRange(min=0), default=None,
               help="Relative tolerance, a fraction of each signal's range "
                    "[default: 1e-6].")
@@ -29,11 +30,11 @@ from flexrun.cli.common import EXIT_CONFIG, handle_errors, main
 @click.option("--json", "as_json", is_flag=True, help="Print the comparison as JSON.")
 @click.option("-q", "--quiet", is_flag=True, help="Show only failing datasets.")
 @handle_errors
-def compare(baseline: Path, new: Path, rtol: float | None, atol: float | None,
+def compare(baseline: str, new: str, store: Path, rtol: float | None, atol: float | None,
             tols: tuple[str, ...], window: str | None, norm: str, as_json: bool,
             quiet: bool) -> None:
-    """Compare NEW results with BASELINE results: two files, or two sets of runs
-    (directories, or sweep manifests STORE/sweeps/<id>.json).
+    """Compare NEW results with BASELINE results: two files or run ids (unique prefixes),
+    or two sets of runs (directories, sweep ids of --store, sweep manifests).
 
     Time series are aligned (interpolated when the grids differ) and every error is
     measured against the signal's own range: a component passes when
@@ -45,6 +46,10 @@ def compare(baseline: Path, new: Path, rtol: float | None, atol: float | None,
     """
     from flexrun.compare import DEFAULT_ATOL, DEFAULT_RTOL, compare_paths, parse_tolerance
     from flexrun.compare import parse_window as _parse_window
+    from flexrun.io.store import Store
+
+    st = Store(store)
+    baseline_path, new_path = st.resolve(baseline), st.resolve(new)
 
     try:
         overrides = [parse_tolerance(t) for t in tols]
@@ -52,7 +57,7 @@ def compare(baseline: Path, new: Path, rtol: float | None, atol: float | None,
     except ValueError as exc:
         click.echo(f"error: {exc}", err=True)
         sys.exit(EXIT_CONFIG)
-    result = compare_paths(baseline, new,
+    result = compare_paths(baseline_path, new_path,
                            rtol=DEFAULT_RTOL if rtol is None else rtol,
                            atol=DEFAULT_ATOL if atol is None else atol,
                            tolerances=overrides, window=win, norm=norm)

@@ -7,11 +7,11 @@ from pathlib import Path
 
 import click
 
-from flexrun.cli.common import handle_errors, main
+from flexrun.cli.common import handle_errors, main, store_option
 
 
 @main.command()
-@click.argument("inputs", nargs=-1, required=True, metavar="RESULT.h5|DIR|SWEEP_ID...")
+@click.argument("inputs", nargs=-1, required=True, metavar="RESULT.h5|DIR|RUN_ID|SWEEP_ID...")
 @click.option("-o", "--output", type=click.Path(path_type=Path), default=Path("report.pdf"),
               show_default=True, help="A .pdf file, or a directory for --format png.")
 @click.option("--format", "fmt", type=click.Choice(["pdf", "png"]), default=None,
@@ -20,9 +20,7 @@ from flexrun.cli.common import handle_errors, main
               help="Resolution of PNG files.")
 @click.option("--separate", is_flag=True,
               help="Draw each run on its own pages instead of overlaying runs.")
-@click.option("--store", type=click.Path(file_okay=False, path_type=Path),
-              default=Path("results"), show_default=True,
-              help="Result store in which SWEEP_IDs are looked up.")
+@store_option("Result store in which run ids and sweep ids are looked up.")
 @click.option("--sweep/--no-sweep", "sweep", default=None,
               help="Draw (or leave out) the metric-against-parameter pages [default: when "
                    "the runs differ in some parameter].")
@@ -31,8 +29,8 @@ def report(inputs: tuple[str, ...], output: Path, fmt: str | None, dpi: int, sep
            store: Path, sweep: bool | None) -> None:
     """Draw the figures of result files, directories of results or sweeps.
 
-    A SWEEP_ID names a sweep of the store (--store); a sweep manifest
-    (STORE/sweeps/<id>.json) may be given as a path too.
+    A RUN_ID (or a unique prefix of one) names a run of the store (--store), a SWEEP_ID a
+    sweep of it; a sweep manifest (STORE/sweeps/<id>.json) may be given as a path too.
 
     Several results are overlaid on the same axes (runs with the same number of links),
     labelled by what differs between their configs; more than 12 runs are drawn as median

@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 import sys
+import textwrap
 from pathlib import Path
 
 import click
 
 from flexrun.cli.common import echo, handle_errors, main, printable
+from flexrun.cli.common import store_option as _store_option
 
-store_option = click.option("--store", type=click.Path(file_okay=False, path_type=Path),
-                            default=Path("results"), show_default=True,
-                            help="Result store directory.")
+store_option = _store_option()
 sweep_option = click.option("--sweep", "sweep_id", metavar="ID",
                             help="Only the points of this sweep (with pending ones).")
 where_option = click.option("--where", metavar="EXPR",
@@ -33,18 +33,32 @@ def _warn_problems(store) -> None:
         echo(f"warning: skipped {p}", err=True)
 
 
+#: Longest label or text value shown in a table cell (longer ones are shortened with ...).
+_CELL = 28
+#: The table's columns from the most to the least important (lower ranks stay in first
+#: when the terminal is narrow); anything else ranks between the parameters and metrics.
+_RANK = {"point": 0, "run_id": 1, "status": 2, "warn": 3, "label": 90, "wall_time_s": 91,
+         "created_utc": 92}
+
+
+def _terminal_width() -> int:
+    import shutil
+
+    return shutil.get_terminal_size((100, 24)).columns
+
+
 def _default_columns(df, sweep_keys: list[str]) -> list[str]:
-    cols = [c for c in ("point", *sweep_keys, "run_id", "status") if c in df.columns]
-    if not sweep_keys:
-        cols += [c for c in ("label", "created_utc") if c in df.columns]
-        varying = [c for c in df.columns if _is_config(c) and c not in cols
-                   and df[c].astype(str).nunique() > 1]
-        cols += varying[:6]
+    """Point, swept keys, run id, status, label, every config field that varies, wall time,
+    the key metrics (``error`` is printed under its row, ``warn`` is added by
+    :func:`_table`)."""
+    cols = [c for c in ("point", *sweep_keys, "run_id", "status", "label") if c in df.columns]
+    cols += [c for c in df.columns if _is_config(c) and c not in cols
+             and df[c].astype(str).nunique() > 1]
+    if not sweep_keys and "created_utc" in df.columns:
+        cols.append("created_utc")
     cols += [c for c in ("wall_time_s",) if c in df.columns]
     for m in _KEY_METRICS:
         cols += [c for c in df.columns if (c == m or c.startswith(m + ".")) and c not in cols]
-    if "error" in df.columns and df["error"].notna().any():
-        cols.append("error")
     return cols
 
 
@@ -56,19 +70,87 @@ def _header(col: str) -> str:
     return f"{col} [{info.unit}]" if info is not None and info.unit else col
 
 
-def _format(df) -> str:
-    import pandas as pd
+def _shorten(text: str, n: int = _CELL) -> str:
+    return text if len(text) <= n else text[:n - 3] + "..."
 
-    out = df.rename(columns=_header)
-    for c in out.columns:
-        if pd.api.types.is_float_dtype(out[c]):
-            out[c] = out[c].map(lambda v: "" if pd.isna(v) else f"{v:.4g}")
-        elif c == "error":
-            out[c] = out[c].map(lambda v: "" if v is None or v != v else str(v)[:60])
-        else:
-            out[c] = out[c].map(lambda v: "" if v is None or (isinstance(v, float) and v != v)
-                                else v)
-    return out.to_string(index=False)
+
+def _cell(v) -> str:
+    import math
+
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return ""
+    if isinstance(v, bool):
+        return str(v).lower()
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return _shorten(printable(v))
+
+
+def _warned(df) -> list[bool]:
+    """Rows whose metric ``energy_warning`` is 1 (energy balance above the bound)."""
+    if "energy_warning" not in df.columns:
+        return [False] * len(df)
+    return [bool(v == 1) for v in df["energy_warning"].tolist()]
+
+
+def _table(df, cols: list[str], width: int | None = None, fit: bool = True) -> str:
+    """The runs as a text table: one line per run within ``width`` characters (the
+    terminal's by default; 0: no limit), the lowest-ranked columns left out first with a
+    note saying how many, numbers right-aligned, metric headers with units; a failed run's
+    whole error on the lines under it (wrapped, never cut); a ``warn`` column marks runs
+    whose energy residual is above the documented bound."""
+    width = _terminal_width() if width is None else width
+    cols = [c for c in cols if c != "error"]  # printed under its row, whole
+    warned = _warned(df)
+    if any(warned) and "warn" not in cols:
+        at = cols.index("status") + 1 if "status" in cols else len(cols)
+        cols = [*cols[:at], "warn", *cols[at:]]
+    records = df.to_dict("records")
+    cells = {c: ["energy" if w else "" for w in warned] if c == "warn"
+             else [_cell(r.get(c)) for r in records] for c in cols}
+    heads = {c: _header(c) for c in cols}
+    widths = {c: max([len(heads[c]), *map(len, cells[c])]) for c in cols}
+    keep = list(cols)
+    if fit and width > 0:
+        order = sorted(cols, key=lambda c: (_RANK.get(c, 50 if _is_config(c) else 60),
+                                            cols.index(c)))
+        used, keep_set = -2, set()
+        for c in order:
+            if used + 2 + widths[c] <= width or c in ("run_id", "status"):
+                keep_set.add(c)
+                used += 2 + widths[c]
+        keep = [c for c in cols if c in keep_set]
+    numeric = {c: all(x == "" or _is_number(x) for x in cells[c]) for c in keep}
+
+    def line(values: dict) -> str:
+        return "  ".join(values[c].rjust(widths[c]) if numeric[c] else values[c].ljust(widths[c])
+                         for c in keep).rstrip()
+
+    out = [line(heads)]
+    errors = df["error"].tolist() if "error" in df.columns else [None] * len(df)
+    wrap = max(width - 6, 40) if width > 0 else 10**6
+    for i in range(len(records)):
+        out.append(line({c: cells[c][i] for c in keep}))
+        err = errors[i]
+        if isinstance(err, str) and err.strip():
+            text = printable(err.strip().splitlines()[0])
+            out += textwrap.wrap(f"error: {text}", wrap, initial_indent="    ",
+                                 subsequent_indent="      ", break_on_hyphens=False)
+    hidden = [c for c in cols if c not in keep]
+    if hidden:
+        names = ", ".join(hidden[:4]) + (", ..." if len(hidden) > 4 else "")
+        note = (f"{len(hidden)} more columns hidden ({names}): use --columns, or --width 0 "
+                "for no width limit")
+        out += textwrap.wrap(note, width) if width > 0 else [note]
+    return "\n".join(out)
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 @main.group()
@@ -81,9 +163,13 @@ def runs() -> None:
 @sweep_option
 @where_option
 @click.option("--columns", metavar="A,B,...", help="Columns to show (see `runs export`).")
+@click.option("--width", type=click.IntRange(min=0), default=None, metavar="N",
+              help="Line width [default: the terminal's]; 0: no limit.")
 @handle_errors
-def ls(store: Path, sweep_id, where, columns) -> None:
-    """One line per run (or per point of a sweep)."""
+def ls(store: Path, sweep_id, where, columns, width) -> None:
+    """One line per run (or per point of a sweep): every config field that varies, the
+    key metrics with their units, a failed run's error under it. Columns that do not fit
+    the terminal are left out and counted ("N more columns hidden")."""
     from flexrun.io.store import Store
 
     st = Store(store)
@@ -105,7 +191,7 @@ def ls(store: Path, sweep_id, where, columns) -> None:
             m = st.load_manifest(sweep_id)
             keys = list(m.identity.get("definition", {}).get("params", {})) if m else []
         cols = _default_columns(df, keys)
-    echo(_format(df[cols]))
+    echo(_table(df, cols, width, fit=not columns))
 
 
 def _show_sweep(st, m) -> None:
@@ -132,10 +218,10 @@ def _show_sweep(st, m) -> None:
     df = st.runs(sweep=m.sweep_id)
     _warn_problems(st)
     echo("")
-    echo(_format(df[_default_columns(df, list(d.get("params", {})))]))
+    echo(_table(df, _default_columns(df, list(d.get("params", {})))))
 
 
-def _show_run(path: Path) -> None:
+def _show_run(path: Path, verbose: bool = False) -> None:
     from flexrun.errors import StoreError
     from flexrun.io.validity import inspect_result
 
@@ -151,9 +237,15 @@ def _show_run(path: Path) -> None:
         if k in attrs:
             echo(f"  {k:<18}{attrs[k]}")
     if attrs.get("error"):
+        lines = str(attrs["error"]).strip().splitlines()
+        width = _terminal_width() - 4
+        shown = lines if verbose else lines[:1]
         echo("  error:")
-        for line in str(attrs["error"]).rstrip().splitlines():
-            echo(f"    {line}")
+        for line in shown:
+            for part in textwrap.wrap(printable(line), width) or [""]:
+                echo(f"    {part}")
+        if len(lines) > len(shown):
+            echo(f"    ({len(lines) - 1} more lines: use --verbose)")
     if metrics:
         from flexrun.catalogue import metric_info
 
@@ -173,17 +265,25 @@ def _show_run(path: Path) -> None:
 @runs.command("show")
 @click.argument("ident", metavar="ID")
 @store_option
+@click.option("-v", "--verbose", is_flag=True,
+              help="The whole stored error text (a crash's traceback), not its first line.")
 @handle_errors
-def show(ident: str, store: Path) -> None:
-    """Details of a run (run id or a unique prefix) or of a sweep (sweep id)."""
+def show(ident: str, store: Path, verbose: bool) -> None:
+    """Details of a run (run id or a unique prefix, or a result file) or of a sweep (sweep
+    id or manifest)."""
+    from flexrun.errors import StoreError
     from flexrun.io.store import Store
 
     st = Store(store)
-    m = st.load_manifest(ident) if ident in st.sweep_ids() else None
-    if m is not None:
-        _show_sweep(st, m)
+    path = st.resolve(ident)
+    if path.is_dir():
+        raise StoreError(f"{ident}: a directory; runs show takes one run or one sweep")
+    if path.suffix.lower() == ".json":
+        from flexrun.io.manifest import Manifest
+
+        _show_sweep(Store(path.parent.parent), Manifest.load(path))
     else:
-        _show_run(st.find(ident))
+        _show_run(path, verbose)
 
 
 @runs.command("verify")

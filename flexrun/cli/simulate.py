@@ -9,7 +9,14 @@ from pathlib import Path
 import click
 import numpy as np
 
-from flexrun.cli.common import EXIT_FAILED, allow_large_option, echo, handle_errors, main
+from flexrun.cli.common import (
+    EXIT_FAILED,
+    allow_large_option,
+    echo,
+    handle_errors,
+    main,
+    store_option,
+)
 from flexrun.metrics import energy_warning
 
 set_option = click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
@@ -46,51 +53,85 @@ def _with_unit(name: str, value) -> str:
 
 @main.command()
 @click.argument("config", type=click.Path(path_type=Path))
-@click.option("-o", "--store", "store", type=click.Path(file_okay=False, path_type=Path),
-              default=Path("results"), show_default=True, help="Result store directory.")
+@store_option("Result store directory (-o is an alias of --store, kept for older scripts).",
+              "-o")
 @set_option
 @click.option("-q", "--quiet", is_flag=True, help="Print only the result path.")
+@click.option("--force", is_flag=True,
+              help="Recompute even if the store already holds a good result of this run id.")
 @click.option("--timeout", type=click.FloatRange(min=0, min_open=True), metavar="S",
               help="Stop the run after S seconds of wall time (exit 1, nothing written).")
 @allow_large_option
 @click.option("--analyze", is_flag=True,
               help="Also write the linear analysis (frequencies, zeros, margins) to /analysis "
-                   "(docs/analysis.md).")
+                   "(docs/analysis.md). A run already in the store is kept unless --force.")
 @handle_errors
-def simulate(config: Path, store: Path, overrides: tuple[str, ...], quiet: bool,
+def simulate(config: Path, store: Path, overrides: tuple[str, ...], quiet: bool, force: bool,
              timeout: float | None, allow_large: bool, analyze: bool) -> None:
-    """Simulate one TOML CONFIG into one HDF5 result in the store."""
-    from flexrun.config import load_config
+    """Simulate one TOML CONFIG into one HDF5 result in the store.
+
+    The run id is a hash of the resolved config: a run already stored "ok" (and readable,
+    the check `flexrun sweep` uses) is reported as cached and not recomputed; --force
+    recomputes it.
+    """
+    from flexrun.config import load_config, run_id
+    from flexrun.io.store import Store
     from flexrun.limits import wall_time_limit
-    from flexrun.runner import run_to_store
+    from flexrun.runner import simulate as run_simulation
 
     cfg = load_config(config, overrides)
-    with wall_time_limit(timeout):
-        result, path = run_to_store(cfg, store, allow_large=allow_large, analyze=analyze)
+    st = Store(store)
+    rid = run_id(cfg)
+    state = None if force else st.status(rid)  # the check the sweep planner uses
+    if state is not None and state.ok:
+        _print_cached(cfg, rid, st.path(rid), state.metrics, quiet)
+        return
+    with wall_time_limit(timeout):  # checks the config first: bad input writes nothing
+        result = run_simulation(cfg, allow_large=allow_large, analyze=analyze)
+    # written under the run's lock, like a sweep job (a sweep's clean-up leaves it alone)
+    with st.run_lock(rid):
+        path = st.write(result)
     if quiet:
         click.echo(str(path))
     else:
-        m = result.metrics
         rows = [("run id", result.run_id), ("result", path), ("status", result.status),
                 ("wall time", f"{result.info.get('wall_time_s', 0):.3f} s "
                               f"({result.info.get('nfev', 0)} rhs evaluations)"
                               + _compile_note(result.info))]
         if result.info.get("substeps", 1) > 1:
             rows.append(("rk4 sub-steps", result.info["substep_reason"]))
-        if m:
-            rows += [("max |tip defl.|", f"{_fmt(m['max_tip_deflection'])} m"),
-                     ("energy residual", f"{m['energy_residual']:.3g}")]
-            if cfg.reference is not None:
-                rows += [(key, _with_unit(key, m[key])) for key in _TRACKING_ROWS if key in m]
-        width = max(19, *(len(label) + 2 for label, _ in rows))
-        for label, value in rows:
-            click.echo(f"{label + ':':<{width}}{value}")
+        _print_rows(rows + _metric_rows(cfg, result.metrics))
     warning = energy_warning(result.metrics)
     if warning:
         click.echo(f"warning: {warning}", err=True)
     if not result.ok:
         click.echo(f"error: run failed: {result.error.splitlines()[0]}", err=True)
         sys.exit(EXIT_FAILED)
+
+
+def _metric_rows(cfg, m: dict) -> list[tuple[str, str]]:
+    if not m:
+        return []
+    rows = [("max |tip defl.|", f"{_fmt(m['max_tip_deflection'])} m"),
+            ("energy residual", f"{m['energy_residual']:.3g}")]
+    if cfg.reference is not None:
+        rows += [(key, _with_unit(key, m[key])) for key in _TRACKING_ROWS if key in m]
+    return rows
+
+
+def _print_rows(rows: list[tuple[str, object]]) -> None:
+    width = max(19, *(len(label) + 2 for label, _ in rows))
+    for label, value in rows:
+        click.echo(f"{label + ':':<{width}}{value}")
+
+
+def _print_cached(cfg, rid: str, path: Path, metrics: dict, quiet: bool) -> None:
+    if quiet:
+        click.echo(str(path))
+        return
+    _print_rows([("run id", rid), ("result", path),
+                 ("status", "ok (cached: in the store, not recomputed; --force recomputes)"),
+                 *_metric_rows(cfg, metrics)])
 
 
 @main.command()
@@ -116,10 +157,35 @@ def validate(config: Path, overrides: tuple[str, ...], allow_large: bool) -> Non
 
 
 @main.command()
-@click.argument("result", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.argument("results", nargs=-1, required=True, metavar="RESULT.h5|DIR|RUN_ID|SWEEP_ID...")
+@store_option("Result store in which run ids and sweep ids are looked up.")
 @handle_errors
-def info(result: Path) -> None:
-    """Summarise a RESULT.h5 file."""
+def info(results: tuple[str, ...], store: Path) -> None:
+    """Summarise results: files, directories, run ids (or unique prefixes) and sweep ids of
+    the store."""
+    from flexrun.io.manifest import Manifest
+    from flexrun.io.store import Store, result_files
+
+    st = Store(store)
+    files: list[Path] = []
+    for item in results:
+        p = st.resolve(item)
+        if p.is_dir():
+            found = result_files(p)
+        elif p.suffix.lower() == ".json":
+            found = [f for f in Manifest.read(p)[1] if f.exists()]
+        else:
+            found = [p]
+        if not found:
+            from flexrun.errors import StoreError
+
+            raise StoreError(f"{item}: no result files")
+        files += found
+    for path in files:
+        _info_one(path)
+
+
+def _info_one(result: Path) -> None:
     from flexrun.io.hdf5 import read_result
 
     r = read_result(result)

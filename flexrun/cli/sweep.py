@@ -9,7 +9,14 @@ from pathlib import Path
 
 import click
 
-from flexrun.cli.common import EXIT_CONFIG, EXIT_FAILED, allow_large_option, handle_errors, main
+from flexrun.cli.common import (
+    EXIT_CONFIG,
+    EXIT_FAILED,
+    allow_large_option,
+    handle_errors,
+    main,
+    store_option,
+)
 from flexrun.errors import ConfigError
 
 EXIT_INTERRUPTED = 130
@@ -230,8 +237,7 @@ def _summarise_large(config, params, overrides, allow_large) -> bool:
               help="TLS settings for the Dask scheduler: a TOML file with tls_ca_file, "
                    "tls_client_cert, tls_client_key (the scheduler must be trusted: jobs and "
                    "results travel pickled).")
-@click.option("--store", type=click.Path(file_okay=False, path_type=Path),
-              default=Path("results"), show_default=True, help="Result store directory.")
+@store_option()
 @click.option("--sweep-id", metavar="ID", help="Manifest name (default: [sweep] name or the "
                                                "config file's stem).")
 @click.option("--points", "points_text", metavar="LIST",

@@ -174,27 +174,26 @@ class Source:
 
 def resolve_input(item: str | Path, store: str | Path = "results") -> Source:
     """The result files of one input: a file, a directory (every ``*.h5`` below), a sweep
-    manifest (``STORE/sweeps/<id>.json``) or a sweep id of ``store``.
+    manifest (``STORE/sweeps/<id>.json``), a sweep id or a run id (or unique prefix) of
+    ``store`` (resolved by :meth:`flexrun.io.store.Store.resolve`).
 
     Raises
     ------
     StoreError
-        An input that is neither, a directory without results, a sweep without results.
+        An input that is none of these, an ambiguous prefix, a directory or sweep without
+        results.
     """
-    from flexrun.io.store import result_files
+    from flexrun.io.store import Store, result_files
 
-    p = Path(item)
+    p = Store(store).resolve(item)
     if p.is_dir():
         found = result_files(p)
         if not found:
             raise StoreError(f"{p}: no result files (*.h5) in this directory")
         return Source(found, is_set=True)
-    if p.is_file() and p.suffix.lower() != ".json":
+    if p.suffix.lower() != ".json":
         return Source([p])
-    manifest = p if p.is_file() else Path(store) / "sweeps" / f"{item}.json"
-    if not manifest.is_file():
-        raise StoreError(f"{item}: no such result file, directory or sweep (in store {store})")
-    return _sweep_source(manifest)
+    return _sweep_source(p)
 
 
 def _sweep_source(path: Path) -> Source:

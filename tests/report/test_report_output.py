@@ -73,7 +73,7 @@ def test_directory_input_is_a_sweep_report(mass_sweep, tmp_path):
 
 
 @pytest.mark.parametrize("make, message", [
-    (lambda d: d / "missing.h5", "no such result file, directory or sweep"),
+    (lambda d: d / "missing.h5", "no such file, directory, sweep or run"),
     (lambda d: d, "no result files"),
     (lambda d: (d / "junk.h5").write_text("x") and d / "junk.h5", "not a readable flexrun"),
 ])
@@ -122,4 +122,4 @@ def test_sweep_id_from_the_store_and_manifest_path(sweep_store, tmp_path):
     r = report(sweep_store / "sweeps" / "mass.json", "-o", tmp_path / "m.pdf")
     assert r.exit_code == 0, r.output
     r = report("other", "--store", sweep_store, "-o", tmp_path / "x.pdf")
-    assert r.exit_code == 2 and "no such result file, directory or sweep" in r.output
+    assert r.exit_code == 2 and "no such file, directory, sweep or run" in r.output

@@ -36,10 +36,10 @@ def test_ls_lists_runs_and_sweep_points(store):
     assert out.exit_code == 0
     assert all(p.run_id in out.output for p in sweep.points[:2])
     assert "payload.mass" in out.output  # the config field that varies
-    out = invoke("runs", "ls", "--store", root, "--sweep", "demo")
+    out = invoke("runs", "ls", "--store", root, "--sweep", "demo", "--width", "0")
     lines = out.output.strip().splitlines()
     assert len(lines) == 4 and "pending" in lines[3] and sweep.points[2].run_id in lines[3]
-    out = invoke("runs", "ls", "--store", root, "--sweep", "demo", "--where",
+    out = invoke("runs", "ls", "--store", root, "--sweep", "demo", "--width", "0", "--where",
                  'status == "ok" and payload.mass > 0.1')
     assert out.exit_code == 0 and len(out.output.strip().splitlines()) == 2
     assert sweep.points[1].run_id in out.output
