@@ -19,17 +19,6 @@ DATA = {"name": "vocabulary test with a label long enough to be shortened in tab
         "preset": "III", "input": {"type": "bang-bang", "amplitude": 0.2, "duration": 0.1},
         "solver": {"t_end": 0.02, "output_dt": 0.01},
         "sweep": {"params": {"payload.mass": "0.0, 0.2", "links.0.EI": "10.0, 12.0"}}}
-CASE = """\
-name = "cache test"
-preset = "III"
-[input]
-type = "bang-bang"
-amplitude = 0.2
-duration = 0.1
-[solver]
-t_end = 0.02
-output_dt = 0.01
-"""
 REASON = ("ConfigError: a reason long enough that a table of eighty columns would have cut it "
           "before its end: THE-END")
 
@@ -115,8 +104,11 @@ def test_every_store_command_takes_store(store):
 
 # ------------------------------------------------------------------ simulate's cache
 def test_simulate_uses_the_store_cache_and_force_recomputes(tmp_path):
+    import tomli_w
+
     case = tmp_path / "case.toml"
-    case.write_text(CASE)
+    case.write_text(tomli_w.dumps({**{k: v for k, v in DATA.items() if k != "sweep"},
+                                   "name": "cache test"}))
     store = tmp_path / "st"
     r = invoke("simulate", case, "--store", store)
     assert r.exit_code == 0 and "wall time" in r.output
