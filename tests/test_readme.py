@@ -24,7 +24,8 @@ README = (REPO / "README.md").read_text()
 
 #: What a reader fills in, as the markers this test fills: the 1st or 2nd simulated result.
 _PLACEHOLDERS = {"results/<run id>.h5": "{RUN0}", "results/<id>.h5": "{RUN0}",
-                 "results/<id2>.h5": "{RUN1}"}
+                 "results/<id2>.h5": "{RUN1}", "<run id prefix>": "{ID0}", "<id>": "{ID0}",
+                 "<id2>": "{ID1}"}
 
 
 def _blocks(lang: str) -> list[str]:
@@ -65,6 +66,8 @@ def test_tour_commands_run(tmp_path):
                 a = str(runs[0])
             elif a == "{RUN1}":
                 a = str(runs[1] if len(runs) > 1 else runs[0])
+            elif a in ("{ID0}", "{ID1}"):  # run ids (prefixes) resolved in results/
+                a = (runs[1] if a == "{ID1}" and len(runs) > 1 else runs[0]).stem[:8]
             elif a in ("baseline.h5", "new.h5"):
                 shutil.copy(runs[0], tmp_path / a)
             assert "<" not in a, f"README placeholder this test cannot fill: {a}"
