@@ -515,7 +515,8 @@ def _expand_preset(data: dict, source: str) -> dict:
     return out
 
 
-_UNION_TAG = re.compile(r"(float|int|str|bool|none|list\[.*\]|dict\[.*\]|[A-Z]\w*Config)")
+_UNION_TAG = re.compile(r"(float|int|str|bool|none|list\[.*\]|dict\[.*\]|literal\[.*\]|"
+                        r"[A-Z]\w*Config)")
 
 
 def _format_loc(loc: tuple) -> str:

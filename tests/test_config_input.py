@@ -56,16 +56,17 @@ def test_non_finite_table_torque_is_refused(case):
     assert "input.tau.1.0" in text and "finite" in text
 
 
-@pytest.mark.parametrize("override, field", [
-    ("n_modes=true", "n_modes"),
-    ("n_modes=2.0", "n_modes"),
-    ('solver.dt="0.001"', "solver.dt"),
-    ('solver.check_step="no"', "solver.check_step"),
-    ("solver.check_step=0", "solver.check_step"),
-    ("payload.mass=true", "payload.mass"),
+@pytest.mark.parametrize("override, refusal", [
+    ("n_modes=true", "n_modes: Input should be a valid"),
+    ("n_modes=2.0", "n_modes: Input should be a valid"),
+    ('solver.dt="0.001"', "solver.dt: Input should be a valid"),
+    # check_step is a policy name (or a bool): "no" and 0 are neither
+    ('solver.check_step="no"', "solver.check_step: Input should be 'substep', 'refuse' or 'off'"),
+    ("solver.check_step=0", "solver.check_step: Input should be 'substep', 'refuse' or 'off'"),
+    ("payload.mass=true", "payload.mass: Input should be a valid"),
 ])
-def test_no_lax_coercion(case, override, field):
-    assert f"{field}: Input should be a valid" in refused(case, override)
+def test_no_lax_coercion(case, override, refusal):
+    assert refusal in refused(case, override)
 
 
 def test_dt_floor_and_tolerance_floors(case):

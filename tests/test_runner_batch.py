@@ -38,9 +38,10 @@ def test_a_mixed_batch_equals_simulate_one_by_one():
                         [f"payload.mass={m}", "solver.t_end=3.0"]) for m in (0.1, 0.15)]
     configs = [_open(0.0), pd[0], _open(0.2), comp[0], pd[1],
                load_config(PAPER / "model4_pd.toml", ['controller.on="hub"']),  # bad option
-               _open(0.4, dt=0.02),                       # RK4 step too large
+               _open(0.4, dt=0.02, check_step="refuse"),  # RK4 step too large: refused
                _open(0.3, method="RK45"),                 # adaptive: alone
-               comp[1], pd[2], _open(0.5)]
+               comp[1], pd[2], _open(0.5),
+               _open(0.35, dt=0.02), _open(0.45, dt=0.02)]  # sub-stepped, batched together
     out = simulate_batch(configs, n_threads=2)
     assert len(out) == len(configs)
     for cfg, got in zip(configs, out, strict=True):
@@ -52,6 +53,7 @@ def test_a_mixed_batch_equals_simulate_one_by_one():
         _assert_same(got, want)
         assert got.info["wall_time_s"] > 0 and got.info["compile_time_s"] >= 0
     assert isinstance(out[5], ConfigError) and isinstance(out[6], ConfigError)
+    assert out[11].info["substeps"] > 1 and out[12].info["substeps"] == out[11].info["substeps"]
     assert out[3].info["closed_loop"] == "compiled"
 
 
