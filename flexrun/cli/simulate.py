@@ -89,8 +89,16 @@ def simulate(config: Path, store: Path, overrides: tuple[str, ...], quiet: bool,
     with wall_time_limit(timeout):  # checks the config first: bad input writes nothing
         result = run_simulation(cfg, allow_large=allow_large, analyze=analyze)
     # written under the run's lock, like a sweep job (a sweep's clean-up leaves it alone)
-    with st.run_lock(rid):
-        path = st.write(result)
+    fresh = not (st.root / ".locks").exists()
+    try:
+        with st.run_lock(rid):
+            path = st.write(result)
+    except BaseException:
+        if fresh:  # a store that cannot be written keeps nothing of this attempt
+            import shutil
+
+            shutil.rmtree(st.root / ".locks", ignore_errors=True)
+        raise
     if quiet:
         click.echo(str(path))
     else:
