@@ -1,8 +1,8 @@
 """Config loading: presets, overrides, validation errors naming file, line and field."""
 
-import textwrap
 
 import pytest
+from config_cases import model4_bangbang
 
 from flexrun.config import (
     apply_overrides,
@@ -15,15 +15,7 @@ from flexrun.config import (
 )
 from flexrun.errors import ConfigError
 
-BASE = textwrap.dedent("""\
-    preset = "IV"
-    [input]
-    type = "bang-bang"
-    amplitude = 0.2
-    duration = 0.5
-    [solver]
-    t_end = 1.0
-""")
+BASE = model4_bangbang(1.0)
 
 
 def write(tmp_path, text, name="case.toml"):

@@ -1,21 +1,13 @@
 """Issue 16, validation gaps: every bad value is refused naming its field, before any work."""
 
-import textwrap
 
 import pytest
+from config_cases import model4_bangbang
 
 from flexrun.config import load_config, parse_config, parse_override, read_config_data
 from flexrun.errors import ConfigError
 
-BASE = textwrap.dedent("""\
-    preset = "IV"
-    [input]
-    type = "bang-bang"
-    amplitude = 0.2
-    duration = 0.5
-    [solver]
-    t_end = 1.0
-""")
+BASE = model4_bangbang(1.0)
 
 
 @pytest.fixture

@@ -1,25 +1,15 @@
 """Issue 16, resources: limits refuse a run or sweep before any work, and can be passed."""
 
-import textwrap
 import time
 
 import pytest
-from click.testing import CliRunner
+from config_cases import model4_bangbang, run
 
-from flexrun.cli import main
 from flexrun.config import load_config
 from flexrun.errors import LimitError
 from flexrun.limits import MAX_BYTES, MAX_STEPS, check_run, estimate_run
 
-BASE = textwrap.dedent("""\
-    preset = "IV"
-    [input]
-    type = "bang-bang"
-    amplitude = 0.2
-    duration = 0.5
-    [solver]
-    t_end = 0.5
-""")
+BASE = model4_bangbang(0.5)
 
 
 @pytest.fixture
@@ -29,8 +19,6 @@ def case(tmp_path):
     return p
 
 
-def run(*args):
-    return CliRunner().invoke(main, [str(a) for a in args])
 
 
 def test_estimate_counts_steps_and_samples(case):

@@ -3,26 +3,14 @@
 import json
 import subprocess
 import sys
-import textwrap
 from pathlib import Path
 
 import h5py
 import pytest
-from click.testing import CliRunner
-
-from flexrun.cli import main
+from config_cases import model4_bangbang, run
 
 ROOT = Path(__file__).resolve().parents[2]
-SHORT = textwrap.dedent("""\
-    name = "short Model IV"
-    preset = "IV"
-    [input]
-    type = "bang-bang"
-    amplitude = 0.2
-    duration = 0.5
-    [solver]
-    t_end = 0.6
-""")
+SHORT = model4_bangbang(0.6, name="short Model IV")
 
 
 @pytest.fixture
@@ -32,8 +20,6 @@ def case(tmp_path):
     return p
 
 
-def run(*args):
-    return CliRunner().invoke(main, [str(a) for a in args])
 
 
 def test_simulate_writes_one_result_named_by_run_id(case, tmp_path):

@@ -1,0 +1,28 @@
+"""Short config texts and a CLI runner shared by the config, limits and CLI tests."""
+
+from __future__ import annotations
+
+import textwrap
+
+from click.testing import CliRunner, Result
+
+from flexrun.cli import main
+
+
+def model4_bangbang(t_end: float, name: str | None = None) -> str:
+    """A Model IV bang-bang config (0.2 N m for 0.5 s) over ``t_end`` [s], as TOML text."""
+    head = f'name = "{name}"\n' if name else ""
+    return head + textwrap.dedent(f"""\
+        preset = "IV"
+        [input]
+        type = "bang-bang"
+        amplitude = 0.2
+        duration = 0.5
+        [solver]
+        t_end = {t_end!r}
+    """)
+
+
+def run(*args) -> Result:
+    """``flexrun ARGS`` in-process (click's runner), arguments turned into text."""
+    return CliRunner().invoke(main, [str(a) for a in args])
