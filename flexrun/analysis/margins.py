@@ -12,12 +12,13 @@ With the chain's ``x_dot = A x + B tau`` about ``theta_f``:
 - closed loop ``A_cl = A + B F``; its eigenvalues are the closed-loop poles;
 - the loop broken at torque input ``i`` (the other loops closed): ``A_i = A + B_{-i}
   F_{-i}``, loop transfer function (negative-feedback convention)
-  ``L_i(s) = -F_i (s I - A_i)^-1 b_i``; gain and phase margins from python-control's
-  ``stability_margins`` on ``L_i`` (reduced to its minimal realisation first; crossings
-  below ``1e-6`` of the loop's fastest pole, such as the -180 deg of a double integrator at
-  omega = 0, count as the static limit);
-- the bandwidth of loop i: the -3 dB frequency of ``T_i = L_i / (1 + L_i)`` (python-control
-  ``bandwidth``).
+  ``L_i(s) = -F_i (s I - A_i)^-1 b_i``; gain and phase margins on its minimal
+  realisation (crossings below ``1e-6`` of the loop's fastest pole, such as the -180 deg
+  of a double integrator at omega = 0, count as the static limit), with the crossings
+  python-control's ``stability_margins`` looks for, found as eigenvalues instead of
+  polynomial roots (:func:`magnitude_crossings`, :func:`real_crossings`);
+- the bandwidth of loop i: the first -3 dB frequency of ``T_i = L_i / (1 + L_i)``
+  (:func:`bandwidth`, every crossing found, not a grid search).
 
 Continuous time: a zero-order hold at the integration step (1 ms) adds a phase lag of
 ``omega dt / 2`` (0.5 deg at 17 rad/s) that the margins here do not include. Saturation is
@@ -29,11 +30,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 
 from flexrun.analysis.linearize import rest_state
-from flexrun.analysis.transfer import minimal_realization, sort_complex
+from flexrun.analysis.transfer import invariant_zeros, minimal_realization, sort_complex
 
-__all__ = ["LoopMargins", "ClosedLoop", "controller_gain", "closed_loop", "loop_margins"]
+__all__ = ["LoopMargins", "ClosedLoop", "controller_gain", "closed_loop", "loop_margins",
+           "magnitude_crossings", "real_crossings", "bandwidth", "dc_gain"]
 
 
 @dataclass(frozen=True)
@@ -137,44 +140,155 @@ def controller_gain(controller, chain, x0: np.ndarray, t: float, h: float = 1e-6
     return F, np.asarray(controller.feedback(t, x0.copy()), float)
 
 
+def _response(A: np.ndarray, b: np.ndarray, c: np.ndarray, w: float
+              ) -> tuple[complex, complex]:
+    """``G(j w) = c (j w I - A)^-1 b`` and its derivative ``dG/dw = -j c (j w I - A)^-2 b``."""
+    lu = scipy.linalg.lu_factor(1j * w * np.eye(A.shape[0]) - A, check_finite=False)
+    x = scipy.linalg.lu_solve(lu, b.astype(complex), check_finite=False)
+    y = scipy.linalg.lu_solve(lu, x, check_finite=False)
+    return complex(c @ x), complex(-1j * (c @ y))
+
+
+def _polish(f, w: float) -> float | None:
+    """Newton's method on ``f(w) -> (value, derivative, scale)`` from ``w``; the root, or
+    ``None`` when it does not converge to ``|value| <= 1e-9 scale`` near ``w``."""
+    w0 = w
+    for _ in range(30):
+        v, dv, scale = f(w)
+        if abs(v) <= 1e-12 * scale or dv == 0.0:
+            break
+        step = v / dv
+        w -= step
+        if not np.isfinite(w) or w <= 0 or abs(w - w0) > 1e-3 * w0:
+            return None
+        if abs(step) <= 1e-15 * w:
+            break
+    v, _, scale = f(w)
+    return w if abs(v) <= 1e-9 * scale else None
+
+
+def _axis_frequencies(ev: np.ndarray) -> np.ndarray:
+    """Positive imaginary parts of the eigenvalues ``ev`` that lie on the imaginary axis to
+    round-off (the candidates the frequency-domain conditions are polished from)."""
+    scale = max(float(np.max(np.abs(ev))), 1.0) if ev.size else 1.0
+    on = (np.abs(ev.real) <= 1e-6 * np.maximum(np.abs(ev), 1e-6 * scale)) & (ev.imag > 0)
+    return np.unique(ev.imag[on])
+
+
+def magnitude_crossings(A: np.ndarray, b: np.ndarray, c: np.ndarray, gamma: float,
+                        epsw: float = 0.0) -> np.ndarray:
+    """Frequencies ``w > epsw`` [rad/s] where ``|G(j w)| = gamma`` for ``G = c (sI - A)^-1 b``.
+
+    They are the imaginary eigenvalues ``j w`` of the Hamiltonian matrix
+    ``[[A, b b^T / gamma^2], [-c^T c, -A^T]]`` (whose eigenvalues are the roots of
+    ``D(s) D(-s) - N(s) N(-s) / gamma^2``, the polynomial of python-control's method,
+    without forming it), each polished by Newton's method on ``|G(j w)|^2 - gamma^2``.
+
+    Returns
+    -------
+    ndarray, shape (k,), sorted
+    """
+    H = np.block([[A, np.outer(b, b) / gamma**2], [-np.outer(c, c), -A.T]])
+    out = []
+    for w in _axis_frequencies(np.linalg.eigvals(H)):
+        def f(w):
+            g, dg = _response(A, b, c, w)
+            return abs(g) ** 2 - gamma**2, 2 * (g.conjugate() * dg).real, gamma**2
+        r = _polish(f, float(w))
+        if r is not None and r > epsw:
+            out.append(r)
+    return _distinct(out)
+
+
+def real_crossings(A: np.ndarray, b: np.ndarray, c: np.ndarray, epsw: float = 0.0
+                   ) -> np.ndarray:
+    """Frequencies ``w >= epsw`` [rad/s] where ``G(j w)`` is real (``Im G(j w) = 0``).
+
+    They are the imaginary zeros of the odd function ``G(s) - G(-s)`` (realisation
+    ``(diag(A, -A), [b; b], [c, c])``), each polished by Newton's method on ``Im G(j w)``.
+    Zeros at the poles of ``G`` on the imaginary axis (where ``|G|`` is infinite) are not
+    crossings and are dropped.
+
+    Returns
+    -------
+    ndarray, shape (k,), sorted
+    """
+    n = A.shape[0]
+    A2 = np.block([[A, np.zeros((n, n))], [np.zeros((n, n)), -A]])
+    zeros = invariant_zeros(A2, np.concatenate([b, b]), np.concatenate([c, c]))
+    p = np.linalg.eigvals(A)
+    axis = np.abs(p[(np.abs(p.real) <= 1e-9 * np.abs(p)) & (np.abs(p) > 0)].imag)
+    out = []
+    for w in _axis_frequencies(zeros):
+        if np.any(np.abs(w - axis) <= 1e-6 * axis):
+            continue
+        def f(w):
+            g, dg = _response(A, b, c, w)
+            return g.imag, dg.imag, abs(g)
+        r = _polish(f, float(w))
+        if r is not None and r >= epsw:
+            out.append(r)
+    return _distinct(out)
+
+
+def _distinct(w: list[float]) -> np.ndarray:
+    """Sorted, with roots polished onto the same frequency (to 1e-9) kept once."""
+    w = np.sort(np.asarray(w, float))
+    return w[np.concatenate([[True], np.diff(w) > 1e-9 * w[1:]])] if w.size else w
+
+
+def dc_gain(A: np.ndarray, b: np.ndarray, c: np.ndarray) -> float:
+    """``G(0) = -c A^-1 b``; ``inf`` for a pole at the origin."""
+    try:
+        lu = scipy.linalg.lu_factor(A, check_finite=False)
+    except (ValueError, np.linalg.LinAlgError):
+        return np.inf
+    if np.min(np.abs(np.diag(lu[0]))) <= 1e-14 * max(float(np.max(np.abs(A))), 1e-300):
+        return np.inf
+    return float(-c @ scipy.linalg.lu_solve(lu, b, check_finite=False))
+
+
+def bandwidth(A: np.ndarray, b: np.ndarray, c: np.ndarray, dbdrop: float = -3.0
+              ) -> float | None:
+    """The first frequency [rad/s] where ``|G(j w)|`` falls ``dbdrop`` dB below ``|G(0)|``;
+    ``None`` for an infinite or zero DC gain or when it never does."""
+    dc = abs(dc_gain(A, b, c))
+    if not np.isfinite(dc) or dc == 0.0:
+        return None
+    w = magnitude_crossings(A, b, c, dc * 10 ** (dbdrop / 20))
+    return float(w[0]) if w.size else None
+
+
 def _margins(A: np.ndarray, b: np.ndarray, c: np.ndarray, name: str,
              A_cl: np.ndarray) -> LoopMargins:
-    import control  # lazy: python-control takes about a second to import
-
     Am, bm, cm = minimal_realization(A, b, c)
     gm = pm = np.inf
     wpc = wgc = None
     bw = None
     if Am.shape[0]:
-        L = control.ss(Am, bm, cm, np.zeros((1, 1)))
+        bv, cv = bm[:, 0], cm[0]
         # a double integrator in the loop has phase -180 deg at omega = 0 exactly: a static
         # limit, not a crossover (python-control's epsw)
         epsw = 1e-6 * float(np.max(np.abs(np.linalg.eigvals(Am))))
-        with np.errstate(over="ignore", invalid="ignore"):   # polynomials of high order
-            GM, PM, _, w180, wc, _ = control.stability_margins(L, returnall=True,
-                                                               epsw=epsw)
-        GM, PM = np.atleast_1d(GM), np.atleast_1d(PM)
-        w180, wc = np.atleast_1d(w180), np.atleast_1d(wc)
-        # an undamped pole on the imaginary axis is a root of the polynomial method's phase
-        # condition with |L| infinite there: not a phase crossover
-        p = np.linalg.eigvals(Am)
-        axis = np.abs(p[(np.abs(p.real) <= 1e-9 * np.abs(p)) & (np.abs(p) > 0)].imag)
-        keep = np.array([not np.any(np.abs(w - axis) <= 1e-6 * axis) for w in w180], bool)
-        GM, w180 = GM[keep] if len(GM) else GM, w180[keep] if len(w180) else w180
+        w180 = real_crossings(Am, bv, cv, epsw)
+        r180 = np.array([_response(Am, bv, cv, w)[0] for w in w180], complex)
+        w180, r180 = w180[r180.real <= 0], r180[r180.real <= 0]   # the negative real axis
+        with np.errstate(divide="ignore"):
+            GM = 1.0 / np.abs(r180)
         finite = np.isfinite(GM) & (GM > 0)
         if np.any(finite):       # python-control's choice: the margin closest to 0 dB
             k = np.flatnonzero(finite)[np.argmin(np.abs(np.log(GM[finite])))]
             gm, wpc = float(GM[k]), float(w180[k])
-        if len(PM):
+        wc = magnitude_crossings(Am, bv, cv, 1.0, epsw)
+        if wc.size:
+            PM = np.array([np.remainder(np.angle(_response(Am, bv, cv, w)[0], deg=True), 360)
+                           - 180.0 for w in wc])
             k = int(np.argmin(np.abs(PM)))
             pm, wgc = float(PM[k]), float(wc[k])
         # complementary sensitivity L / (1 + L): closing loop i gives A_cl
         Tm = minimal_realization(A_cl, b, c)
-        try:
-            bw = float(control.bandwidth(control.ss(*Tm, np.zeros((1, 1)))))
-            bw = bw if np.isfinite(bw) else None
-        except (ValueError, ArithmeticError, control.ControlArgument):
-            bw = None
+        if Tm[0].shape[0]:
+            bw = bandwidth(Tm[0], Tm[1][:, 0], Tm[2][0])
     gm_db = 20 * np.log10(gm) if np.isfinite(gm) and gm > 0 else float(gm)
     return LoopMargins(name, gm, float(gm_db), pm, wpc, wgc, bw, Am, bm[:, 0] if bm.size
                        else np.zeros(0), cm[0] if cm.size else np.zeros(0))

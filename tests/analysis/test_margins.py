@@ -122,3 +122,75 @@ def test_a_simulated_controlled_run_carries_the_margins(repo_root):
     open_loop = flexrun.simulate(repo_root / "experiments/paper/model1_bangbang.toml",
                                  ["solver.t_end=0.1"])
     assert "gain_margin" not in open_loop.metrics
+
+
+def companion(num, den):
+    """A controllable-canonical realisation ``(A, b, c)`` of ``num(s) / den(s)`` (strictly
+    proper, ``den`` monic)."""
+    den = np.asarray(den, float)
+    n = len(den) - 1
+    num = np.concatenate([np.zeros(n - len(num)), num])
+    A = np.zeros((n, n))
+    A[:-1, 1:] = np.eye(n - 1)
+    A[-1] = -den[:0:-1]
+    b = np.zeros(n)
+    b[-1] = 1.0
+    return A, b, np.asarray(num[::-1], float)
+
+
+def test_third_order_loop_has_the_textbook_margins():
+    """L = K / (s (s + 1) (s + 2)): the phase crosses -180 deg at w = sqrt(2), where
+    |L| = K / 6; the gain crosses 1 where w^2 (w^2 + 1) (w^2 + 4) = K^2."""
+    from flexrun.analysis.margins import _margins
+
+    K = 2.0
+    A, b, c = companion([K], [1.0, 3.0, 2.0, 0.0])
+    m = _margins(A, b, c, "tau1", A - np.outer(b, c))
+    assert m.phase_crossover == pytest.approx(np.sqrt(2.0), rel=1e-10)
+    assert m.gain_margin == pytest.approx(6.0 / K, rel=1e-10)
+    u = np.roots([1.0, 5.0, 4.0, -K**2])
+    wc = np.sqrt(u[np.abs(u.imag) < 1e-12].real.max())
+    assert m.gain_crossover == pytest.approx(wc, rel=1e-10)
+    pm = 180 - 90 - np.degrees(np.arctan(wc) + np.arctan(wc / 2))
+    assert m.phase_margin_deg == pytest.approx(pm, rel=1e-10)
+
+
+def test_bandwidth_of_a_first_order_lag_and_of_a_notch_narrower_than_a_grid():
+    """1 / (s + 1) is 3 dB down at sqrt(10^0.3 - 1); a notch of width 1e-6 rad/s at
+    w = 5 inside the passband of 10 / (s + 10) is the first -3 dB crossing (python-control's
+    grid-and-bisection search steps over it and reports 9.98 rad/s)."""
+    from flexrun.analysis.margins import bandwidth, magnitude_crossings
+
+    assert bandwidth(*companion([1.0], [1.0, 1.0])) == pytest.approx(
+        np.sqrt(10**0.3 - 1), rel=1e-12)
+    z = 1e-7
+    num = np.polymul([10.0], [1.0, 2 * z * 5.0 * 1e-3, 25.0])      # lightly damped zeros
+    den = np.polymul([1.0, 10.0], [1.0, 2 * z * 5.0 * 1e3, 25.0])  # at the same frequency
+    A, b, c = companion(num, den)
+    w = bandwidth(A, b, c)
+    assert 4.99 < w < 5.0
+    crossings = magnitude_crossings(A, b, c, 10**(-3 / 20))
+    assert crossings[0] == pytest.approx(w) and len(crossings) >= 3
+
+
+@pytest.mark.parametrize("config", ["model4_pd", "model4_composite", "model4_lqr_tracking"])
+def test_margins_equal_python_controls(repo_root, config):
+    """The same margins, crossovers and bandwidth as python-control's stability_margins and
+    bandwidth on each loop's minimal realisation."""
+    control = pytest.importorskip("control")
+    from flexrun.analysis.api import closed_loop_of, model_of
+
+    cfg, model = model_of(flexrun.load_config(repo_root / f"experiments/paper/{config}.toml"))
+    cl = closed_loop_of(cfg, model)
+    for m in cl.loops:
+        L = control.ss(m.A, m.b[:, None], m.c[None, :], 0.0)
+        epsw = 1e-6 * float(np.max(np.abs(np.linalg.eigvals(m.A))))
+        with np.errstate(all="ignore"):
+            GM, PM, _, w180, wc, _ = control.stability_margins(L, returnall=True, epsw=epsw)
+        if np.isfinite(m.gain_margin):
+            k = int(np.argmin(np.abs(np.asarray(w180) - m.phase_crossover)))
+            assert GM[k] == pytest.approx(m.gain_margin, rel=1e-6)
+        k = int(np.argmin(np.abs(np.asarray(wc) - m.gain_crossover)))
+        assert PM[k] == pytest.approx(m.phase_margin_deg, rel=1e-6)
+        T = control.feedback(L, 1)
+        assert float(control.bandwidth(T)) == pytest.approx(m.bandwidth, rel=1e-6)
