@@ -438,7 +438,8 @@ def cold_composite(repeats: int) -> None:
     header("Cold start of the composite case (fresh process, numba cache warm; medians)")
     with tempfile.TemporaryDirectory() as store:
         cmd = [sys.executable, "-m", "flexrun", "simulate",
-               str(ROOT / "experiments/paper/model4_composite.toml"), "-o", store, "-q"]
+               str(ROOT / "experiments/paper/model4_composite.toml"), "-o", store, "-q",
+               "--force"]   # a fresh run each time, not the stored one
         subprocess.run(cmd, check=True, capture_output=True)  # fills the numba cache
         runs = [_wall_cpu(cmd) for _ in range(repeats)]
         t_sim = statistics.median(w for w, _ in runs)

@@ -112,3 +112,41 @@ def test_grouped_sweep_equals_single_jobs_and_a_bad_point_fails_alone(tmp_path):
     # resume: nothing to compute again, the failed point runs again (and fails again)
     again = run_sweep(sweep, Store(tmp_path / "batch-True"), LocalPool(2, warm=False))
     assert sorted(i for i, o in again.outcomes.items() if o.computed) == [1]
+
+
+def test_a_group_holds_no_run_lock_while_it_computes(tmp_path, monkeypatch):
+    """A group's members span many lock stripes: holding them all while the batch computes
+    made two workers wait for each other's whole groups. Each member's lock is held only
+    while it is checked again and written."""
+    import contextlib
+
+    import flexrun.runner
+    from flexrun.config import parse_config
+    from flexrun.sweeps.executors.jobs import run_group
+
+    held: list[str] = []
+    seen: list[tuple[str, tuple]] = []
+
+    @contextlib.contextmanager
+    def run_lock(self, run_id, timeout=-1):
+        held.append(run_id)
+        seen.append(("lock", tuple(held)))
+        try:
+            yield
+        finally:
+            held.remove(run_id)
+
+    real = flexrun.runner.simulate_batch
+
+    def simulate_batch(configs, **kw):
+        seen.append(("compute", tuple(held)))
+        return real(configs, **kw)
+
+    monkeypatch.setattr(Store, "run_lock", run_lock)
+    monkeypatch.setattr(flexrun.runner, "simulate_batch", simulate_batch)
+    configs = [parse_config({"preset": "I", "payload": {"mass": 0.1 * k},
+                             "solver": {"t_end": 0.05}}) for k in range(3)]
+    outcomes = run_group(JobGroup(jobs=tuple(_jobs(tmp_path, configs))))
+    assert [o.status for o in outcomes] == ["ok"] * 3 and len(list(tmp_path.glob("*.h5"))) == 3
+    assert seen[0] == ("compute", ())
+    assert [s for s in seen[1:]] == [("lock", (f"{i:016x}",)) for i in range(3)]

@@ -262,15 +262,18 @@ def members(job: Job | JobGroup) -> tuple[Job, ...]:
 def run_group(group: JobGroup) -> list[Outcome]:
     """Run a group of jobs on a worker: :func:`run_job` for each, their integrations batched.
 
-    Holds every member's run lock (each lock file once, in order) while computing; members
-    with a good result (and no ``force``) are not recomputed. A member that fails, in its
-    build or its integration, fails alone: its failed result is written like any other.
-    Each member's ``job_time_s`` and ``cpu_time_s`` are its share of the group's.
+    Members with a good result (and no ``force``) are not recomputed. Each member's run
+    lock is held while that member is checked again and written, not while the group
+    computes: the members' run ids span many lock stripes (:data:`~flexrun.io.store
+    .RUN_LOCK_PREFIX`), and holding them all for the whole group made two workers wait
+    for each other's groups. So two sweeps that share a point and reach it at the same
+    moment may both compute it; the later one finds the earlier's result at its write and
+    keeps it (``computed=False``). A member that fails, in its build or its integration,
+    fails alone: its failed result is written like any other. Each member's
+    ``job_time_s`` and ``cpu_time_s`` are its share of the group's.
     """
-    import contextlib
-
     from flexrun.errors import StoreError
-    from flexrun.io.store import RUN_LOCK_PREFIX, Store
+    from flexrun.io.store import Store
     from flexrun.runner import simulate_batch
     from flexrun.util.jsonsafe import json_safe
 
@@ -280,37 +283,38 @@ def run_group(group: JobGroup) -> list[Outcome]:
     found: dict[int, Any] = {}
     results: dict[int, Any] = {}
     unwritten: StoreError | None = None
-    with contextlib.ExitStack() as locks:
-        # each distinct lock once (run ids share striped lock files), in one order
-        for stripe in sorted({j.run_id[:RUN_LOCK_PREFIX] for j in jobs}):
-            locks.enter_context(store.run_lock(stripe))
-        todo = []
-        for k, j in enumerate(jobs):
-            state = None if j.force else store.status(j.run_id)
-            if state is not None and state.ok:
-                found[k] = state
-            else:
-                todo.append(k)
-        start = time.perf_counter()
+    todo = []
+    for k, j in enumerate(jobs):
+        state = None if j.force else store.status(j.run_id)
+        if state is not None and state.ok:
+            found[k] = state
+        else:
+            todo.append(k)
+    start = time.perf_counter()
+    try:
+        out = simulate_batch([jobs[k].config for k in todo], allow_large=True,
+                             analyze=group.jobs[0].analyze)
+    except Exception:  # noqa: BLE001 - not one member's fault: each on its own
+        out = [None] * len(todo)
+    for k, res in zip(todo, out, strict=True):
+        if res is None:
+            res = _simulate_safely(jobs[k].config, jobs[k].analyze)
+        elif isinstance(res, BaseException):
+            tb = "".join(traceback.format_exception(res))
+            res = _failed(jobs[k].config, res, time.perf_counter() - start, tb)
+        else:
+            res = _checked(res)
         try:
-            out = simulate_batch([jobs[k].config for k in todo], allow_large=True,
-                                 analyze=group.jobs[0].analyze)
-        except Exception:  # noqa: BLE001 - not one member's fault: each on its own
-            out = [None] * len(todo)
-        for k, res in zip(todo, out, strict=True):
-            if res is None:
-                res = _simulate_safely(jobs[k].config, jobs[k].analyze)
-            elif isinstance(res, BaseException):
-                tb = "".join(traceback.format_exception(res))
-                res = _failed(jobs[k].config, res, time.perf_counter() - start, tb)
-            else:
-                res = _checked(res)
-            try:
+            with store.run_lock(jobs[k].run_id):
+                state = None if jobs[k].force else store.status(jobs[k].run_id)
+                if state is not None and state.ok:   # another sweep wrote it meanwhile
+                    found[k] = state
+                    continue
                 store.write(res)
-            except StoreError as exc:  # full disk: this member and the rest are not kept
-                unwritten = exc
-                break
-            results[k] = res
+        except StoreError as exc:  # full disk: this member and the rest are not kept
+            unwritten = exc
+            break
+        results[k] = res
     share = (time.perf_counter() - t0) / len(jobs)
     cpu = (time.thread_time() - c0) / len(jobs)
     worker = _worker_name()
