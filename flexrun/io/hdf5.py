@@ -47,7 +47,13 @@ import numpy as np
 
 from flexrun.errors import StoreError
 from flexrun.io.atomic import write_bytes
-from flexrun.io.layout import VARIABLES, is_dimension_path, variable_info, write_datasets
+from flexrun.io.layout import (
+    VARIABLES,
+    is_dimension_path,
+    set_attr,
+    variable_info,
+    write_datasets,
+)
 from flexrun.io.validity import decode_attr, inspect_result
 from flexrun.provenance import flexrun_git, provenance
 from flexrun.util.timestamps import utc_timestamp
@@ -187,7 +193,7 @@ def write_file(path: str | Path, attrs: Mapping[str, Any], time: np.ndarray,
     with h5py.File(f"{path.name}.image", "w", driver="core", backing_store=False,
                    **file_opts) as f:
         for k, v in attrs.items():
-            f.attrs[k] = v
+            set_attr(f, k, v)
         n, n_modes = _sizes(attrs, static or {}, series)
         numeric = {k: v for k, v in (metrics or {}).items()
                    if v is not None and not isinstance(v, str | bytes)}
@@ -195,7 +201,7 @@ def write_file(path: str | Path, attrs: Mapping[str, Any], time: np.ndarray,
                        fletcher32=True)
         g = f.require_group("metrics")
         for k, v in (metrics or {}).items():
-            g.attrs[k] = _attr_value(v)
+            set_attr(g, k, _attr_value(v))
         f.flush()
         image = f.id.get_file_image()
     try:
