@@ -11,6 +11,7 @@ This is the Python API under ``flexrun simulate``::
 
 from __future__ import annotations
 
+import json
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -30,6 +31,7 @@ from flexrun.metrics import DEFAULT_SETTLE_BAND, rigid_end_effector, run_metrics
 from flexrun.registry import UnknownPlugin, controller_registry, input_registry, model_registry
 
 __all__ = ["RunResult", "Preflight", "preflight", "check_controller_options", "build_model",
+           "model_key", "MODEL_KEYS",
            "build_signal", "build_reference", "build_controller", "simulate", "simulate_batch",
            "run_to_store"]
 
@@ -81,16 +83,52 @@ class RunResult:
         return self.status == "ok"
 
 
+#: The config entries a model is built from (the Model contract: ``from_data`` depends on
+#: these alone); runs equal in them share one built model in a process.
+MODEL_KEYS = ("links", "joints", "payload", "n_modes", "basis")
+#: Models built in this process, by model name and MODEL_KEYS data (oldest first), with
+#: what has been found about each (the RK4 sub-steps by initial state and step). A sweep's
+#: pre-check fills it before the local workers fork, so they do not build again.
+_MODELS: dict[str, tuple[Any, dict]] = {}
+_MODELS_MAX = 1024
+
+
+def model_key(config: Config) -> str:
+    """The key of ``config``'s model in the process's model cache."""
+    data = config.resolved()
+    return json.dumps([config.model, {k: data.get(k) for k in MODEL_KEYS}], sort_keys=True)
+
+
 def build_model(config: Config):
-    """The model plugin named by ``config.model``, built from the config data."""
+    """The model plugin named by ``config.model``, built from the config data.
+
+    Built once per distinct model data in a process (:data:`MODEL_KEYS`): a model is not
+    changed after it is built (the Model contract), so runs share it.
+    """
+    key = model_key(config)
+    hit = _MODELS.get(key)
+    if hit is not None:
+        return hit[0]
     try:
         cls = model_registry.get(config.model)
     except UnknownPlugin as exc:
         raise ConfigError(str(exc), source=config.source, field="model") from None
     try:
-        return cls.from_data(config.resolved())
+        model = cls.from_data(config.resolved())
     except FlexrunError as exc:
         raise ConfigError(str(exc), source=config.source, field="model") from None
+    while len(_MODELS) >= _MODELS_MAX:
+        _MODELS.pop(next(iter(_MODELS)))
+    _MODELS[key] = (model, {})
+    return model
+
+
+def _memo(model) -> dict | None:
+    """The memo of a model in the cache (``None`` for a model built elsewhere)."""
+    for m, memo in reversed(_MODELS.values()):   # the model just built is last
+        if m is model:
+            return memo
+    return None
 
 
 def build_signal(config: Config, n: int) -> _inputs.InputSignal:
@@ -340,10 +378,17 @@ def _substeps(run: _Run) -> SubSteps | None:
     s = run.config.solver
     if s.method != "rk4":
         return None
+    memo = _memo(run.model)
+    key = ("substeps", run.x0.tobytes(), s.dt, s.check_step)
+    if memo is not None and key in memo:
+        return memo[key]
     try:
-        return rk4_substeps(run.model, run.x0, s.dt, s.check_step)
+        sub = rk4_substeps(run.model, run.x0, s.dt, s.check_step)
     except StepTooLarge as exc:
         raise ConfigError(str(exc), source=run.config.source, field="solver.dt") from None
+    if memo is not None:
+        memo[key] = sub
+    return sub
 
 
 def _integrate(run: _Run):

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 import re
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -82,7 +82,9 @@ class Manifest:
 
     def to_json(self) -> str:
         """The manifest as strict JSON (non-finite numbers as ``null``)."""
-        return json.dumps(json_safe(asdict(self)), indent=1, allow_nan=False)
+        # fields one level deep (asdict's recursive deep copy was most of a save's cost)
+        data = {f.name: getattr(self, f.name) for f in fields(self)}
+        return json.dumps(json_safe(data), indent=1, allow_nan=False)
 
     @classmethod
     def from_json(cls, text: str, where: str) -> Manifest:

@@ -46,7 +46,10 @@ class Model(ABC):
         ``joints``, ``payload``, ``n_modes`` and ``basis`` entries of a config (a preset's
         tables merged with the config's own; see ``docs/config.md``). Raise
         :class:`flexrun.errors.ModelError` for physically invalid data (the runner reports
-        it as a config error on the field ``model``).
+        it as a config error on the field ``model``). The model must depend on those five
+        entries alone and must not change after it is built: the runner builds one model
+        per distinct value of them in a process and shares it between runs (a sweep's
+        points, the batched members of a group).
 
     Attributes every run uses
     -------------------------

@@ -5,12 +5,12 @@ point the model or controller refuses (an RK4 step refused with ``check_step = "
 controller option the controller rejects, a plan that does not converge, a missing
 ``[reference]``) is exit code 2 naming the point and the field, with nothing written, as
 ``flexrun validate`` would say for that point alone. Points with the same model data share
-one built model.
+one built model, and the local workers, forked after the checks, inherit the built models
+and their RK4 step checks (:func:`flexrun.runner.build_model`).
 """
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Sequence
 
@@ -18,10 +18,7 @@ from flexrun.errors import ConfigError
 from flexrun.sweeps.build import Point
 from flexrun.sweeps.grammar import params_text
 
-__all__ = ["check_points", "MODEL_KEYS"]
-
-#: The config entries a model is built from (points equal in these share one model).
-MODEL_KEYS = ("model", "preset", "links", "joints", "payload", "n_modes", "basis")
+__all__ = ["check_points"]
 
 
 def check_points(points: Sequence[Point]) -> float:
@@ -42,18 +39,12 @@ def check_points(points: Sequence[Point]) -> float:
         The first point that would be refused: ``point N (param=value, ...): <reason>``,
         with the field of the reason.
     """
-    from flexrun.runner import build_model, preflight
+    from flexrun.runner import preflight
 
     start = time.perf_counter()
-    models: dict[str, object] = {}
     for p in points:
-        data = p.config.resolved()
-        key = json.dumps({k: data.get(k) for k in MODEL_KEYS}, sort_keys=True)
-        try:
-            model = models.get(key)
-            if model is None:
-                model = models[key] = build_model(p.config)
-            preflight(p.config, allow_large=True, model=model)  # the planner checked limits
+        try:   # points with equal model data share one model (runner.build_model's cache)
+            preflight(p.config, allow_large=True)  # the planner checked the limits
         except ConfigError as exc:
             where = f"point {p.index}" + (f" ({params_text(p.params)})" if p.params else "")
             raise ConfigError(f"{where}: {exc.message}", source=exc.source,
