@@ -36,7 +36,7 @@ from pydantic import (
 from flexrun.errors import ConfigError
 from flexrun.integrators import METHODS
 from flexrun.models.presets import ALIASES, PRESETS, preset_data
-from flexrun.registry import input_registry
+from flexrun.registry import controller_registry, input_registry
 from flexrun.util.suggest import did_you_mean
 from flexrun.util.tomlvalues import MAX_DEPTH, parse_literal, too_deep
 from flexrun.version import MODEL_VERSION
@@ -707,8 +707,6 @@ def json_schema() -> dict:
     with description, default and unit) and no others are allowed. The option models sit
     in ``$defs`` as ``<ControllerClass>Options``.
     """
-    from flexrun.registry import controller_registry
-
     schema = Config.model_json_schema(ref_template="#/$defs/{model}")
     defs = schema.setdefault("$defs", {})
     common = defs["ControllerConfig"]["properties"]

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flexrun.errors import ModelError, StepTooLarge
-from flexrun.inputs import InputSignal
+from flexrun.inputs import InputSignal, constant
 from flexrun.models._jit import kernels
 from flexrun.models.chain import Chain
 
@@ -250,7 +250,6 @@ def integrate(chain: Chain, x0: np.ndarray, t_end: float, *, method: str = "rk4"
     n = chain.n
     signal = signal or InputSignal(tuple())
     if signal.n == 0:
-        from flexrun.inputs import constant
         signal = constant(n, 0.0)
     if t_out is None:
         n_out = int(round(t_end / dt))

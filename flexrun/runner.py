@@ -24,8 +24,10 @@ from flexrun import inputs as _inputs
 from flexrun.compilation import structure_label
 from flexrun.compilation import watch as watch_compilation
 from flexrun.config import Config, config_hash, load_config, run_id
+from flexrun.controllers.options import validate_options
 from flexrun.errors import ConfigError, FlexrunError, RunTimeout
 from flexrun.integrators import StepTooLarge, SubSteps, integrate, rk4_substeps
+from flexrun.io.hdf5 import write_result
 from flexrun.limits import check_run
 from flexrun.metrics import DEFAULT_SETTLE_BAND, rigid_end_effector, run_metrics
 from flexrun.registry import UnknownPlugin, controller_registry, input_registry, model_registry
@@ -169,8 +171,6 @@ def check_controller_options(config: Config) -> None:
     ConfigError
         Unknown controller, unknown option, or an option of the wrong type or choice.
     """
-    from flexrun.controllers.options import validate_options
-
     cls = _controller_class(config)
     model = getattr(cls, "Options", None)
     if model is not None:
@@ -238,6 +238,7 @@ def _closed_loop_metrics(config: Config, model, controller, reference) -> dict[s
     (docs/analysis.md); empty for open loop or when the linearisation cannot be formed."""
     if controller.is_open_loop:
         return {}
+    # here, not at the top: flexrun.analysis.api imports this module (an import cycle)
     from flexrun.analysis.api import closed_loop_metrics, closed_loop_of
 
     try:
@@ -248,6 +249,7 @@ def _closed_loop_metrics(config: Config, model, controller, reference) -> dict[s
 
 def _analysis(config: Config, model, controller, reference
               ) -> tuple[dict[str, Any], dict[str, str]]:
+    # here, not at the top: flexrun.analysis.api imports this module (an import cycle)
     from flexrun.analysis.api import ANALYSIS_UNITS, result_analysis
 
     data, pairs = result_analysis(config, model, controller, reference)
@@ -570,8 +572,6 @@ def _batch_key(run: _Run, structure: tuple) -> tuple | None:
 def run_to_store(config: Config, store: str | Path = "results", *, allow_large: bool = False,
                  analyze: bool = False) -> tuple[RunResult, Path]:
     """Simulate and write ``STORE/<run_id>.h5`` atomically. Returns the result and the path."""
-    from flexrun.io.hdf5 import write_result
-
     result = simulate(config, allow_large=allow_large, analyze=analyze)
     path = Path(store) / f"{result.run_id}.h5"
     write_result(result, path)

@@ -15,10 +15,11 @@ from typing import Any
 import numpy as np
 
 from flexrun.analysis.linearize import linearize_model
-from flexrun.analysis.summary import analyze_configuration, parse_pair
-from flexrun.config import Config, load_config, parse_config
+from flexrun.analysis.margins import closed_loop
+from flexrun.analysis.summary import analyze_configuration, complex_pairs, parse_pair
+from flexrun.config import Config, load_config, parse_config, parse_override
 from flexrun.errors import ConfigError, ModelError
-from flexrun.runner import build_model
+from flexrun.runner import build_controller, build_model, build_reference
 
 __all__ = ["linearize", "analyze", "model_of", "initial_theta", "parse_at", "THETA_KEY",
            "closed_loop_of", "closed_loop_dict", "closed_loop_metrics", "result_analysis",
@@ -108,9 +109,6 @@ def _finite(v: float | None) -> float | None:
 def closed_loop_of(config: Config, model, controller=None, reference=None):
     """The linearised closed loop of a controlled config about the reference's final
     configuration, at ``t = solver.t_end``; ``None`` for an open-loop config."""
-    from flexrun.analysis.margins import closed_loop
-    from flexrun.runner import build_controller, build_reference
-
     if reference is None:
         reference = build_reference(config)
     if controller is None:
@@ -125,8 +123,6 @@ def closed_loop_of(config: Config, model, controller=None, reference=None):
 
 def closed_loop_dict(cl, controller_name: str) -> dict:
     """The ``closed_loop`` entry of the JSON (infinite margins as ``null``)."""
-    from flexrun.analysis.summary import complex_pairs
-
     return {"controller": controller_name, "theta": [float(v) for v in cl.theta],
             "t": cl.t, "poles": complex_pairs(cl.poles), "max_real": cl.max_real,
             "stable": cl.stable, "tau_at_equilibrium": [float(v) for v in cl.tau0],
@@ -203,8 +199,6 @@ def result_analysis(config: Config, model, controller=None, reference=None
 
 def parse_at(text: str) -> list[float]:
     """``theta=[0.0, 1.2]`` (a TOML literal; nothing evaluated) -> the angles [rad]."""
-    from flexrun.config import parse_override
-
     path, value = parse_override(text)
     if path != [THETA_KEY] or not isinstance(value, list) or not all(
             isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from flexrun.analysis.linearize import rest_state
+from flexrun.analysis.linearize import linear_model, rest_state
 from flexrun.analysis.transfer import invariant_zeros, minimal_realization, sort_complex
 
 __all__ = ["LoopMargins", "ClosedLoop", "controller_gain", "closed_loop", "loop_margins",
@@ -316,8 +316,6 @@ def closed_loop(chain, controller, theta_f, t: float, linear=None) -> ClosedLoop
     linear : LinearModel, optional
         The chain's linear model about ``theta_f`` (computed when omitted).
     """
-    from flexrun.analysis.linearize import linear_model
-
     lm = linear or linear_model(chain, theta_f)
     nd = chain.n_dof
     x0 = np.concatenate([rest_state(chain, theta_f), np.zeros(nd + 2)])

@@ -13,8 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
+from flexrun.analysis.api import closed_loop_of, model_of
 from flexrun.analysis.frequencies import clamped_modes, link_deflection, pinned_modes
 from flexrun.analysis.linearize import linear_model
+from flexrun.errors import StoreError
+from flexrun.report.document import write_pdf, write_pngs
 from flexrun.report.style import PAGE_SIZE, PALETTE, ReportFigure, axis_label, parameter_unit
 from flexrun.version import __version__
 
@@ -230,8 +233,6 @@ def _mode_page(chain, conf: dict, subject: str, count: int = 4) -> ReportFigure:
 
 
 def _closed_loop_page(result: dict, model, config, subject: str) -> ReportFigure:
-    from flexrun.analysis.api import closed_loop_of
-
     cl = result["closed_loop"]
     loop = closed_loop_of(config, model)
     n = len(cl["loops"])
@@ -301,8 +302,6 @@ def output_format(output: Path, fmt: str | None) -> str:
     StoreError
         A directory given for a PDF, or an existing file for PNG pages.
     """
-    from flexrun.errors import StoreError
-
     output = Path(output)
     fmt = fmt or ("pdf" if output.suffix.lower() == ".pdf" else "png")
     if fmt == "pdf" and output.is_dir():
@@ -315,10 +314,6 @@ def output_format(output: Path, fmt: str | None) -> str:
 def write_report(config, overrides: Sequence[str], result: dict, output: Path,
                  fmt: str | None = None) -> Path:
     """Write the pages to ``output`` (a .pdf, or a directory of PNGs); returns the path."""
-    from flexrun.analysis.api import model_of
-    from flexrun.errors import StoreError
-    from flexrun.report.document import write_pdf, write_pngs
-
     cfg, model = model_of(config, overrides)
     output = Path(output)
     fmt = output_format(output, fmt)

@@ -7,8 +7,11 @@ from pathlib import Path
 
 import click
 
+from flexrun.analysis.api import analyze as run_analysis
+from flexrun.analysis.api import parse_at
 from flexrun.cli.common import handle_errors, main
 from flexrun.cli.simulate import set_option
+from flexrun.errors import ConfigError
 
 
 def _c(z) -> str:
@@ -89,22 +92,19 @@ def analyze(config: Path, overrides: tuple[str, ...], at: tuple[str, ...],
     """Linear analysis of CONFIG: pinned and clamped natural frequencies, poles and zeros of
     the torque-to-output transfer functions (non-minimum phase flagged), and for a
     controlled config the closed-loop poles and margins (docs/analysis.md)."""
-    from flexrun.analysis.api import analyze as run_analysis
-    from flexrun.analysis.api import parse_at
-
     if output is not None:
+        # deferred: the analysis pages (report package, matplotlib) load only with -o (cold start)
         from flexrun.analysis.pages import output_format
 
         fmt = output_format(output, fmt)       # refuse a bad -o before any work
     thetas = [parse_at(a) for a in at] or None
     sweep = None
     if sweep_at:
+        # deferred: the sweeps package loads only for sweep commands and --sweep-at (cold start)
         from flexrun.sweeps.grammar import parse_param
 
         axis = parse_param(sweep_at)
         if not axis.discrete:
-            from flexrun.errors import ConfigError
-
             raise ConfigError("needs discrete values (a list, range, linspace, ...)",
                               source=f"--sweep-at {sweep_at}")
         sweep = (axis.key, list(axis.values))
@@ -114,6 +114,7 @@ def analyze(config: Path, overrides: tuple[str, ...], at: tuple[str, ...],
     else:
         _print_text(result)
     if output is not None:
+        # deferred: the analysis pages (report package, matplotlib) load only with -o (cold start)
         from flexrun.analysis.pages import write_report
 
         written = write_report(config, overrides, result, output, fmt)

@@ -36,6 +36,7 @@ def animate(results: tuple[str, ...], store: Path, output: Path, fps: float,
     import matplotlib
 
     matplotlib.use("Agg")
+    # deferred: the report package loads only for this command (cold start)
     from flexrun.report.animation import write_animation
     from flexrun.report.runs import load_runs
 

@@ -44,6 +44,7 @@ def compare(baseline: str, new: str, store: Path, rtol: float | None, atol: floa
     Exit status: 0 all pass, 1 regression (or a missing or failed run), 2 the results
     cannot be compared (another schema or model, other shapes, a missing dataset).
     """
+    # deferred: the compare package loads only for this command (cold start)
     from flexrun.compare import DEFAULT_ATOL, DEFAULT_RTOL, compare_paths, parse_tolerance
     from flexrun.compare import parse_window as _parse_window
     from flexrun.io.store import Store

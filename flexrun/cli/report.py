@@ -40,6 +40,7 @@ def report(inputs: tuple[str, ...], output: Path, fmt: str | None, dpi: int, sep
     import matplotlib
 
     matplotlib.use("Agg")
+    # deferred: the report package (about 0.15 s) loads only for this command (cold start)
     from flexrun.report import write_report
 
     start = time.perf_counter()

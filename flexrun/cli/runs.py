@@ -8,8 +8,13 @@ from pathlib import Path
 
 import click
 
+from flexrun.catalogue import METRICS
 from flexrun.cli.common import echo, handle_errors, main, printable
 from flexrun.cli.common import store_option as _store_option
+from flexrun.errors import ConfigError, StoreError
+from flexrun.io.atomic import write_bytes
+from flexrun.io.store import Store
+from flexrun.io.validity import inspect_result
 
 store_option = _store_option()
 sweep_option = click.option("--sweep", "sweep_id", metavar="ID",
@@ -64,8 +69,6 @@ def _default_columns(df, sweep_keys: list[str]) -> list[str]:
 
 def _header(col: str) -> str:
     """A metric column's name with its unit from the catalogue (``peak_torque.0 [N m]``)."""
-    from flexrun.catalogue import METRICS
-
     info = METRICS.get(col.split(".", 1)[0])
     return f"{col} [{info.unit}]" if info is not None and info.unit else col
 
@@ -170,7 +173,6 @@ def ls(store: Path, sweep_id, where, columns, width) -> None:
     """One line per run (or per point of a sweep): every config field that varies, the
     key metrics with their units, a failed run's error under it. Columns that do not fit
     the terminal are left out and counted ("N more columns hidden")."""
-    from flexrun.io.store import Store
 
     st = Store(store)
     df = st.runs(sweep=sweep_id, where=where)
@@ -182,8 +184,6 @@ def ls(store: Path, sweep_id, where, columns, width) -> None:
         cols = [c.strip() for c in columns.split(",") if c.strip()]
         missing = [c for c in cols if c not in df.columns]
         if missing:
-            from flexrun.errors import ConfigError
-
             raise ConfigError(f"unknown column {missing[0]!r}", source="--columns")
     else:
         keys = []
@@ -195,6 +195,7 @@ def ls(store: Path, sweep_id, where, columns, width) -> None:
 
 
 def _show_sweep(st, m) -> None:
+    # deferred: the sweeps package loads only where a sweep is shown (cold start)
     from flexrun.sweeps.grammar import format_value
 
     echo(f"sweep {m.sweep_id}  ({st.manifest_path(m.sweep_id)})")
@@ -222,8 +223,6 @@ def _show_sweep(st, m) -> None:
 
 
 def _show_run(path: Path, verbose: bool = False) -> None:
-    from flexrun.errors import StoreError
-    from flexrun.io.validity import inspect_result
 
     v = inspect_result(path, path.stem)  # the planner's check: what it recomputes is bad
     if not v.whole:
@@ -271,7 +270,6 @@ def _show_run(path: Path, verbose: bool = False) -> None:
 def show(ident: str, store: Path, verbose: bool) -> None:
     """Details of a run (run id or a unique prefix, or a result file) or of a sweep (sweep
     id or manifest)."""
-    from flexrun.errors import StoreError
     from flexrun.io.store import Store
 
     st = Store(store)
@@ -297,7 +295,6 @@ def verify(store: Path, repair: bool) -> None:
     Exit code 0 when every file is whole (or, with --repair, the bad ones were moved aside),
     1 when a bad file is left in the store.
     """
-    from flexrun.io.store import Store
 
     st = Store(store)
     checked = st.verify()
@@ -338,8 +335,6 @@ def export(fmt: str, output: Path | None, series: bool, signals: str | None, wid
     or with --series their time series."""
     import io
 
-    from flexrun.errors import StoreError
-    from flexrun.io.atomic import write_bytes
     from flexrun.io.store import Store
 
     if not series and (fmt == "mat" or signals or wide):
@@ -353,11 +348,13 @@ def export(fmt: str, output: Path | None, series: bool, signals: str | None, wid
         paths = [st.root / f for f in df["file"].dropna()] if "file" in df.columns else []
         patterns = [x.strip() for x in signals.split(",") if x.strip()] if signals else None
         if fmt == "mat":
+            # deferred: the series export (pandas, scipy.io) loads only with --series (cold start)
             from flexrun.io.export import series_mat
 
             series_mat(paths, output, patterns)
             echo(f"{len(paths)} runs -> {output}", err=True)
             return
+        # deferred: the series export (pandas, scipy.io) loads only with --series (cold start)
         from flexrun.io.export import series_table
 
         df = series_table(paths, patterns, form="wide" if wide else "long")
@@ -407,7 +404,6 @@ def _list_paths(title: str, paths, root: Path, dry_run: bool) -> None:
 def rm(ids: tuple[str, ...], store: Path, sweep_id, where, dry_run: bool) -> None:
     """Delete runs: by run id or unique prefix, by --sweep, by --where (combined: the runs
     that match all). Manifests that listed them mark those points pending again."""
-    from flexrun.io.store import Store
 
     st = Store(store)
     chosen = st.select(ids, sweep=sweep_id, where=where)
@@ -429,7 +425,6 @@ def rm(ids: tuple[str, ...], store: Path, sweep_id, where, dry_run: bool) -> Non
 def gc(store: Path, dry_run: bool) -> None:
     """Clean the store: stale temporary files, orphaned lock files, and manifest points
     recorded as done whose result file is gone (back to pending)."""
-    from flexrun.io.store import Store
 
     st = Store(store)
     if not st.root.is_dir():

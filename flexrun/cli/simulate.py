@@ -9,6 +9,7 @@ from pathlib import Path
 import click
 import numpy as np
 
+from flexrun.catalogue import metric_info
 from flexrun.cli.common import (
     EXIT_FAILED,
     allow_large_option,
@@ -17,7 +18,15 @@ from flexrun.cli.common import (
     main,
     store_option,
 )
+from flexrun.config import json_schema, load_config, run_id
+from flexrun.io.hdf5 import read_result
+from flexrun.io.manifest import Manifest
+from flexrun.io.store import Store, result_files
+from flexrun.limits import wall_time_limit
 from flexrun.metrics import energy_warning
+from flexrun.registry import controller_registry, input_registry, model_registry
+from flexrun.runner import preflight
+from flexrun.runner import simulate as run_simulation
 
 set_option = click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
                           help="Override a config field (dotted path, TOML literal value). "
@@ -43,8 +52,6 @@ def _fmt(v) -> str:
 
 def _with_unit(name: str, value) -> str:
     """``"0.004, 0.002 rad"``: the value with its unit from the metric catalogue."""
-    from flexrun.catalogue import metric_info
-
     if isinstance(value, str):
         return value
     unit = metric_info(name, value).unit
@@ -74,10 +81,6 @@ def simulate(config: Path, store: Path, overrides: tuple[str, ...], quiet: bool,
     the check `flexrun sweep` uses) is reported as cached and not recomputed; --force
     recomputes it.
     """
-    from flexrun.config import load_config, run_id
-    from flexrun.io.store import Store
-    from flexrun.limits import wall_time_limit
-    from flexrun.runner import simulate as run_simulation
 
     cfg = load_config(config, overrides)
     st = Store(store)
@@ -150,8 +153,6 @@ def _print_cached(cfg, rid: str, path: Path, metrics: dict, quiet: bool) -> None
 def validate(config: Path, overrides: tuple[str, ...], allow_large: bool) -> None:
     """Check a CONFIG without running it: every check ``simulate`` makes before it
     integrates (limits, model, controller built, RK4 step and its sub-steps)."""
-    from flexrun.config import load_config, run_id
-    from flexrun.runner import preflight
 
     cfg = load_config(config, overrides)
     checked = preflight(cfg, allow_large=allow_large)
@@ -171,8 +172,6 @@ def validate(config: Path, overrides: tuple[str, ...], allow_large: bool) -> Non
 def info(results: tuple[str, ...], store: Path) -> None:
     """Summarise results: files, directories, run ids (or unique prefixes) and sweep ids of
     the store."""
-    from flexrun.io.manifest import Manifest
-    from flexrun.io.store import Store, result_files
 
     st = Store(store)
     files: list[Path] = []
@@ -194,7 +193,6 @@ def info(results: tuple[str, ...], store: Path) -> None:
 
 
 def _info_one(result: Path) -> None:
-    from flexrun.io.hdf5 import read_result
 
     r = read_result(result)
     a = r.attrs
@@ -219,8 +217,6 @@ def _info_one(result: Path) -> None:
 @handle_errors
 def schema() -> None:
     """Print the JSON schema of a config."""
-    from flexrun.config import json_schema
-
     click.echo(json.dumps(json_schema(), indent=2))
 
 
@@ -228,9 +224,6 @@ def schema() -> None:
 @handle_errors
 def plugins() -> None:
     """List the registered models, controllers and inputs."""
-    import flexrun  # noqa: F401  (registers the built-ins)
-    from flexrun.registry import controller_registry, input_registry, model_registry
-
     for reg in (model_registry, controller_registry, input_registry):
         click.echo(f"{reg.group}:")
         for name, source in reg.items():

@@ -17,7 +17,10 @@ from flexrun.cli.common import (
     main,
     store_option,
 )
+from flexrun.config import read_config_data
 from flexrun.errors import ConfigError
+from flexrun.io.store import Store
+from flexrun.limits import check_sweep_points
 
 EXIT_INTERRUPTED = 130
 
@@ -106,6 +109,7 @@ class _Progress:
             click.echo(text, err=True)
 
     def finished(self, point, outcome) -> None:
+        # deferred: the sweeps package loads only for sweep commands (cold start)
         from flexrun.sweeps.build import describe_point
 
         self.done += 1
@@ -129,6 +133,7 @@ class _Progress:
 
 
 def _print_plan(report, store) -> None:
+    # deferred: the sweeps package loads only for sweep commands (cold start)
     from flexrun.sweeps.grammar import format_value
     from flexrun.sweeps.planner import Action, format_diff
 
@@ -153,6 +158,7 @@ def _print_plan(report, store) -> None:
 
 
 def _print_summary(report, progress, rerun: str, quiet: bool) -> int:
+    # deferred: the sweeps package loads only for sweep commands (cold start)
     from flexrun.sweeps.grammar import format_value
     from flexrun.sweeps.planner import Action
 
@@ -203,8 +209,7 @@ def _summarise_large(config, params, overrides, allow_large) -> bool:
     Returns False (nothing printed) for a sweep small enough to list point by point.
     Raises the :class:`~flexrun.errors.LimitError` a real run would give.
     """
-    from flexrun.config import read_config_data
-    from flexrun.limits import check_sweep_points
+    # deferred: the sweeps package loads only for sweep commands (cold start)
     from flexrun.sweeps.build import sweep_size
 
     _, spec, n = sweep_size(read_config_data(config), str(config), list(params),
@@ -269,7 +274,7 @@ def sweep(config: Path, params, overrides, jobs, executor, scheduler, security_f
     where it stopped. Exit code 0 when every point is ok, 1 when any failed, 2 for a bad
     config or point (nothing is run then), 130 when interrupted.
     """
-    from flexrun.io.store import Store
+    # deferred: the sweeps package loads only for sweep commands (cold start)
     from flexrun.sweeps import Action, SweepEvent, load_sweep, parse_points, run_sweep
 
     if scheduler is not None and not scheduler.strip():
@@ -290,6 +295,7 @@ def sweep(config: Path, params, overrides, jobs, executor, scheduler, security_f
 
     backend = None
     if not dry_run:
+        # deferred: the sweeps package loads only for sweep commands (cold start)
         from flexrun.sweeps.executors import DaskPool, LocalPool
 
         if executor == "dask":

@@ -45,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from flexrun.config import to_toml
 from flexrun.errors import StoreError
 from flexrun.io.atomic import write_bytes
 from flexrun.io.layout import (
@@ -91,8 +92,6 @@ def _attr_value(v: Any) -> Any:
 
 def result_attrs(result) -> dict[str, Any]:
     """The root attributes of the result file of a :class:`flexrun.runner.RunResult`."""
-    from flexrun.config import to_toml
-
     a: dict[str, Any] = {
         "schema": SCHEMA,
         "run_id": result.run_id,
@@ -352,6 +351,7 @@ class ResultFile:
     def to_xarray(self, flat: bool = False):
         """The result as an xarray DataTree (or one Dataset with ``flat``); see
         :func:`flexrun.io.views.to_xarray`."""
+        # here, not at the top: flexrun.io.views imports this module (an import cycle)
         from flexrun.io.views import to_xarray
 
         return to_xarray(self, flat=flat)
@@ -359,6 +359,7 @@ class ResultFile:
     def to_dataframe(self, signals=None, form: str = "long"):
         """The time series as a pandas DataFrame, ``long`` (time, signal, index, value) or
         ``wide``; see :func:`flexrun.io.views.to_dataframe`."""
+        # here, not at the top: flexrun.io.views imports this module (an import cycle)
         from flexrun.io.views import to_dataframe
 
         return to_dataframe(self, signals=signals, form=form)

@@ -31,6 +31,8 @@ from typing import Any
 
 import numpy as np
 
+from flexrun.catalogue import metric_info as _catalogue
+
 __all__ = ["DIMENSIONS", "Variable", "VARIABLES", "variable_info", "metric_info",
            "coordinate_values", "is_dimension_path", "create_variable", "write_datasets",
            "set_attr"]
@@ -137,8 +139,6 @@ def metric_info(name: str, value: Any) -> Variable:
     Units and the link/joint axis come from the metric catalogue
     (:func:`flexrun.catalogue.metric_info`); a vector metric it does not list is per link.
     """
-    from flexrun.catalogue import metric_info as _catalogue
-
     info = _catalogue(name, value)
     if isinstance(value, str | bytes) or np.ndim(value) == 0:
         dims: tuple[str, ...] = ()

@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from flexrun.config import config_hash, run_id
 from flexrun.errors import ConfigError, StoreError
 from flexrun.io.atomic import atomic_write_text
 from flexrun.io.hdf5 import write_result
@@ -618,6 +619,7 @@ class Store:
             df = self._sweep_frame(sweep, {r["run_id"]: r for r in records})
         df = df[[c for c in _ordered(df.columns)]]
         if where:
+            # deferred: the query parser loads only when runs are filtered (cold start)
             from flexrun.io.query import where as _where
 
             df = df[_where(df, where).to_numpy()].reset_index(drop=True)
@@ -649,7 +651,7 @@ def failed_result(config, error: str, wall_time_s: float = 0.0):
     """A :class:`flexrun.runner.RunResult` with status ``failed``, ``error`` and no data."""
     import numpy as np
 
-    from flexrun.config import config_hash, run_id
+    # here, not at the top: flexrun.runner imports flexrun.io (an import cycle)
     from flexrun.runner import RunResult
 
     return RunResult(config, run_id(config), config_hash(config), "failed", error, np.empty(0),

@@ -25,7 +25,9 @@ from typing import Any
 import numpy as np
 
 from flexrun.errors import ConfigError, StoreError
+from flexrun.io.hdf5 import read_result
 from flexrun.io.layout import DIMENSIONS, coordinate_values, metric_info, variable_info
+from flexrun.io.store import Store
 
 __all__ = ["open_result", "to_xarray", "to_dataframe", "select_signals", "element_labels"]
 
@@ -51,9 +53,6 @@ def open_result(path_or_run_id: str | Path, store: str | Path = "results"):
     StoreError
         No such file or run, an ambiguous prefix, or not a flexrun result.
     """
-    from flexrun.io.hdf5 import read_result
-    from flexrun.io.store import Store
-
     p = Path(path_or_run_id)
     if p.exists() or p.suffix == ".h5":
         if not p.exists():

@@ -18,7 +18,9 @@ from typing import Any
 
 import numpy as np
 
+from flexrun.config import parse_config
 from flexrun.report.runs import Run
+from flexrun.runner import build_model
 
 __all__ = ["run_model", "arm_lines", "exaggeration", "modal_caption", "lengths_of"]
 
@@ -33,9 +35,6 @@ def run_model(run: Run) -> Any | None:
         return cached
     model = None
     try:
-        from flexrun.config import parse_config
-        from flexrun.runner import build_model
-
         cfg = {k: v for k, v in run.config.items() if k != "sweep"}
         model = build_model(parse_config(cfg, source=str(run.result.path)))
         if not hasattr(model, "modes"):

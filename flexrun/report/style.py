@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from flexrun.report.runs import Factor, Run, varied_factors
+from flexrun.report.runs import Factor, Run, common_label, varied_factors
 from flexrun.version import __version__
 
 __all__ = ["PAGE_SIZE", "Signal", "ReportFigure", "Overlay", "overlay_for", "new_figure",
@@ -186,8 +186,6 @@ def overlay_for(runs: Sequence[Run]) -> Overlay:
 
 def page_title(subject: str, runs: Sequence[Run], what: str = "") -> str:
     """``"Responses of Model IV bang-bang: link 1"``, naming the runs when they share a label."""
-    from flexrun.report.runs import common_label
-
     common = common_label(runs)
     head = f"{subject} of {common}" if common else subject
     return f"{head}: {what}" if what else head

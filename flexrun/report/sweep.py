@@ -33,6 +33,7 @@ from flexrun.report.style import (
     STYLES,
     Overlay,
     ReportFigure,
+    _sequential,
     axis_label,
     compact_ticks,
     new_figure,
@@ -152,8 +153,6 @@ def _fmt(y: np.ndarray) -> str:
 def _colouring(others: Sequence[Factor], n: int):
     """Colour of each run from the first other factor, and its legend or colour bar."""
     from matplotlib.lines import Line2D
-
-    from flexrun.report.style import _sequential
 
     if not others:
         return [PALETTE[0]] * n, None, None

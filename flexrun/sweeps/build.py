@@ -17,6 +17,7 @@ from flexrun.config import Config, parse_config, read_config_data, run_id
 from flexrun.errors import ConfigError, UnknownPlugin
 from flexrun.io.store import check_sweep_id
 from flexrun.limits import check_run, check_sweep_points
+from flexrun.registry import controller_registry, model_registry
 from flexrun.sweeps.grammar import params_text
 from flexrun.sweeps.spec import SweepSpec, parse_spec
 from flexrun.util.dotted import diff_flat, flatten
@@ -173,9 +174,6 @@ def build_sweep(data: dict, source: str = "config", params: list[str] = (),
 
 def _check_plugins(points: list[Point], source: str) -> None:
     """Every point names a registered model and controller (cheap, before anything runs)."""
-    import flexrun  # noqa: F401  (registers the built-ins)
-    from flexrun.registry import controller_registry, model_registry
-
     seen: set[tuple[str, str]] = set()
     for p in points:
         names = (p.config.model, p.config.controller.name)

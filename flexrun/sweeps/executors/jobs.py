@@ -15,6 +15,12 @@ import traceback
 from dataclasses import dataclass, field
 from typing import Any
 
+from flexrun.config import parse_config
+from flexrun.errors import FlexrunError, StoreError
+from flexrun.io.store import Store, failed_result
+from flexrun.runner import simulate, simulate_batch
+from flexrun.util.jsonsafe import json_safe
+
 __all__ = ["Job", "JobGroup", "Outcome", "batch_key", "group_jobs", "members", "run_job",
            "run_group", "record_failure", "warm_up", "single_threaded_blas"]
 
@@ -120,8 +126,6 @@ def _failed(config, exc: BaseException, wall_time_s: float, tb: str | None = Non
     """The failed result of a run that raised ``exc``: a flexrun error (a config the model
     or controller refuses, a limit) as its message alone, anything else with its traceback
     (a real crash, for whoever debugs it)."""
-    from flexrun.errors import FlexrunError
-    from flexrun.io.store import failed_result
 
     if isinstance(exc, FlexrunError):
         return failed_result(config, f"{type(exc).__name__}: {exc}", wall_time_s)
@@ -171,7 +175,6 @@ def _store_failure(job: Job, exc: Exception, job_time_s: float) -> Outcome:
 
 def _run_job(job: Job) -> Outcome:
     from flexrun.io.store import Store
-    from flexrun.util.jsonsafe import json_safe
 
     store = Store(job.store)
     t0, c0 = time.perf_counter(), time.thread_time()
@@ -274,7 +277,6 @@ def run_group(group: JobGroup) -> list[Outcome]:
     """
     from flexrun.errors import StoreError
     from flexrun.io.store import Store
-    from flexrun.runner import simulate_batch
     from flexrun.util.jsonsafe import json_safe
 
     store = Store(group.store)
@@ -341,9 +343,6 @@ def warm_up(config=None) -> None:
 
     Used as the pool initializer so that the first real job does not pay for it.
     """
-    from flexrun.config import parse_config
-    from flexrun.runner import simulate
-
     try:
         if config is None:
             config = parse_config({"preset": "IV"})
@@ -375,9 +374,6 @@ def single_threaded_blas() -> None:
 def record_failure(job: Job, message: str) -> Outcome:
     """Write ``job`` as a failed result (driver side: the worker could not)."""
     from filelock import Timeout
-
-    from flexrun.errors import StoreError
-    from flexrun.io.store import Store
 
     store = Store(job.store)
     store.clean_tmp([job.run_id])
