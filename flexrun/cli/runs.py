@@ -428,8 +428,6 @@ def gc(store: Path, dry_run: bool) -> None:
 
     st = Store(store)
     if not st.root.is_dir():
-        from flexrun.errors import StoreError
-
         raise StoreError(f"{store}: no such store directory")
     out = st.gc(dry_run=dry_run)
     _list_paths("temporary files", out.tmp, st.root, dry_run)
