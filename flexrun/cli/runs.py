@@ -173,7 +173,6 @@ def ls(store: Path, sweep_id, where, columns, width) -> None:
     """One line per run (or per point of a sweep): every config field that varies, the
     key metrics with their units, a failed run's error under it. Columns that do not fit
     the terminal are left out and counted ("N more columns hidden")."""
-
     st = Store(store)
     df = st.runs(sweep=sweep_id, where=where)
     _warn_problems(st)
@@ -270,8 +269,6 @@ def _show_run(path: Path, verbose: bool = False) -> None:
 def show(ident: str, store: Path, verbose: bool) -> None:
     """Details of a run (run id or a unique prefix, or a result file) or of a sweep (sweep
     id or manifest)."""
-    from flexrun.io.store import Store
-
     st = Store(store)
     path = st.resolve(ident)
     if path.is_dir():
@@ -295,7 +292,6 @@ def verify(store: Path, repair: bool) -> None:
     Exit code 0 when every file is whole (or, with --repair, the bad ones were moved aside),
     1 when a bad file is left in the store.
     """
-
     st = Store(store)
     checked = st.verify()
     bad = [(p, v) for p, v in checked if not v.whole]
@@ -335,7 +331,6 @@ def export(fmt: str, output: Path | None, series: bool, signals: str | None, wid
     or with --series their time series."""
     import io
 
-    from flexrun.io.store import Store
 
     if not series and (fmt == "mat" or signals or wide):
         raise click.UsageError("--format mat, --signals and --wide need --series")
@@ -404,7 +399,6 @@ def _list_paths(title: str, paths, root: Path, dry_run: bool) -> None:
 def rm(ids: tuple[str, ...], store: Path, sweep_id, where, dry_run: bool) -> None:
     """Delete runs: by run id or unique prefix, by --sweep, by --where (combined: the runs
     that match all). Manifests that listed them mark those points pending again."""
-
     st = Store(store)
     chosen = st.select(ids, sweep=sweep_id, where=where)
     _warn_problems(st)
@@ -425,7 +419,6 @@ def rm(ids: tuple[str, ...], store: Path, sweep_id, where, dry_run: bool) -> Non
 def gc(store: Path, dry_run: bool) -> None:
     """Clean the store: stale temporary files, orphaned lock files, and manifest points
     recorded as done whose result file is gone (back to pending)."""
-
     st = Store(store)
     if not st.root.is_dir():
         raise StoreError(f"{store}: no such store directory")

@@ -81,7 +81,6 @@ def simulate(config: Path, store: Path, overrides: tuple[str, ...], quiet: bool,
     the check `flexrun sweep` uses) is reported as cached and not recomputed; --force
     recomputes it.
     """
-
     cfg = load_config(config, overrides)
     st = Store(store)
     rid = run_id(cfg)
@@ -153,7 +152,6 @@ def _print_cached(cfg, rid: str, path: Path, metrics: dict, quiet: bool) -> None
 def validate(config: Path, overrides: tuple[str, ...], allow_large: bool) -> None:
     """Check a CONFIG without running it: every check ``simulate`` makes before it
     integrates (limits, model, controller built, RK4 step and its sub-steps)."""
-
     cfg = load_config(config, overrides)
     checked = preflight(cfg, allow_large=allow_large)
     click.echo(f"{config}: ok ({cfg.label}, {len(cfg.links)} links, {cfg.n_modes} modes, "
@@ -172,7 +170,6 @@ def validate(config: Path, overrides: tuple[str, ...], allow_large: bool) -> Non
 def info(results: tuple[str, ...], store: Path) -> None:
     """Summarise results: files, directories, run ids (or unique prefixes) and sweep ids of
     the store."""
-
     st = Store(store)
     files: list[Path] = []
     for item in results:

@@ -18,7 +18,7 @@ import numpy as np
 from flexrun.errors import StoreError
 from flexrun.io.hdf5 import ResultFile, read_result
 from flexrun.io.manifest import Manifest
-from flexrun.io.store import result_files
+from flexrun.io.store import Store, result_files
 from flexrun.util.dotted import flatten
 
 __all__ = ["Run", "column", "Factor", "Source", "load_runs", "resolve_input", "varied_factors",
@@ -185,8 +185,6 @@ def resolve_input(item: str | Path, store: str | Path = "results") -> Source:
         An input that is none of these, an ambiguous prefix, a directory or sweep without
         results.
     """
-    from flexrun.io.store import Store
-
     p = Store(store).resolve(item)
     if p.is_dir():
         found = result_files(p)

@@ -15,6 +15,7 @@ import time
 from collections.abc import Sequence
 
 from flexrun.errors import ConfigError
+from flexrun.runner import preflight
 from flexrun.sweeps.build import Point
 from flexrun.sweeps.grammar import params_text
 
@@ -39,8 +40,6 @@ def check_points(points: Sequence[Point]) -> float:
         The first point that would be refused: ``point N (param=value, ...): <reason>``,
         with the field of the reason.
     """
-    from flexrun.runner import preflight
-
     start = time.perf_counter()
     for p in points:
         try:   # points with equal model data share one model (runner.build_model's cache)

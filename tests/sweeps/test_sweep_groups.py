@@ -120,9 +120,8 @@ def test_a_group_holds_no_run_lock_while_it_computes(tmp_path, monkeypatch):
     while it is checked again and written."""
     import contextlib
 
-    import flexrun.runner
+    import flexrun.sweeps.executors.jobs as jobs
     from flexrun.config import parse_config
-    from flexrun.sweeps.executors.jobs import run_group
 
     held: list[str] = []
     seen: list[tuple[str, tuple]] = []
@@ -136,17 +135,17 @@ def test_a_group_holds_no_run_lock_while_it_computes(tmp_path, monkeypatch):
         finally:
             held.remove(run_id)
 
-    real = flexrun.runner.simulate_batch
+    real = jobs.simulate_batch
 
     def simulate_batch(configs, **kw):
         seen.append(("compute", tuple(held)))
         return real(configs, **kw)
 
     monkeypatch.setattr(Store, "run_lock", run_lock)
-    monkeypatch.setattr(flexrun.runner, "simulate_batch", simulate_batch)
+    monkeypatch.setattr(jobs, "simulate_batch", simulate_batch)
     configs = [parse_config({"preset": "I", "payload": {"mass": 0.1 * k},
                              "solver": {"t_end": 0.05}}) for k in range(3)]
-    outcomes = run_group(JobGroup(jobs=tuple(_jobs(tmp_path, configs))))
+    outcomes = jobs.run_group(JobGroup(jobs=tuple(_jobs(tmp_path, configs))))
     assert [o.status for o in outcomes] == ["ok"] * 3 and len(list(tmp_path.glob("*.h5"))) == 3
     assert seen[0] == ("compute", ())
     assert [s for s in seen[1:]] == [("lock", (f"{i:016x}",)) for i in range(3)]

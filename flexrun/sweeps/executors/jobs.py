@@ -111,8 +111,6 @@ def _worker_name() -> str:
 
 def _simulate_safely(config, analyze: bool = False):
     """:func:`flexrun.runner.simulate`, turning any exception into a failed result."""
-    from flexrun.runner import simulate
-
     start = time.perf_counter()
     try:
         # the planner checked the limits
@@ -126,7 +124,6 @@ def _failed(config, exc: BaseException, wall_time_s: float, tb: str | None = Non
     """The failed result of a run that raised ``exc``: a flexrun error (a config the model
     or controller refuses, a limit) as its message alone, anything else with its traceback
     (a real crash, for whoever debugs it)."""
-
     if isinstance(exc, FlexrunError):
         return failed_result(config, f"{type(exc).__name__}: {exc}", wall_time_s)
     first = f"{type(exc).__name__}: {exc}".splitlines()[0]
@@ -156,8 +153,6 @@ def run_job(job: Job | JobGroup) -> Outcome | list[Outcome]:
     the second finds the result done (``computed=False``) unless ``job.force``. A
     :class:`JobGroup` runs through :func:`run_group` (a list of outcomes).
     """
-    from flexrun.errors import StoreError
-
     t0 = time.perf_counter()
     try:
         return run_group(job) if isinstance(job, JobGroup) else _run_job(job)
@@ -174,7 +169,6 @@ def _store_failure(job: Job, exc: Exception, job_time_s: float) -> Outcome:
 
 
 def _run_job(job: Job) -> Outcome:
-    from flexrun.io.store import Store
 
     store = Store(job.store)
     t0, c0 = time.perf_counter(), time.thread_time()
@@ -275,10 +269,6 @@ def run_group(group: JobGroup) -> list[Outcome]:
     fails alone: its failed result is written like any other. Each member's
     ``job_time_s`` and ``cpu_time_s`` are its share of the group's.
     """
-    from flexrun.errors import StoreError
-    from flexrun.io.store import Store
-    from flexrun.util.jsonsafe import json_safe
-
     store = Store(group.store)
     t0, c0 = time.perf_counter(), time.thread_time()
     jobs = group.jobs
