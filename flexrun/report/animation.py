@@ -82,11 +82,19 @@ def write_animation(runs: Sequence[Run], output: str | Path, fps: float = 20.0,
     StoreError
         Unknown suffix, no ffmpeg for MP4, a run whose arm cannot be drawn, a write error.
     """
+    import matplotlib
+
+    # labels come from result files: drawn as plain text, never parsed as mathtext (a run
+    # named "a $x^$ b" would otherwise stop the animation with a mathtext error)
+    with matplotlib.rc_context({"text.parse_math": False}):
+        return _write_animation(runs, Path(output), fps, duration, t_end, scale, dpi)
+
+
+def _write_animation(runs, output: Path, fps, duration, t_end, scale, dpi):
     from matplotlib import animation
     from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
 
-    output = Path(output)
     writer_name = FORMATS.get(output.suffix.lower())
     if writer_name is None:
         raise StoreError(f"{output}: unknown animation format (use .gif or .mp4)")

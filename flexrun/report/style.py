@@ -417,10 +417,22 @@ def finish(ax, letter_index: int, title: str, xlabel: str, ylabel: str,
 
 def compact_ticks(ax, size: float = 8) -> None:
     """Tick labels of at most about five characters: a power-of-ten offset above the axis
-    for values below 1e-3 or above 1e4 (a log axis keeps its own labels)."""
+    for values below 1e-3 or above 1e4; a log axis is labelled 0.01, 0.1, 1, 10, 100, ...
+
+    Plain text only: a report draws with ``text.parse_math`` off (its labels come from
+    result files), so matplotlib's mathtext tick labels (``$\\mathdefault{10^{3}}$``)
+    would be drawn as written.
+    """
+    from matplotlib.ticker import FuncFormatter, LogFormatter
+
     ax.tick_params(labelsize=size)
+    for axis, scale in ((ax.xaxis, ax.get_xscale()), (ax.yaxis, ax.get_yscale())):
+        if scale == "log":
+            axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+            axis.set_minor_formatter(LogFormatter(labelOnlyBase=False,
+                                                  minor_thresholds=(1, 0.4)))
     if ax.get_yscale() == "linear":
-        ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 4), useMathText=True)
+        ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 4), useMathText=False)
     ax.yaxis.get_offset_text().set_fontsize(size - 1)
 
 

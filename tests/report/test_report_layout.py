@@ -35,11 +35,20 @@ def sweeps(tmp_path_factory, base):
 
 
 def _renderer(fig):
+    """Drawn as ``flexrun report`` draws it: with ``text.parse_math`` off."""
+    import matplotlib
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     canvas = FigureCanvasAgg(fig)
-    canvas.draw()
+    with matplotlib.rc_context({"text.parse_math": False}):
+        canvas.draw()
     return canvas.get_renderer()
+
+
+def _tick_labels(fig) -> list[str]:
+    return [t.get_text() for ax in fig.axes for axis in (ax.xaxis, ax.yaxis)
+            for t in axis.get_ticklabels(which="both") + [axis.get_offset_text()]
+            if t.get_visible() and t.get_text()]
 
 
 def _texts(fig):
@@ -70,6 +79,10 @@ def check_page(page) -> None:
     fig = page.figure
     r = _renderer(fig)
     frame = fig.bbox
+    # tick labels are plain text: mathtext ("$\\mathdefault{10^{3}}$") would be drawn as
+    # written, since the report does not parse its texts as math
+    for label in _tick_labels(fig):
+        assert "$" not in label and "mathdefault" not in label, (page.name, label)
     # every text: figure texts, titles, axis labels, legend entries, tick labels drawn
     for t in _texts(fig):
         assert _inside(t.get_window_extent(r), frame), (page.name, t.get_text()[:60])
@@ -196,3 +209,20 @@ def test_categorical_comparison_pages_are_readable(model1, model2):
     assert all(not ax.lines for ax in sweep.figure.axes)
     for page in pages:
         check_page(page)
+
+
+def test_labels_with_dollar_signs_are_drawn_as_written(simulate_case, tmp_path):
+    """A run named with an unbalanced mathtext ("$x^$") is text, not math: the report and
+    the animation draw it as written (mathtext would stop them with a parse error)."""
+    from flexrun.report.animation import write_animation
+    from flexrun.report.runs import load_runs
+
+    path = simulate_case("model1_bangbang", "solver.t_end=0.2", 'name="bad $x^$ label"')
+    runs = load_runs([path])
+    assert runs[0].base_label.startswith("bad $x^$")
+    out, frames, _ = write_animation(runs, tmp_path / "arm.gif", fps=10, dpi=30)
+    assert frames >= 2 and out.stat().st_size > 0
+    from flexrun.report.document import write_report
+
+    written = write_report([path], tmp_path / "report.pdf", store=tmp_path)
+    assert written[0].stat().st_size > 0
