@@ -282,7 +282,8 @@ def _closed_loop_page(result: dict, model, config, subject: str) -> ReportFigure
 
 def analysis_pages(config, model, result: dict) -> list[ReportFigure]:
     """Every page for an analysis ``result`` of ``config`` (built ``model``)."""
-    subject = config.label
+    # the one free text on the pages: a literal "$" (mathtext is on for the tick labels)
+    subject = config.label.replace("$", r"\$")
     conf = result["configurations"][0]
     lm = linear_model(model, conf["theta"])
     pages = [_frequency_page(result, subject)]

@@ -100,3 +100,12 @@ def test_report_pages_pdf_and_png(tmp_path):
     assert r.exit_code == 0 and sorted(p.name for p in png.iterdir()) == names
     r = run("analyze", M1, "-o", png, "--format", "pdf")
     assert r.exit_code == 2 and r.output.startswith("error: ")
+
+
+def test_report_pages_draw_a_dollar_in_the_name_as_written(tmp_path):
+    """The config's name is text on every page: an unbalanced "$" is not mathtext."""
+    png = tmp_path / "pages"
+    r = run("analyze", M1, "--set", 'name="bad $x^$ label"', "--pair", "tau1:ee_y", "-o",
+            png, "--format", "png")
+    assert r.exit_code == 0, r.output
+    assert len(list(png.glob("*.png"))) == 4
