@@ -10,6 +10,7 @@ from pathlib import Path
 import click
 
 from flexrun.errors import ConfigError, FlexrunError, StoreError, SweepChanged
+from flexrun.util.blas import single_threaded_blas
 from flexrun.version import __version__
 
 __all__ = ["main", "handle_errors", "printable", "echo", "allow_large_option", "store_option",
@@ -70,3 +71,4 @@ def handle_errors(fn):
 @click.version_option(__version__, prog_name="flexrun")
 def main() -> None:
     """flexrun: batch simulation of planar manipulators with flexible links and joints."""
+    single_threaded_blas()   # small matrices: a BLAS pool only spins (flexrun.util.blas)

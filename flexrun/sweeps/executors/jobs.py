@@ -19,6 +19,7 @@ from flexrun.config import parse_config
 from flexrun.errors import FlexrunError, StoreError
 from flexrun.io.store import Store, failed_result
 from flexrun.runner import simulate, simulate_batch
+from flexrun.util.blas import single_threaded_blas
 from flexrun.util.jsonsafe import json_safe
 
 __all__ = ["Job", "JobGroup", "Outcome", "batch_key", "group_jobs", "members", "run_job",
@@ -345,20 +346,6 @@ def warm_up(config=None) -> None:
             if isinstance(cause, KeyboardInterrupt | SystemExit):
                 raise cause from None
             cause = cause.__cause__ or cause.__context__
-
-
-def single_threaded_blas() -> None:
-    """Limit the BLAS/OpenMP libraries loaded so far to one thread (threadpoolctl).
-
-    One worker per core is the parallelism; a BLAS pool per worker on top of it (OpenBLAS
-    spins its threads between calls) made two workers on two cores as slow as one.
-    """
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover - a declared dependency
-        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-        return
-    threadpool_limits(1)
 
 
 def record_failure(job: Job, message: str) -> Outcome:
