@@ -406,10 +406,14 @@ def rm(ids: tuple[str, ...], store: Path, sweep_id, where, dry_run: bool) -> Non
     out = st.remove(chosen, dry_run=dry_run, drop_manifest=drop)
     _list_paths("result files", out.files, st.root, dry_run)
     _list_paths("manifests", out.manifests_removed, st.root, dry_run)
-    if out.manifests_updated:
-        click.echo(f"{'would update' if dry_run else 'updated'} {len(out.manifests_updated)} "
-                   "manifests (points of removed runs back to pending): "
-                   + ", ".join(printable(p.stem) for p in out.manifests_updated))
+    _list_manifests(out.manifests_updated, "points of removed runs", dry_run)
+
+
+def _list_manifests(paths, which: str, dry_run: bool) -> None:
+    """``updated N manifests (<which> back to pending): a, b``, when there are any."""
+    if paths:
+        click.echo(f"{'would update' if dry_run else 'updated'} {len(paths)} manifests "
+                   f"({which} back to pending): " + ", ".join(printable(p.stem) for p in paths))
 
 
 @runs.command("gc")
@@ -425,9 +429,6 @@ def gc(store: Path, dry_run: bool) -> None:
     out = st.gc(dry_run=dry_run)
     _list_paths("temporary files", out.tmp, st.root, dry_run)
     _list_paths("lock files", out.locks, st.root, dry_run)
-    if out.manifests_updated:
-        click.echo(f"{'would update' if dry_run else 'updated'} {len(out.manifests_updated)} "
-                   "manifests (points whose result file is missing back to pending): "
-                   + ", ".join(printable(p.stem) for p in out.manifests_updated))
+    _list_manifests(out.manifests_updated, "points whose result file is missing", dry_run)
     if not (out.tmp or out.locks or out.manifests_updated):
         click.echo(f"{store}: nothing to clean")
