@@ -32,7 +32,7 @@ import numpy as np
 from flexrun.errors import StoreError
 from flexrun.io.manifest import Manifest
 from flexrun.io.store import RunState, Store
-from flexrun.results.layout import DIMENSIONS, coordinate_values, metric_info, variable_info
+from flexrun.results.layout import DIMENSIONS, coordinate_values, metric_variable, variable_info
 
 __all__ = ["SweepResults", "open_sweep", "signal_name"]
 
@@ -171,7 +171,7 @@ class SweepResults:
                         names[k] = v
         out: dict[str, Any] = {}
         for name, example in names.items():
-            info = metric_info(name, np.asarray(example, float))
+            info = metric_variable(name, np.asarray(example, float))
             extra = info.dims[:1] if np.ndim(example) == 1 else ()
             width = (len(example),) if extra else ()
             if extra and width[0] != n_links:

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from flexrun.errors import ConfigError, StoreError
-from flexrun.results.layout import DIMENSIONS, coordinate_values, metric_info, variable_info
+from flexrun.results.layout import DIMENSIONS, coordinate_values, metric_variable, variable_info
 
 __all__ = ["to_xarray", "to_dataframe", "select_signals", "element_labels"]
 
@@ -76,7 +76,7 @@ def _groups(result) -> dict[str, dict[str, tuple]]:
     for k, v in result.metrics.items():
         if isinstance(v, str):
             continue
-        info = metric_info(k, v)
+        info = metric_variable(k, v)
         metrics[k] = (info.dims, np.asarray(v), {"units": info.units,
                                                   "long_name": info.long_name})
     if metrics:

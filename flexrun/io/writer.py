@@ -16,7 +16,7 @@ from flexrun.results.layout import (
     NOT_A_VARIABLE,
     Variable,
     coordinate_values,
-    metric_info,
+    metric_variable,
     variable_info,
 )
 
@@ -224,7 +224,7 @@ def write_datasets(f, time, series: Mapping[str, Any], static: Mapping[str, Any]
         items.append((key, arr, variable_info(key, arr.shape, n, n_modes)))
     for key, value in metrics.items():
         value = value if isinstance(value, str) else np.asarray(value)
-        items.append((f"metrics/{key}", value, metric_info(key, value)))
+        items.append((f"metrics/{key}", value, metric_variable(key, value)))
     time = np.asarray(time, float)
     groups: dict[str, list[str]] = {}
     for key, _, var in items:

@@ -32,7 +32,7 @@ import numpy as np
 
 from flexrun.results.catalogue import metric_info as _catalogue
 
-__all__ = ["DIMENSIONS", "Variable", "VARIABLES", "variable_info", "metric_info",
+__all__ = ["DIMENSIONS", "Variable", "VARIABLES", "variable_info", "metric_variable",
            "coordinate_values", "is_dimension_path", "REQUIRED", "REFERENCE", "DIMENSION_SIZES",
            "UNITS", "ANALYSIS_UNITS", "shape_symbols", "MAX_BYTES"]
 
@@ -176,7 +176,7 @@ def variable_info(path: str, shape: tuple[int, ...] | None = None, n: int | None
     return Variable(tuple(dims), info.units if info else "", long_name)
 
 
-def metric_info(name: str, value: Any) -> Variable:
+def metric_variable(name: str, value: Any) -> Variable:
     """Dimensions, unit and long name of metric ``name`` holding ``value``.
 
     Units and the link/joint axis come from the metric catalogue
