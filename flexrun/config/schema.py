@@ -43,7 +43,8 @@ from flexrun.util.text import CONTROL
 from flexrun.util.tomlvalues import MAX_DEPTH
 
 __all__ = ["Config", "LinkConfig", "JointConfig", "PayloadConfig", "InputConfig", "SolverConfig",
-           "InitialConfig", "ReferenceConfig", "MetricsConfig", "ControllerConfig", "check_label",
+           "InitialConfig", "ReferenceConfig", "MetricsConfig", "ControllerConfig", "MotionConfig",
+           "MOTION_PARAMETERS", "check_label",
            "MAX_DEPTH", "DT_MIN", "RTOL_MIN", "ATOL_MIN", "MAX_CONFIG_BYTES", "MAX_LABEL"]
 
 #: Largest config file read [bytes].
@@ -323,6 +324,63 @@ class MetricsConfig(_Strict):
         "which the run warns (default 0.5)", unit="-")
 
 
+#: The prescribed-motion profiles of ``[motion]`` and the parameters each takes.
+MOTION_PARAMETERS = {"spin-up": ("Omega", "T"), "quintic": ("thetaf", "t_d"),
+                     "table": ("t", "theta")}
+
+
+class MotionConfig(_Strict):
+    """Prescribed motion of rigid joints (docs/model.md, prescribed joint motion).
+
+    ``joint`` is one 1-based joint index or a list; ``type`` the profile: ``spin-up``
+    (``Omega`` [rad/s], ``T`` [s]), ``quintic`` (``thetaf`` [rad], ``t_d`` [s]) or ``table``
+    (``t`` [s], ``theta`` [rad]). A parameter is one value for every prescribed joint or a
+    list with one per joint (in the order of ``joint``); a table's ``theta`` is one column
+    (k,) for every joint or rows (k, m) of one value per joint.
+    """
+
+    joint: Annotated[int, Field(ge=1)] | list[Annotated[int, Field(ge=1)]] = _field(
+        description="the prescribed joint (1-based index of a rigid joint) or a list of them",
+        unit="-")
+    type: Literal["spin-up", "quintic", "table"] = _field(
+        description="spin-up (Omega, T), quintic (thetaf, t_d) or table (t, theta)")
+    Omega: FloatOrList | None = _field(None, description="spin-up: final rate (per joint "
+                                       "where a list)", unit="rad/s")
+    T: Positive | list[Positive] | None = _field(None, description="spin-up: duration of "
+                                                 "the spin-up (per joint where a list)",
+                                                 unit="s")
+    thetaf: FloatOrList | None = _field(None, description="quintic: final angle from the "
+                                        "initial one (per joint where a list)", unit="rad")
+    t_d: Positive | list[Positive] | None = _field(None, description="quintic: duration of "
+                                                   "the move (per joint where a list)",
+                                                   unit="s")
+    t: list[float] | None = _field(None, description="table: times (k,), strictly "
+                                   "increasing, k >= 2", unit="s")
+    theta: list[float] | list[list[float]] | None = _field(
+        None, description="table: angles (k,) for every joint or (k, m) one column per "
+        "joint; a cubic spline with zero end rates, held outside", unit="rad")
+
+    @field_validator("joint")
+    @classmethod
+    def _distinct(cls, v):
+        if isinstance(v, list) and (not v or len(set(v)) != len(v)):
+            raise ValueError("must be a joint index or a non-empty list of distinct indices")
+        return v
+
+    @field_validator("t")
+    @classmethod
+    def _increasing(cls, v):
+        if v is not None and (len(v) < 2 or any(b <= a for a, b in zip(v, v[1:],
+                                                                         strict=False))):
+            raise ValueError("table times t must be at least two, strictly increasing")
+        return v
+
+    @property
+    def joints(self) -> list[int]:
+        """The prescribed joints, 1-based, as a list."""
+        return self.joint if isinstance(self.joint, list) else [self.joint]
+
+
 class ControllerConfig(BaseModel):
     """Controller ``name`` (a registered controller) and its own options.
 
@@ -385,6 +443,8 @@ class Config(_Strict):
                                              "joints (docs/controllers.md)")
     shaper: Shaper | None = _field(None, description="input shaper of the open-loop input or "
                                    "the reference (docs/controllers.md)")
+    motion: MotionConfig | None = _field(None, description="prescribed motion of rigid "
+                                         "joints (docs/model.md, prescribed joint motion)")
     sweep: dict[str, Any] | None = _field(None, description="sweep definition (flexrun sweep; "
                                           "docs/sweeps.md), ignored by simulate")
     _source: str = PrivateAttr(default="config")
@@ -453,10 +513,7 @@ class Config(_Strict):
 
     def _check_control(self, n: int) -> None:
         """The control-study tables against the model (flexrun.config.control)."""
-        for i, j in enumerate(self.joints):
-            if j.friction is not None and getattr(j, "motion", None) is not None:
-                raise ValueError(f"joints.{i}.friction: joint {i} is prescribed (motion); "
-                                 "friction acts on a driven joint only")
+        self._check_motion(n)
         lists = {"sensor": (self.sensor, ("theta", "theta_dot", "alpha", "alpha_dot", "q",
                                           "q_dot", "encoder")),
                  "disturbance": (self.disturbance, ("t0", "amplitude", "std"))}
@@ -492,6 +549,56 @@ class Config(_Strict):
                                      f"elastic modes ({n} links x n_modes = {self.n_modes})")
         if self.controller.design is not None:
             self.design_config()
+
+    def _check_motion(self, n: int) -> None:
+        """``[motion]`` against the model and the other tables (docs/model.md, prescribed
+        joint motion). The input torque of a prescribed joint is checked on the built
+        signal (:func:`flexrun.run.build.build_motion`)."""
+        mo = self.motion
+        if mo is None:
+            return
+        for k in mo.joints:
+            if k > n:
+                raise ValueError(f"motion.joint: joint {k} does not exist (the model has {n} "
+                                 "joints)")
+            if self.joints[k - 1].type != "rigid":
+                raise ValueError(f"motion.joint: joint {k} is flexible; only a rigid joint's "
+                                 "angle can be prescribed")
+        for i, j in enumerate(self.joints):
+            if j.friction is not None:
+                why = ("it is prescribed (motion.joint); friction acts on a driven joint only"
+                       if i + 1 in mo.joints else "friction is not supported with [motion]")
+                raise ValueError(f"joints.{i}.friction: {why}")
+        if self.controller.name != "open-loop":
+            raise ValueError(f"controller.name: a run with [motion] is open loop; controller "
+                             f"{self.controller.name!r} would drive the prescribed joint "
+                             "too")
+        if self.disturbance is not None:
+            raise ValueError("disturbance: disturbance torques are not supported with "
+                             "[motion]")
+        m = len(mo.joints)
+        wanted = MOTION_PARAMETERS[mo.type]
+        for key in ("Omega", "T", "thetaf", "t_d", "t", "theta"):
+            v = getattr(mo, key)
+            if key not in wanted and v is not None:
+                raise ValueError(f"motion.{key}: not a parameter of a {mo.type} motion (it "
+                                 f"takes {' and '.join(wanted)})")
+            if key in wanted and v is None:
+                raise ValueError(f"motion.{key}: a {mo.type} motion needs {' and '.join(wanted)}")
+            if key in ("Omega", "T", "thetaf", "t_d") and isinstance(v, list) and len(v) != m:
+                raise ValueError(f"motion.{key} has {len(v)} values for {m} prescribed joints")
+        if mo.type == "table":
+            if len(mo.theta) != len(mo.t):
+                raise ValueError(f"motion.theta has {len(mo.theta)} rows for {len(mo.t)} "
+                                 "times")
+            rows = {len(r) if isinstance(r, list) else None for r in mo.theta}
+            if len(rows) > 1 or rows not in ({None}, {m}):
+                raise ValueError(f"motion.theta must be one angle per time or rows of {m} "
+                                 "(one per prescribed joint)")
+        rates = self.initial.theta_dot
+        if rates is not None and any(rates[k - 1] != 0.0 for k in mo.joints):
+            raise ValueError("initial.theta_dot: a prescribed joint starts at its profile's "
+                             "rate; leave it out or 0")
 
     def design_config(self) -> Config | None:
         """The config the controller is designed on (``[controller.design]`` merged into

@@ -152,6 +152,8 @@ def _batch_key(run: _Run, structure: tuple) -> tuple | None:
         return None
     if run.config.disturbance is not None or any(j.friction for j in run.config.joints):
         return None     # applied torques: integrated alone (simulate's path)
+    if run.motion is not None:
+        return None     # prescribed motion: integrated alone (simulate's path)
     kind = "open-loop" if run.law is None else (run.law.kind, run.law.sizes)
     sampling = run.config.controller.sampling if run.law is not None else ""
     return (structure, kind, sampling, float(s.dt), float(s.t_end),

@@ -15,10 +15,11 @@ from flexrun.controllers.options import validate_options
 from flexrun.errors import ConfigError, FlexrunError
 from flexrun.registry import UnknownPlugin, controller_registry, input_registry, model_registry
 from flexrun.simulation import inputs as _inputs
+from flexrun.simulation import prescribed as _prescribed
 
 __all__ = ["MODEL_KEYS", "model_key", "build_model", "model_memo", "build_signal",
            "build_reference", "check_controller_options", "build_design",
-           "build_controller"]
+           "build_controller", "build_motion"]
 
 
 #: The config entries a model is built from (the Model contract: ``from_data`` depends on
@@ -147,3 +148,53 @@ def build_controller(config: Config, model, reference):
     if design.n_dof != model.n_dof and not controller.is_open_loop:
         return ReducedDesign(controller, model)
     return controller
+
+
+def build_motion(config: Config, model, signal: _inputs.InputSignal
+                 ) -> _prescribed.Motion | None:
+    """The prescribed motion of ``config.motion`` (docs/model.md, prescribed joint motion),
+    or None without one.
+
+    The profile starts from the joint's initial angle (``initial.theta``; a table gives
+    its own). Checked here, where the model and the input are built: the model must be
+    the chain (its kernels solve the partitioned equations), the open-loop input must give
+    a prescribed joint no torque (its column of ``signal`` zero), and a table must start
+    at the joint's initial angle when ``initial.theta`` gives one.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``motion``, ``input`` or ``initial.theta``.
+    """
+    mo = config.motion
+    if mo is None:
+        return None
+    if getattr(model, "kernel_params", None) is None:
+        raise ConfigError(f"model {config.model!r} has no compiled chain kernels; a "
+                          "prescribed motion needs the chain", source=config.source,
+                          field="motion")
+    joints = [k - 1 for k in mo.joints]
+    for k in joints:
+        ch = signal.channels[k]
+        if np.any(ch.left != 0.0) or np.any(ch.right != 0.0):
+            raise ConfigError(f"joint {k + 1} is prescribed (motion.joint) and also gets an "
+                              "input torque; give it none (a zero column)",
+                              source=config.source, field="input")
+    theta0 = np.zeros(model.n) if config.initial.theta is None else np.asarray(
+        config.initial.theta, float)
+    try:
+        if mo.type == "spin-up":
+            motion = _prescribed.spin_up(joints, theta0[joints], mo.Omega, mo.T)
+        elif mo.type == "quintic":
+            motion = _prescribed.quintic(joints, theta0[joints], mo.thetaf, mo.t_d)
+        else:
+            motion = _prescribed.spline_table(joints, mo.t, mo.theta)
+    except FlexrunError as exc:
+        raise ConfigError(str(exc), source=config.source, field="motion") from None
+    start = motion(np.zeros(1))[0][0]
+    if config.initial.theta is not None and not np.allclose(start, theta0[joints],
+                                                            rtol=0.0, atol=1e-12):
+        raise ConfigError(f"the table starts joint {joints[0] + 1} at {start[0]:.6g} rad, "
+                          "not at its initial angle; leave the joint's initial angle out or "
+                          "equal", source=config.source, field="initial.theta")
+    return motion

@@ -32,6 +32,7 @@ from flexrun.run.analyze import closed_loop_metrics, closed_loop_of, result_anal
 from flexrun.run.build import (
     build_controller,
     build_model,
+    build_motion,
     build_reference,
     build_signal,
     check_controller_options,
@@ -40,6 +41,7 @@ from flexrun.run.build import (
 from flexrun.run.limits import check_run, check_substeps
 from flexrun.simulation.disturbances import applied_torques
 from flexrun.simulation.integrate import integrate
+from flexrun.simulation.prescribed import integrate_prescribed
 from flexrun.simulation.sensors import with_sensor
 from flexrun.simulation.shaping import apply_shaper
 from flexrun.simulation.stability import StepTooLarge, SubSteps, rk4_substeps
@@ -166,6 +168,7 @@ class _Run:
     busy_s: float = 0.0         # time spent on this run alone (batched runs)
     substeps: Any = None        # the RK4 SubSteps of a batched run
     shaper: Any = None          # the input shaper's Impulses ([shaper])
+    motion: Any = None          # the prescribed motion ([motion])
 
 
 def _prepare(config: Config, model, start: float, compiled: bool) -> _Run:
@@ -180,8 +183,11 @@ def _prepare(config: Config, model, start: float, compiled: bool) -> _Run:
     law = None
     if feedback is not None and compiled and config.solver.method == "rk4":
         law = reads.compiled_law()
+    motion = build_motion(config, model, signal)
+    if motion is not None:
+        x0 = motion.start(model, x0)
     return _Run(config, model, signal, reference, controller, x0, feedback, law, start,
-                shaper=shaper)
+                shaper=shaper, motion=motion)
 
 
 @dataclass(kw_only=True)
@@ -255,17 +261,19 @@ def _integrate(run: _Run):
     """``(IntegrationResult or None, error or None)``; a StepTooLarge is a ConfigError."""
     config, s = run.config, run.config.solver
     try:
+        if run.motion is not None:      # [motion]: the prescribed joints' rows dropped
+            integ = integrate_prescribed(run.model, run.x0, s.t_end, run.motion,
+                                         method=s.method, dt=s.dt, t_out=s.output_times(),
+                                         signal=run.signal, rtol=s.rtol, atol=s.atol,
+                                         check_step=s.check_step)
+            return _outcome(run, integ)
         integ = integrate(run.model, run.x0, s.t_end, method=s.method, dt=s.dt,
                           t_out=s.output_times(), signal=run.signal, feedback=run.feedback,
                           hold=config.controller.sampling == "zoh", rtol=s.rtol, atol=s.atol,
                           check_step=s.check_step, law=run.law,
                           saturation=config.controller.saturation,
                           applied=applied_torques(config, run.model))
-        if integ.success:
-            return integ, None
-        explain = getattr(run.model, "failure_message", None)
-        why = explain(integ.x) if explain is not None else None
-        return integ, why or integ.message
+        return _outcome(run, integ)
     except StepTooLarge as exc:
         raise ConfigError(str(exc), source=config.source, field="solver.dt") from None
     except RunTimeout:
@@ -274,6 +282,15 @@ def _integrate(run: _Run):
         return None, f"{type(exc).__name__}: {exc}"
     except (ArithmeticError, np.linalg.LinAlgError, ValueError) as exc:
         return None, f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"
+
+
+def _outcome(run: _Run, integ):
+    """``(integ, None)`` for a finished run, else ``(integ, why it failed)``."""
+    if integ.success:
+        return integ, None
+    explain = getattr(run.model, "failure_message", None)
+    why = explain(integ.x) if explain is not None else None
+    return integ, why or integ.message
 
 
 def _validity(config: Config, model, X, metrics: dict) -> str | None:
