@@ -13,11 +13,13 @@ import pytest
 from flexrun.controllers import _kernels as controller_kernels
 from flexrun.models import _compile, _jit
 from flexrun.models import _kernels as model_kernels
+from flexrun.models import prescribed
 from flexrun.simulation import closed_loop
 
 MODULES = {"models": (model_kernels, _jit.kernels),
            "controllers": (controller_kernels, controller_kernels.kernels),
-           "closed loop": (closed_loop, closed_loop.kernels)}
+           "closed loop": (closed_loop, closed_loop.kernels),
+           "prescribed": (prescribed, prescribed.kernels)}
 
 
 def _names(code: types.CodeType) -> set[str]:
