@@ -60,7 +60,9 @@ def spin_up_beam(kinematics: str, n_modes: int = 4) -> Chain:
 def spin_up_tip(kinematics: str, omega: float, t_end: float = 20.0, h: float = 2e-3,
                 n_modes: int = 4):
     """Tip deflection (N + 1,) along the prescribed spin-up (the modal rows integrated by
-    the compiled path kernel), and the times."""
+    the compiled path kernel), and the times. An integration independent of ``[motion]``
+    (flexrun.simulation.prescribed), which tests/simulation/test_prescribed.py and
+    tests/run/test_motion_run.py compare with it."""
     c = spin_up_beam(kinematics, n_modes)
     N = int(round(t_end / h))
     half = np.arange(2 * N + 1) * h / 2

@@ -339,19 +339,19 @@ class MotionConfig(_Strict):
     (k,) for every joint or rows (k, m) of one value per joint.
     """
 
-    joint: Annotated[int, Field(ge=1)] | list[Annotated[int, Field(ge=1)]] = _field(
+    joint: int | list[int] = _field(
         description="the prescribed joint (1-based index of a rigid joint) or a list of them",
         unit="-")
     type: Literal["spin-up", "quintic", "table"] = _field(
         description="spin-up (Omega, T), quintic (thetaf, t_d) or table (t, theta)")
     Omega: FloatOrList | None = _field(None, description="spin-up: final rate (per joint "
                                        "where a list)", unit="rad/s")
-    T: Positive | list[Positive] | None = _field(None, description="spin-up: duration of "
+    T: FloatOrList | None = _field(None, description="spin-up: duration of "
                                                  "the spin-up (per joint where a list)",
                                                  unit="s")
     thetaf: FloatOrList | None = _field(None, description="quintic: final angle from the "
                                         "initial one (per joint where a list)", unit="rad")
-    t_d: Positive | list[Positive] | None = _field(None, description="quintic: duration of "
+    t_d: FloatOrList | None = _field(None, description="quintic: duration of "
                                                    "the move (per joint where a list)",
                                                    unit="s")
     t: list[float] | None = _field(None, description="table: times (k,), strictly "
@@ -365,6 +365,15 @@ class MotionConfig(_Strict):
     def _distinct(cls, v):
         if isinstance(v, list) and (not v or len(set(v)) != len(v)):
             raise ValueError("must be a joint index or a non-empty list of distinct indices")
+        if min(v if isinstance(v, list) else [v]) < 1:
+            raise ValueError("joints are numbered from 1")
+        return v
+
+    @field_validator("T", "t_d")
+    @classmethod
+    def _positive(cls, v):
+        if v is not None and min(v if isinstance(v, list) else [v], default=1.0) <= 0:
+            raise ValueError("must be > 0")
         return v
 
     @field_validator("t")
