@@ -11,9 +11,8 @@ import types
 import pytest
 
 from flexrun.controllers import _kernels as controller_kernels
-from flexrun.models import _compile, _jit
+from flexrun.models import _compile, _jit, prescribed
 from flexrun.models import _kernels as model_kernels
-from flexrun.models import prescribed
 from flexrun.simulation import closed_loop
 
 MODULES = {"models": (model_kernels, _jit.kernels),
