@@ -151,9 +151,13 @@ def drive_rows_into(X, TAU, PV, pi, prm, ix, wf, sz, D):
 
 
 @kernel
-def prescribed_rk4_into(x0, h, n_steps, t_out, prm, ix, sig, pi, PV, sz, X, last):
+def prescribed_rk4_into(x0, h, n_steps, t_out, prm, ix, sig, pi, PV, sz, X, D, last):
     """Fixed-step RK4 of the partitioned equations from t = 0 over n_steps of h, sampled at
     ``t_out`` into X (rows NaN on entry), Q order in and out.
+
+    ``D`` (N, m) gets the driving torques of the output rows on the step grid (those of
+    the first stage of the step they start, the same state, prescription and one-sided
+    input); the other rows stay as they are (NaN on entry).
 
     ``PV`` (2 n_steps + 1, 3m) holds the prescription at the half steps ``k h / 2`` (the
     RK4 stages). The open-loop input ``sig`` (:func:`~flexrun.models._kernels.compact_input`)
@@ -185,10 +189,14 @@ def prescribed_rk4_into(x0, h, n_steps, t_out, prm, ix, sig, pi, PV, sz, X, last
     drive = np.empty(m)
     S = np.empty(scratch_size(pi, sz))
     wf = work(sz)
+    pending = np.empty(nout, dtype=np.int64)
+    npend = 0
     to_internal(x0, ix, x)
     jo = 0
     while jo < nout and t_out[jo] <= tol:
         X[jo] = x0
+        pending[npend] = jo
+        npend += 1
         jo += 1
     nfev = 0
     for step in range(n_steps):
@@ -197,6 +205,10 @@ def prescribed_rk4_into(x0, h, n_steps, t_out, prm, ix, sig, pi, PV, sz, X, last
         j = 2 * step
         input_into(sig, t, 1.0, tol, tau)
         prescribed_rhs_into(x, tau, pi, PV[j], prm, ix, wf, sz, S, drive, k1)
+        for p in range(npend):
+            for c in range(m):
+                D[pending[p], c] = drive[c]
+        npend = 0
         for a in range(nx):
             xs[a] = x[a] + 0.5 * h * k1[a]
         input_into(sig, t + 0.5 * h, 1.0, 0.0, tau)
@@ -223,6 +235,8 @@ def prescribed_rk4_into(x0, h, n_steps, t_out, prm, ix, sig, pi, PV, sz, X, last
         while jo < nout and t_out[jo] <= t1 + tol:
             if abs(t_out[jo] - t1) <= tol:
                 from_internal(xn, ix, X[jo])
+                pending[npend] = jo
+                npend += 1
             else:
                 if not have_f1:
                     input_into(sig, t1, -1.0, tol, tau)
@@ -240,6 +254,12 @@ def prescribed_rk4_into(x0, h, n_steps, t_out, prm, ix, sig, pi, PV, sz, X, last
                 from_internal(xo, ix, X[jo])
             jo += 1
         x, xn = xn, x
+    if npend:
+        input_into(sig, n_steps * h, 1.0, tol, tau)
+        prescribed_rhs_into(x, tau, pi, PV[2 * n_steps], prm, ix, wf, sz, S, drive, k1)
+        for p in range(npend):
+            for c in range(m):
+                D[pending[p], c] = drive[c]
     return jo, n_steps, nfev
 
 
@@ -354,6 +374,8 @@ def prescribed_rk4(x0, h, n_steps, t_out, P, sig, pi, PV):
     -------
     X : ndarray, shape (N, 2 n_dof + 2)
         NaN beyond the rows filled.
+    D : ndarray, shape (N, m)
+        The driving torques [N m] of the rows on the step grid (NaN elsewhere).
     n_filled, steps, nfev : int
     last : ndarray, shape (2 n_dof + 2,)
         The last finite state when the run stopped early (NaN otherwise).
@@ -361,11 +383,12 @@ def prescribed_rk4(x0, h, n_steps, t_out, P, sig, pi, PV):
     prm, ix, sz = _mk.prepare(P)
     x0 = np.ascontiguousarray(x0, dtype=float)
     X = np.full((t_out.shape[0], x0.shape[0]), np.nan)
+    D = np.full((t_out.shape[0], int(pi[0])), np.nan)
     last = np.full(x0.shape[0], np.nan)
     filled, steps, nfev = prescribed_rk4_into(
         x0, float(h), int(n_steps), np.ascontiguousarray(t_out, dtype=float), prm, ix, sig,
-        pi, np.ascontiguousarray(PV, dtype=float), sz, X, last)
-    return X, int(filled), int(steps), int(nfev), last
+        pi, np.ascontiguousarray(PV, dtype=float), sz, X, D, last)
+    return X, D, int(filled), int(steps), int(nfev), last
 
 
 _TAG = hashlib.sha1(Path(_model_source.__file__).read_bytes()).hexdigest()[:10]

@@ -293,21 +293,24 @@ def integrate_prescribed(chain: Chain, x0: np.ndarray, t_end: float, motion: Mot
         packed = signal.packed()
         sig = _mk.compact_input(packed, packed[0].shape[1])
         PV = motion.values(np.arange(2 * n_steps + 1) * (0.5 * h))
-        X, filled, steps, nfev, last = _pk.prescribed_rk4(x0, h, n_steps, t_out, P, sig, pi,
-                                                          PV)
+        X, D, filled, steps, nfev, last = _pk.prescribed_rk4(x0, h, n_steps, t_out, P, sig,
+                                                             pi, PV)
         ok = filled == len(t_out)
         msg = "finished" if ok else _failure_message((steps + 1) * h, last)
-        X = X[:filled]
+        X, D = X[:filled], D[:filled]
         extra = {"substeps": sub}
     else:
         X, ok, msg, nfev, steps = _adaptive(chain, x0, t_end, method, t_out, signal, motion,
                                             P, pi, rtol, atol)
+        D = np.full((len(X), motion.m), np.nan)
         extra = {}
     t = t_out[:len(X)]
     motion.impose(chain, t, X)
     tau = signal(t, side=1)
-    if len(t):
-        tau[:, list(motion.joints)] = _pk.drive_rows(X, tau, motion.values(t), P, pi)
+    off = np.flatnonzero(np.isnan(D).any(axis=1))      # rows between steps, adaptive rows
+    if off.size:
+        D[off] = _pk.drive_rows(X[off], tau[off], motion.values(t[off]), P, pi)
+    tau[:, list(motion.joints)] = D
     res = IntegrationResult(t, X, tau, ok, 0 if ok else -1, msg, nfev, steps, extra=extra)
     res.wall_time_s = time.perf_counter() - start
     return res
