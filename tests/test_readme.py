@@ -8,15 +8,16 @@ this test does not know fails it, so that the README stays runnable.
 
 from __future__ import annotations
 
-import os
 import re
 import shlex
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from click.testing import CliRunner
+
+from flexrun.cli import main
 
 REPO = Path(__file__).resolve().parents[1]
 README = (REPO / "README.md").read_text()
@@ -45,19 +46,17 @@ def _tour() -> list[list[str]]:
     return out
 
 
-def _env() -> dict:
-    env = dict(os.environ, MPLBACKEND="Agg")
-    env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")])
-    env.pop("COLUMNS", None)
-    return env
-
-
 def test_readme_has_a_tour_and_a_python_block():
     assert len(_tour()) >= 10 and _blocks("python")
 
 
-def test_tour_commands_run(tmp_path):
+def test_tour_commands_run(tmp_path, monkeypatch):
+    """Each command in-process (click's runner, as ``flexrun`` runs it; a fresh interpreter
+    per command would only add its start-up, which tests/test_lazy_import.py covers)."""
     (tmp_path / "experiments").symlink_to(REPO / "experiments")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+    monkeypatch.delenv("COLUMNS", raising=False)
     runs: list[Path] = []
     for args in _tour():
         filled = []
@@ -72,14 +71,15 @@ def test_tour_commands_run(tmp_path):
                 shutil.copy(runs[0], tmp_path / a)
             assert "<" not in a, f"README placeholder this test cannot fill: {a}"
             filled.append(a)
-        proc = subprocess.run([sys.executable, "-m", "flexrun", *filled], cwd=tmp_path,
-                              env=_env(), capture_output=True, text=True, timeout=600)
-        assert proc.returncode == 0, (f"flexrun {shlex.join(args)} exited "
-                                      f"{proc.returncode}:\n{proc.stdout}\n{proc.stderr}")
-        assert "Traceback" not in proc.stderr
+        res = CliRunner().invoke(main, filled)
+        if res.exception is not None and not isinstance(res.exception, SystemExit):
+            raise res.exception
+        assert res.exit_code == 0, (f"flexrun {shlex.join(args)} exited "
+                                    f"{res.exit_code}:\n{res.stdout}\n{res.stderr}")
+        assert "Traceback" not in res.stderr
         if filled[0] == "simulate":
-            found = re.search(r"^result:\s+(\S+\.h5)", proc.stdout, flags=re.M)
-            assert found, proc.stdout
+            found = re.search(r"^result:\s+(\S+\.h5)", res.stdout, flags=re.M)
+            assert found, res.stdout
             runs.append(tmp_path / found.group(1))
 
 

@@ -12,9 +12,13 @@ import signal
 import subprocess
 import sys
 import textwrap
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from click.testing import CliRunner
+
+from flexrun.cli import main
 
 BASE = """\
 name = "sweep test"
@@ -56,16 +60,42 @@ def cli_env() -> dict:
     return env
 
 
+@dataclass
+class Completed:
+    """What a CLI run returned: the fields of :class:`subprocess.CompletedProcess` the tests
+    read."""
+
+    returncode: int
+    stdout: str
+    stderr: str
+
+
 @pytest.fixture
-def run_cli(tmp_path):
-    """``run_cli("sweep", cfg, "--store", store, ...)`` -> CompletedProcess (a fresh process)."""
-    def run(*args, timeout=180, check=None):
-        proc = subprocess.run([sys.executable, "-m", "flexrun", *map(str, args)],
-                              cwd=tmp_path, env=cli_env(), capture_output=True, text=True,
-                              timeout=timeout)
+def run_cli(tmp_path, monkeypatch):
+    """``run_cli("sweep", cfg, "--store", store, ...)`` -> :class:`Completed`.
+
+    In-process (click's runner, cwd ``tmp_path``): the sweep's workers are real processes
+    all the same. ``fresh=True`` starts ``python -m flexrun`` instead, for a test about the
+    process itself (its start-up, its imports).
+    """
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+    monkeypatch.delenv("COLUMNS", raising=False)
+
+    def run(*args, timeout=180, check=None, fresh=False):
+        if fresh:
+            proc = subprocess.run([sys.executable, "-m", "flexrun", *map(str, args)],
+                                  cwd=tmp_path, env=cli_env(), capture_output=True, text=True,
+                                  timeout=timeout)
+            done = Completed(proc.returncode, proc.stdout, proc.stderr)
+        else:
+            res = CliRunner().invoke(main, [str(a) for a in args])
+            if res.exception is not None and not isinstance(res.exception, SystemExit):
+                raise res.exception
+            done = Completed(res.exit_code, res.stdout, res.stderr)
         if check is not None:
-            assert proc.returncode == check, proc.stdout + proc.stderr
-        return proc
+            assert done.returncode == check, done.stdout + done.stderr
+        return done
     return run
 
 
