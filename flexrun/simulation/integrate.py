@@ -284,7 +284,9 @@ def _rk4_closed_loop_compiled(chain, x0, t_end, dt, t_out, signal, law, hold, sa
 
 
 def _adaptive(chain, x0, t_end, method, t_out, signal, feedback, rtol, atol, flat=None,
-              disturbance=None):
+              disturbance=None, rhs=None, breaks=()):
+    """solve_ivp piecewise between the input's breakpoints (and ``breaks``); ``rhs(t, x,
+    tau)``, when given, replaces the chain's right-hand side (prescribed motion)."""
     from scipy.integrate import solve_ivp
 
     from flexrun.simulation.closed_loop import kernels as loop
@@ -293,6 +295,8 @@ def _adaptive(chain, x0, t_end, method, t_out, signal, feedback, rtol, atol, fla
     bps = signal.breakpoints()
     if disturbance is not None:
         bps = np.union1d(bps, disturbance.breakpoints())
+    if len(breaks):
+        bps = np.union1d(bps, np.asarray(breaks, float))
     edges = np.unique(np.concatenate([[0.0], bps[(bps > 0) & (bps < t_end)], [t_end]]))
     xs, ts = [], []
     nfev = 0
@@ -308,6 +312,8 @@ def _adaptive(chain, x0, t_end, method, t_out, signal, feedback, rtol, atol, fla
 
         def f(t, xx, tau=tau, mid=mid):
             xx = np.ascontiguousarray(xx)
+            if rhs is not None:
+                return rhs(t, xx, tau(t, xx))
             if flat is not None:
                 return loop.stage_rhs(t, 1 if t <= mid else -1, xx, tau(t, xx), P, flat)
             return kernels.rhs(xx, tau(t, xx), P)

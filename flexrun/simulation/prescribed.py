@@ -27,6 +27,7 @@ from flexrun.simulation.inputs import InputSignal, Quintic, constant
 from flexrun.simulation.integrate import (
     ADAPTIVE_METHODS,
     IntegrationResult,
+    _adaptive,
     _failure_message,
     _whole_steps,
 )
@@ -300,8 +301,12 @@ def integrate_prescribed(chain: Chain, x0: np.ndarray, t_end: float, motion: Mot
         X, D = X[:filled], D[:filled]
         extra = {"substeps": sub}
     else:
-        X, ok, msg, nfev, steps = _adaptive(chain, x0, t_end, method, t_out, signal, motion,
-                                            P, pi, rtol, atol)
+        def rhs(t, x, tau):
+            return _pk.prescribed_rhs(x, tau, P, pi, motion.values(np.array([t]))[0])[0]
+
+        res = _adaptive(chain, x0, t_end, method, t_out, signal, None, rtol, atol, rhs=rhs,
+                        breaks=motion.breaks)
+        X, ok, msg, nfev, steps = res.x, res.success, res.message, res.nfev, res.n_steps
         D = np.full((len(X), motion.m), np.nan)
         extra = {}
     t = t_out[:len(X)]
@@ -314,38 +319,3 @@ def integrate_prescribed(chain: Chain, x0: np.ndarray, t_end: float, motion: Mot
     res = IntegrationResult(t, X, tau, ok, 0 if ok else -1, msg, nfev, steps, extra=extra)
     res.wall_time_s = time.perf_counter() - start
     return res
-
-
-def _adaptive(chain, x0, t_end, method, t_out, signal, motion, P, pi, rtol, atol):
-    """solve_ivp piecewise between the input's and the motion's breakpoints:
-    ``(X, ok, message, nfev, steps)``."""
-    from scipy.integrate import solve_ivp
-
-    bps = np.union1d(signal.breakpoints(), np.asarray(motion.breaks, float))
-    edges = np.unique(np.concatenate([[0.0], bps[(bps > 0) & (bps < t_end)], [t_end]]))
-    xs = []
-    nfev = steps = 0
-    x = x0.copy()
-    for a, b in zip(edges[:-1], edges[1:], strict=True):
-        mid = 0.5 * (a + b)
-
-        def f(t, xx, mid=mid):
-            tau = signal(np.array([t]), side=1 if t <= mid else -1)[0]
-            return _pk.prescribed_rhs(xx, tau, P, pi, motion.values(np.array([t]))[0])[0]
-
-        last = b == edges[-1]
-        sel = (t_out >= a) & ((t_out <= b) if last else (t_out < b))
-        wanted = t_out[sel]
-        sol = solve_ivp(f, (a, b), x, method=method, rtol=rtol, atol=atol,
-                        t_eval=np.unique(np.concatenate([wanted, [b]])))
-        nfev += sol.nfev
-        steps += len(sol.t)
-        keep = np.isin(sol.t, wanted)
-        finite = np.all(np.isfinite(sol.y), axis=0)
-        if sol.status < 0 or not np.all(finite):
-            xs.append(sol.y.T[keep & finite])
-            return (np.concatenate(xs), False,
-                    f"{method} failed in [{a:g}, {b:g}] s: {sol.message}", nfev, steps)
-        xs.append(sol.y.T[keep])
-        x = sol.y[:, -1]
-    return np.concatenate(xs), True, "finished", nfev, steps
