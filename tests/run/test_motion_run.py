@@ -76,3 +76,14 @@ def test_sweep_over_omega(tmp_path):
               "--set", "solver.t_end=1.0")
     assert res.exit_code == 0, res.output
     assert "2 ok, 0 failed" in res.output
+
+
+def test_exact_fails_naming_the_link_when_the_slope_reaches_one():
+    """Spun up to 10 rad/s in 1 s, the beam bends past 90 degrees: the run fails with the
+    link named, no NaN stored."""
+    cfg = load_config(PHYSICS / "spin_up_10.toml", ["kinematics='exact'", "motion.T=1.0",
+                                                   "solver.t_end=3.0"])
+    r = simulate(cfg)
+    assert r.status == "failed" and r.error.startswith("link 1: the slope")
+    assert np.all(np.isfinite(r.data["inputs/torque"]))
+    assert np.all(np.isfinite(r.data["outputs/tip_deflection"]))
