@@ -5,6 +5,8 @@
 - :mod:`flexrun.models.chain`: the planar chain (parameters, coordinates, equations);
 - :mod:`flexrun.models.chain_model`: the chain as the registered model ``"chain"``;
 - :mod:`flexrun.models.presets`: the paper's Models I-IV as parameter presets;
+- :mod:`flexrun.models.prescribed`: the partitioned equations of prescribed joint motion and
+  their compiled RK4;
 - :mod:`flexrun.models._kernels`, :mod:`flexrun.models._jit`, :mod:`flexrun.models._compile`:
   the numerical kernels, their compiled versions, and the compile markers.
 
