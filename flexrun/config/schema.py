@@ -12,6 +12,7 @@ override values are parsed as TOML literals.
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -45,10 +46,16 @@ from flexrun.util.tomlvalues import MAX_DEPTH
 __all__ = ["Config", "LinkConfig", "JointConfig", "PayloadConfig", "InputConfig", "SolverConfig",
            "InitialConfig", "ReferenceConfig", "MetricsConfig", "ControllerConfig", "MotionConfig",
            "MOTION_PARAMETERS", "check_label",
-           "MAX_DEPTH", "DT_MIN", "RTOL_MIN", "ATOL_MIN", "MAX_CONFIG_BYTES", "MAX_LABEL"]
+           "MAX_DEPTH", "DT_MIN", "RTOL_MIN", "ATOL_MIN", "MAX_CONFIG_BYTES", "MAX_LABEL",
+           "MAX_GRAVITY", "MAX_TURN_PER_STEP"]
 
 #: Largest config file read [bytes].
 MAX_CONFIG_BYTES = 16 * 2**20
+#: Largest magnitude of ``gravity`` [m/s^2] (about 1000 g): beyond it a config is refused.
+MAX_GRAVITY = 1e4
+#: Most a ``[motion]`` spin-up may turn its joint in one RK4 step [rad] (RK4 integrates a
+#: rotation at rate Omega stably up to Omega dt = 2.83; at 1 it is 5e-3 rad off per step).
+MAX_TURN_PER_STEP = 1.0
 #: Smallest fixed step [s]: below it round-off dominates any step a model needs.
 DT_MIN = 1e-9
 #: Tolerance floors of the adaptive solvers (scipy's own floor on rtol is 100 eps).
@@ -356,7 +363,8 @@ class MotionConfig(_Strict):
                                                    unit="s")
     t: list[float] | None = _field(None, description="table: times (k,), strictly "
                                    "increasing, k >= 2", unit="s")
-    theta: list[float] | list[list[float]] | None = _field(
+    # elements as a union (not two list types): an error names the element, not a member
+    theta: list[float | list[float]] | None = _field(
         None, description="table: angles (k,) for every joint or (k, m) one column per "
         "joint; a cubic spline with zero end rates, held outside", unit="rad")
 
@@ -388,6 +396,29 @@ class MotionConfig(_Strict):
     def joints(self) -> list[int]:
         """The prescribed joints, 1-based, as a list."""
         return self.joint if isinstance(self.joint, list) else [self.joint]
+
+
+#: The field that sets a profile's rate, by type of motion (named by the step check).
+_RATE_KEY = {"spin-up": "Omega", "quintic": "thetaf", "table": "theta"}
+
+
+def _per_joint(v, m: int) -> list[float]:
+    return list(v) if isinstance(v, list) else [v] * m
+
+
+def _fastest_rate(mo: MotionConfig, theta0: list[float] | None) -> float:
+    """The largest rate [rad/s] of a ``[motion]`` profile (the quintic's peak 15/8 of its
+    mean rate; a table's steepest segment)."""
+    m = len(mo.joints)
+    if mo.type == "spin-up":
+        return max(abs(w) for w in _per_joint(mo.Omega, m))
+    if mo.type == "quintic":
+        start = [0.0 if theta0 is None else theta0[k - 1] for k in mo.joints]
+        return max(1.875 * abs(f - a) / d for f, a, d in zip(
+            _per_joint(mo.thetaf, m), start, _per_joint(mo.t_d, m), strict=True))
+    rows = [r if isinstance(r, list) else [r] for r in mo.theta]
+    return max(abs(b - a) / (t1 - t0) for r0, r1, t0, t1 in zip(
+        rows, rows[1:], mo.t, mo.t[1:], strict=False) for a, b in zip(r0, r1, strict=False))
 
 
 class ControllerConfig(BaseModel):
@@ -468,6 +499,9 @@ class Config(_Strict):
     def _gravity(cls, v):
         if v is not None and len(v) != 2:
             raise ValueError(f"gravity must be [g_x, g_y] (2 values), got {len(v)}")
+        if v is not None and math.hypot(*v) > MAX_GRAVITY:
+            raise ValueError(f"|g| = {math.hypot(*v):.3g} m/s^2 is not a gravity (at most "
+                             f"{MAX_GRAVITY:g} m/s^2, about 1000 g)")
         return v
 
     @field_validator("kinematics")
@@ -595,19 +629,45 @@ class Config(_Strict):
             if key in wanted and v is None:
                 raise ValueError(f"motion.{key}: a {mo.type} motion needs {' and '.join(wanted)}")
             if key in ("Omega", "T", "thetaf", "t_d") and isinstance(v, list) and len(v) != m:
-                raise ValueError(f"motion.{key} has {len(v)} values for {m} prescribed joints")
+                raise ValueError(f"motion.{key} has {len(v)} values for {m} prescribed "
+                                 f"joint{'s' if m != 1 else ''}")
         if mo.type == "table":
             if len(mo.theta) != len(mo.t):
                 raise ValueError(f"motion.theta has {len(mo.theta)} rows for {len(mo.t)} "
                                  "times")
             rows = {len(r) if isinstance(r, list) else None for r in mo.theta}
             if len(rows) > 1 or rows not in ({None}, {m}):
-                raise ValueError(f"motion.theta must be one angle per time or rows of {m} "
-                                 "(one per prescribed joint)")
+                raise ValueError(f"motion.theta: must be one angle per time or rows of {m} "
+                                 f"angle{'s' if m != 1 else ''} (one per prescribed joint)")
         rates = self.initial.theta_dot
         if rates is not None and any(rates[k - 1] != 0.0 for k in mo.joints):
             raise ValueError("initial.theta_dot: a prescribed joint starts at its profile's "
                              "rate; leave it out or 0")
+        if self.solver.method == "rk4":
+            self._check_motion_step(mo)
+
+    def _check_motion_step(self, mo: MotionConfig) -> None:
+        """An RK4 step must resolve the profile: the spin-up time, the quintic's duration
+        and the table's spacing at least one step ``solver.dt``, and a spin-up turning the
+        joint by less than :data:`MAX_TURN_PER_STEP` rad per step (the profile is sampled
+        at the half steps; a shorter one is not seen, and its driving torque is lost)."""
+        dt = self.solver.dt
+        scales = {"T": mo.T, "t_d": mo.t_d,
+                  "t": None if mo.t is None else [b - a for a, b in zip(mo.t, mo.t[1:],
+                                                                         strict=False)]}
+        for key, v in scales.items():
+            shortest = min(v if isinstance(v, list) else [v]) if v is not None else None
+            if shortest is not None and shortest < dt:
+                what = "spacing" if key == "t" else "time"
+                raise ValueError(f"motion.{key}: a {what} of {shortest:g} s is shorter than "
+                                 f"the RK4 step solver.dt = {dt:g} s, which cannot resolve "
+                                 "the profile; lengthen it or take a smaller dt")
+        fastest, key = _fastest_rate(mo, self.initial.theta), _RATE_KEY[mo.type]
+        if fastest * dt > MAX_TURN_PER_STEP:
+            raise ValueError(f"motion.{key}: the profile's rate of about {fastest:.3g} rad/s "
+                             f"turns the joint by {fastest * dt:.3g} rad per RK4 step "
+                             f"(solver.dt = {dt:g} s), more than {MAX_TURN_PER_STEP:g}; "
+                             "take a smaller dt")
 
     def design_config(self) -> Config | None:
         """The config the controller is designed on (``[controller.design]`` merged into

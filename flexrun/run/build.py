@@ -58,10 +58,35 @@ def build_model(config: Config):
         model = cls.from_data(config.resolved())
     except FlexrunError as exc:
         raise ConfigError(str(exc), source=config.source, field="model") from None
+    _check_physics(config, model)
     while len(_MODELS) >= _MODELS_MAX:
         _MODELS.pop(next(iter(_MODELS)))
     _MODELS[key] = (model, {})
     return model
+
+
+def _check_physics(config: Config, model) -> None:
+    """Refuse a model plugin that does not build the ``gravity`` and ``kinematics`` the
+    config asks for (its ``params`` say what it built; a plugin whose params have no such
+    entries is taken as the paper's model: no gravity, linear kinematics), rather than run
+    the paper's model under a config that says otherwise.
+
+    Raises
+    ------
+    ConfigError
+        On ``kinematics`` or ``gravity``, naming the model.
+    """
+    params = getattr(model, "params", None)
+    built = getattr(params, "kinematics", "linear")
+    wanted = config.kinematics or "linear"
+    if built != wanted:
+        raise ConfigError(f"model {config.model!r} does not implement kinematics "
+                          f"{wanted!r} (it built {built!r})", source=config.source,
+                          field="kinematics")
+    g = tuple(float(v) for v in getattr(params, "gravity", (0.0, 0.0)))
+    if g != tuple(float(v) for v in (config.gravity or (0.0, 0.0))):
+        raise ConfigError(f"model {config.model!r} does not implement gravity (it built "
+                          f"{list(g)})", source=config.source, field="gravity")
 
 
 def model_memo(model) -> dict | None:
@@ -191,6 +216,16 @@ def build_motion(config: Config, model, signal: _inputs.InputSignal
             motion = _prescribed.spline_table(joints, mo.t, mo.theta)
     except FlexrunError as exc:
         raise ConfigError(str(exc), source=config.source, field="motion") from None
+    except (ValueError, np.linalg.LinAlgError):   # the spline of a degenerate table
+        motion = None
+    if motion is not None:
+        knots = np.unique(np.concatenate([[0.0], np.asarray(motion.breaks, float)]))
+        with np.errstate(all="ignore"):
+            finite = all(np.all(np.isfinite(a)) for a in motion(knots))
+    if motion is None or not finite:
+        raise ConfigError("the profile is not finite (the table's times too close or its "
+                          "angles too large for a spline)", source=config.source,
+                          field=f"motion.{'t' if mo.type == 'table' else 'type'}")
     start = motion(np.zeros(1))[0][0]
     if config.initial.theta is not None and not np.allclose(start, theta0[joints],
                                                             rtol=0.0, atol=1e-12):
