@@ -18,6 +18,7 @@ from flexrun.cli.common import (
     store_option,
 )
 from flexrun.config import json_schema, load_config, run_id
+from flexrun.errors import FlexrunError
 from flexrun.io.hdf5 import read_result
 from flexrun.io.manifest import Manifest
 from flexrun.io.store import Store, result_files
@@ -156,8 +157,11 @@ def validate(config: Path, overrides: tuple[str, ...], allow_large: bool) -> Non
     integrates (limits, model, controller built, RK4 step and its sub-steps)."""
     cfg = load_config(config, overrides)
     checked = preflight(cfg, allow_large=allow_large)
-    click.echo(f"{config}: ok ({cfg.label}, {len(cfg.links)} links, {cfg.n_modes} modes, "
-               f"run id {run_id(cfg)})")
+    n = len(cfg.links)
+    physics = physics_summary(cfg.resolved())
+    click.echo(f"{config}: ok ({cfg.label}, {n} link{'s' if n != 1 else ''}, {cfg.n_modes} "
+               f"mode{'s' if cfg.n_modes != 1 else ''}"
+               f"{'; ' + physics if physics else ''}, run id {run_id(cfg)})")
     sub = checked.substeps
     if sub is not None and sub.count > 1:
         click.echo(f"note: dt = {sub.dt:g} s is above the largest stable RK4 step "
@@ -191,6 +195,35 @@ def info(results: tuple[str, ...], store: Path) -> None:
         _info_one(path)
 
 
+def physics_summary(data: dict) -> str:
+    """What a resolved config sets beyond the paper's model (docs/model.md, sections
+    14-17), as one phrase: ``kinematics exact; gravity [0, -9.81] m/s^2; motion spin-up of
+    joint 1``; empty for the paper's model.
+
+    Parameters
+    ----------
+    data : dict
+        A resolved config (:meth:`flexrun.config.Config.resolved`, or a result's stored
+        config).
+
+    Returns
+    -------
+    str
+    """
+    parts = []
+    if data.get("kinematics", "linear") != "linear":
+        parts.append(f"kinematics {data['kinematics']}")
+    g = data.get("gravity")
+    if g and any(v != 0 for v in g):
+        parts.append(f"gravity [{', '.join(f'{v:g}' for v in g)}] m/s^2")
+    mo = data.get("motion")
+    if mo:
+        joints = mo["joint"] if isinstance(mo["joint"], list) else [mo["joint"]]
+        parts.append(f"motion {mo['type']} of joint{'s' if len(joints) > 1 else ''} "
+                     f"{', '.join(map(str, joints))}")
+    return "; ".join(parts)
+
+
 def _info_one(result: Path) -> None:
 
     r = read_result(result)
@@ -200,6 +233,12 @@ def _info_one(result: Path) -> None:
               "wall_time_s", "compile_time_s", "flexrun_version"):
         if k in a:
             echo(f"  {k:<16}{a[k]}")
+    try:
+        physics = physics_summary(r.config_data())
+    except (FlexrunError, ValueError):   # an old or damaged config: the rest still shows
+        physics = None
+    if physics:
+        echo(f"  {'physics':<16}{physics}")
     if a.get("error"):
         echo(f"  {'error':<16}{a['error'].splitlines()[0]}")
     t = r.time
