@@ -49,6 +49,15 @@ def _zeros_text(zs: list) -> str:
                      for z in shown) or "none"
 
 
+def _print_static(st: dict) -> None:
+    """The static equilibrium under gravity the linear model is about (docs/model.md, 11)."""
+    click.echo("  static equilibrium under gravity (the linear model is about it):")
+    click.echo(f"    tip deflection [m]    {', '.join(f'{v:.4g}' for v in st['tip_deflection'])}")
+    click.echo(f"    holding torque [N m]  {', '.join(f'{v:.4g}' for v in st['tau'])}")
+    q = "; ".join(", ".join(f"{v:.4g}" for v in row) for row in st["q"])
+    click.echo(f"    q* (per link)         [{q}]")
+
+
 def _print_text(result: dict) -> None:
     for conf in result["configurations"]:
         th = ", ".join(f"{v:.4g}" for v in conf["theta"])
@@ -57,6 +66,8 @@ def _print_text(result: dict) -> None:
             head += "   (" + ", ".join(f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}"
                                        for k, v in conf["sweep"].items()) + ")"
         click.echo(head)
+        if conf.get("static"):
+            _print_static(conf["static"])
         p, c = conf["pinned"], conf["clamped"]
         click.echo(f"  pinned  [rad/s]   {', '.join(f'{w:.4g}' for w in p['omega_undamped'])}"
                    f"   ({_rigid(p['rigid_modes'])} removed)")

@@ -38,14 +38,19 @@ def rest_state(x, nd, q0):
 
 
 @kernel
-def slow_control(x, M, h, pos, vel, acc, jerk, Kps, Kvs, J_flex, S_def, th0, nd, use_f1):
+def slow_control(x, M, h, g, pos, vel, acc, jerk, Kps, Kvs, J_flex, S_def, th0, nd, use_f1,
+                 use_g):
     """Slow control of eq 106 and the quasi-steady state of the commanded acceleration.
 
     Parameters
     ----------
     x : (n_state,)
     M, h : (n_dof, n_dof), (n_dof,)
-        Mass matrix and velocity terms at the measured (theta, theta_dot), q = 0.
+        Mass matrix and velocity terms at the measured (theta, theta_dot), q = 0; ``h``
+        includes the gravity force ``dU_g/dQ`` there (zero without gravity).
+    g : (n_dof,)
+        The gravity force alone at the same configuration (``h`` at rest), read when
+        ``use_g``.
     pos, vel, acc, jerk : (n,)
         Reference and its derivatives at this time.
     Kps, Kvs : (n, n)
@@ -56,12 +61,17 @@ def slow_control(x, M, h, pos, vel, acc, jerk, Kps, Kvs, J_flex, S_def, th0, nd,
     th0 : int
         Index of theta_1 in Q (the link angles are contiguous).
     use_f1 : bool
-        Add the velocity terms f1 to the slow torque.
+        Add the velocity terms f1 to the slow torque (``h``'s theta rows: f1 plus the
+        gravity torque).
+    use_g : bool
+        Add the gravity torque ``g(theta)`` (``g``'s theta rows) when f1 is not added
+        (with f1 it is in ``h`` already).
 
     Returns
     -------
     tau : (n,)
-        ``M_r (v) [+ f1]`` with ``v = acc + Kps (pos - theta) + Kvs (vel - theta_dot)``.
+        ``M_r v + g(theta) [+ f1]`` with ``v = acc + Kps (pos - theta) + Kvs (vel -
+        theta_dot)`` (``g`` only with ``use_f1`` or ``use_g``).
     e_bar : (n_e,)
         Quasi-steady elastic coordinates for the acceleration v.
     e_bar_dot : (n_e,)
@@ -88,7 +98,12 @@ def slow_control(x, M, h, pos, vel, acc, jerk, Kps, Kvs, J_flex, S_def, th0, nd,
         s = J_flex[i] * v[i]
         for j in range(n):
             s += M[th0 + i, th0 + j] * v[j]
-        tau[i] = s + h[th0 + i] if use_f1 else s
+        if use_f1:
+            tau[i] = s + h[th0 + i]
+        elif use_g:
+            tau[i] = s + g[th0 + i]
+        else:
+            tau[i] = s
     gen = h.copy()          # generalised force of the motion: M[:, theta] v + h
     gen_dot = np.zeros(nd)
     for a in range(nd):

@@ -12,8 +12,9 @@ description):
 
 - ``"pd"``: a quintic reference, ``Kp``, ``Kd`` and the measured angles ``iy``;
 - ``"slow"``: the reference (a quintic, or a planned path's table), ``Kps``, ``Kvs``,
-  ``J_flex``, ``S_def``; with a fast part also ``S_z``, the gain schedule and (quasi-steady
-  state along the quintic) the quasi-steady table;
+  ``J_flex``, ``S_def``, the flag ``grav`` (add the gravity torque); with a fast part also
+  ``S_z``, the gain schedule and (quasi-steady state along the quintic) the quasi-steady
+  table with its rest rows;
 - ``"lqr"``: the gain ``K`` and the table of ``(x_ref, tau_ff)``.
 """
 
@@ -170,7 +171,7 @@ class LawPacker:
     def slow(self, controller) -> LawPacker:
         """Eq 106 of a :class:`~flexrun.controllers.computed_torque.ComputedTorque`."""
         s = controller.slow
-        self.set(f1=controller.velocity_terms)
+        self.set(f1=controller.velocity_terms, grav=controller.use_gravity)
         self.reals("o_kps", controller.Kps).reals("o_kvs", controller.Kvs)
         return self.reals("o_jflex", s.J_flex).reals("o_sdef", s.S_def)
 

@@ -150,6 +150,10 @@ class CompositeSP(ComputedTorque):
                                                "schedule_points", minimum=2)
         self.path = as_choice(self.opts["path"], ("reference", "rest-to-rest"), "path")
         self.plan = None
+        if self.path == "rest-to-rest" and self.slow.gravity:
+            raise ConfigError("the rest-to-rest plan starts and ends with the links "
+                              "undeflected, which gravity does not allow; use path = "
+                              "\"reference\"", field=field("path"))
         if self.path == "rest-to-rest":
             self.plan = self._plan(model, reference)
             self.ref = PlannedReference(self.plan, self.slow)
@@ -278,7 +282,8 @@ class CompositeSP(ComputedTorque):
         p.slow(self).fast(self, self.qss, self.use_qss_rates)
         if self.plan is None and self.qss == "reference":
             ref = self.ref
-            p.set(e_grid=ref._n_grid).reals("o_etab", [ref.t_d, ref.h], ref._packed)
+            p.set(e_grid=ref._n_grid).reals("o_etab", [ref.t_d, ref.h], ref._packed,
+                                            ref.rest_before, ref.rest_after)
         return p.law()
 
     # ----------------------------------------------------------------- diagnostics

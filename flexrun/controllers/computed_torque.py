@@ -7,6 +7,12 @@ with ``M_r = M11(theta, q = 0) + J`` the rigid-arm inertia (rotors included) and
 rigid-arm velocity terms, both at the measured link angles (see
 :class:`~flexrun.controllers.slow.SlowModel`). ``velocity_terms = true`` adds f1 (the
 paper's eq 106 leaves it out).
+
+Under gravity (docs/model.md, section 11) the slow torque also holds the weight of the
+controller's own (design) model: ``+ g(theta)``, the rigid arm's gravity torque at the
+measured link angles (:meth:`SlowModel.gravity_torque`); with ``velocity_terms`` it is part
+of the chain's velocity terms h already, without them it is added. Without gravity nothing
+changes.
 """
 
 from __future__ import annotations
@@ -62,18 +68,22 @@ class ComputedTorque(TrackingController):
         self.velocity_terms = as_bool(self.opts["velocity_terms"], "velocity_terms")
         self._th0 = int(model.n_flex)             # theta_1 in Q
         self._q0 = int(model.n_flex + model.n)    # q_11 in Q
+        #: add g(theta) to the slow torque (with f1 it is in h already)
+        self.use_gravity = self.slow.gravity and not self.velocity_terms
 
     def slow_parts(self, t: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``tau_s`` of eq 106 [N m] (n,), and the quasi-steady state of the acceleration
-        it commands with its rate on the slow manifold (each (n_e,), see
-        :func:`flexrun.controllers._kernels.slow_control`)."""
+        """``tau_s`` of eq 106 [N m] (n,) (with the gravity torque under gravity), and the
+        quasi-steady state of the acceleration it commands with its rate on the slow
+        manifold (each (n_e,), see :func:`flexrun.controllers._kernels.slow_control`)."""
         ref, slow = self.ref, self.slow
         pos, vel, acc = ref.theta(t)
         Q, Qd = ck.rest_state(x, self.nd, self._q0)
+        # the gravity force at rest (h without rates), when the torque adds it
+        g = kernels.mass_bias(Q, slow._zero, slow.P)[1] if self.use_gravity else slow._zero
         M, h = kernels.mass_bias(Q, Qd, slow.P)
-        return ck.slow_control(x, M, h, pos, vel, acc, ref.jerk(t), self.Kps, self.Kvs,
+        return ck.slow_control(x, M, h, g, pos, vel, acc, ref.jerk(t), self.Kps, self.Kvs,
                                slow.J_flex, slow.S_def, self._th0, self.nd,
-                               self.velocity_terms)
+                               self.velocity_terms, self.use_gravity)
 
     def feedback(self, t: float, x: np.ndarray) -> np.ndarray:
         return self.slow_parts(t, x)[0]

@@ -1,6 +1,6 @@
 """Linear models for control design: the fast subsystem, the full linearisation, LQR.
 
-About a configuration at rest (no gravity, so any configuration is an equilibrium) the chain
+About a configuration at rest (without gravity any configuration is an equilibrium) the chain
 ``M(Q) Q_dd = B tau - K Q - D Q_dot - h`` linearises to ``M0 Q_dd + D Q_dot + K Q = B tau``
 with ``M0 = M(Q0)``. The stiffness acts only on the *elastic coordinates*
 
@@ -26,7 +26,7 @@ import numpy as np
 from flexrun.errors import ConfigError
 
 __all__ = ["ElasticCoordinates", "elastic_coordinates", "fast_subsystem", "full_linearization",
-           "lqr_gain", "rest_configuration", "max_real"]
+           "equilibrium_linearization", "lqr_gain", "rest_configuration", "max_real"]
 
 
 @dataclass(frozen=True)
@@ -128,6 +128,34 @@ def full_linearization(chain, Q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     B = np.zeros((2 * nd, chain.n))
     B[nd:] = Minv @ chain.B
     return A, B
+
+
+def equilibrium_linearization(chain, theta: np.ndarray
+                              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The complete linearisation at link angles ``theta`` (n,) [rad], about its equilibrium.
+
+    Without gravity :func:`full_linearization` about rest at :func:`rest_configuration`;
+    with gravity (docs/model.md, section 11) about the static equilibrium ``Q*`` of
+    :meth:`Chain.static_equilibrium` (links sagging, rotors turned against their springs),
+    with the tangent stiffness there (elastic, spring and gravity), i.e. the model in
+    deviations from ``(Q*, tau*)``.
+
+    Returns
+    -------
+    A : ndarray, shape (2 n_dof, 2 n_dof)
+    B : ndarray, shape (2 n_dof, n)
+    Q0 : ndarray, shape (n_dof,)
+        The configuration linearised about.
+    """
+    if not getattr(chain, "has_gravity", False):
+        Q0 = rest_configuration(chain, theta)
+        A, B = full_linearization(chain, Q0)
+        return A, B, Q0
+    Q0, _ = chain.static_equilibrium(np.asarray(theta, float))
+    A, B = full_linearization(chain, Q0)
+    nd = chain.n_dof
+    A[nd:, :nd] = -np.linalg.solve(chain.mass_matrix(Q0), chain.stiffness(Q0))
+    return A, B, Q0
 
 
 def max_real(eigs: np.ndarray) -> float:

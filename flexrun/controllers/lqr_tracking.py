@@ -13,6 +13,15 @@ feedforward is the computed torque of the rigid arm along the reference,
 ``M_r(theta_d) theta_dd_d + f1(theta_d, theta_dot_d)``, plus ``J delta_bar_dd`` (the
 rotors' share of the deflection) when the deflection is in the reference.
 ``deflection = false`` gives the plain version (rigid reference, rigid feedforward).
+
+Under gravity (docs/model.md, section 11) the feedforward holds the weight of the design
+model's rigid arm: ``f1`` above is the chain's velocity terms, which include the gravity
+torque ``g(theta_d)`` (also with ``velocity_terms = false``, which drops the rates alone);
+the reference state includes the static sag at rest before and after the move too
+(``deflection = true``), and the gain is designed on the linearisation about the static
+equilibrium at the final configuration
+(:func:`~flexrun.controllers.linear.equilibrium_linearization`). The plain version does not
+know the sag: the LQR then pulls the links against it and holds with an offset.
 """
 
 from __future__ import annotations
@@ -23,7 +32,7 @@ import numpy as np
 
 from flexrun.controllers._kernels import kernels as ck
 from flexrun.controllers.compiled import LawPacker
-from flexrun.controllers.linear import full_linearization, lqr_gain, max_real, rest_configuration
+from flexrun.controllers.linear import equilibrium_linearization, lqr_gain, max_real
 from flexrun.controllers.options import (
     Gain,
     OptionsModel,
@@ -82,8 +91,7 @@ class LQRTracking(TrackingController):
         self.R = as_weight(self.opts["R"], self.n, "R", definite=True)
         self.deflection = as_bool(self.opts["deflection"], "deflection")
         self.velocity_terms = as_bool(self.opts["velocity_terms"], "velocity_terms")
-        self.Q0 = rest_configuration(model, self.ref.theta_final)
-        A, B = full_linearization(model, self.Q0)
+        A, B, self.Q0 = equilibrium_linearization(model, self.ref.theta_final)
         self.K, self.eigs = lqr_gain(A, B, self.Q, self.R, q_field="controller.Q")
         # x_ref and tau_ff depend on t alone: tabulated on the reference's grid
         self._table = np.hstack(self._reference_rows(self.ref.t_grid))  # (n_grid + 1, 2 nd + n)
@@ -98,8 +106,8 @@ class LQRTracking(TrackingController):
         M, h = self.slow.mass_bias(pos, vel if self.velocity_terms else None)
         Mr, f1 = self.slow.rigid_part(M, h)
         tau = Mr @ acc + f1
-        if self.deflection and 0.0 <= t < self.ref.t_d:
-            e = self.ref.elastic(t)
+        if self.deflection and (self.slow.gravity or 0.0 <= t < self.ref.t_d):
+            e = self.ref.elastic(t)          # at rest under gravity: the static sag
             x[:nd] += c.T_e @ e[:ne]
             x[nd:] += c.T_e @ e[ne:2 * ne]
             tau[self.flex] += self.slow.J_flex[self.flex] * e[2 * ne + c.n_q:]
@@ -122,6 +130,10 @@ class LQRTracking(TrackingController):
             x[inside, nd:] += e[:, ne:2 * ne] @ c.T_e.T
             tau[np.ix_(inside, self.flex)] += (self.slow.J_flex[self.flex]
                                                * e[:, 2 * ne + c.n_q:])
+        rest = ~inside
+        if self.deflection and self.slow.gravity and np.any(rest):   # the static sag
+            e = np.where((t[rest] < 0.0)[:, None], self.ref.rest_before, self.ref.rest_after)
+            x[rest, :nd] += e[:, :ne] @ c.T_e.T
         return x, tau
 
     def reference_state(self, t: float) -> tuple[np.ndarray, np.ndarray]:

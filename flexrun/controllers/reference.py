@@ -4,9 +4,10 @@
 object with ``t_d`` and ``__call__(t) -> (theta_d, theta_dot_d, theta_dd_d)``) and
 precomputes, on a uniform grid over ``[0, t_d]``, the quasi-steady elastic coordinates
 ``e_bar(t)`` of :meth:`SlowModel.quasi_static` along it, with their first and second time
-derivatives (central differences). :meth:`Reference.at` then costs a few microseconds, so
-controllers can call it at every 1 ms step. After ``t_d`` the reference is at rest and
-``e_bar = 0``.
+derivatives (central differences). :meth:`Reference.elastic` then costs a few
+microseconds, so controllers can call it at every 1 ms step. Before 0 and after ``t_d`` the
+reference is at rest and ``e_bar`` is the static sag under gravity
+(:meth:`SlowModel.static_deflection`; zero without gravity).
 """
 
 from __future__ import annotations
@@ -53,6 +54,13 @@ class Reference:
         self.theta_final = np.asarray(reference(np.array([self.t_d + 1.0]))[0][0], float)
         e = slow.deflection_rows(*slow.mass_bias_rows(pos, vel), acc)
         e[-1] = 0.0   # at rest at t_d (the quintic's rate and acceleration vanish there)
+        zero = np.zeros(e.shape[1])
+        #: e_bar, its rate and acceleration (3 n_e,) at rest before 0 and after t_d
+        self.rest_before = self.rest_after = np.zeros(3 * e.shape[1])
+        if slow.gravity:       # at rest under gravity: the static sag, not zero
+            e[-1] = slow.static_deflection(self.theta_final)
+            self.rest_before = np.concatenate([slow.static_deflection(pos[0]), zero, zero])
+            self.rest_after = np.concatenate([e[-1], zero, zero])
         self.e_bar = e
         self.e_bar_dot = np.gradient(e, self.h, axis=0, edge_order=2)
         self.e_bar_ddot = np.gradient(self.e_bar_dot, self.h, axis=0, edge_order=2)
@@ -60,7 +68,6 @@ class Reference:
         self._n_grid = n_grid
         self._packed = np.hstack([self.e_bar, self.e_bar_dot, self.e_bar_ddot])
         self.n_e = e.shape[1]
-        self._zero = np.zeros(3 * self.n_e)
 
     def theta(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(theta_d, theta_dot_d, theta_dd_d)`` at time t, each shape (n,).
@@ -108,11 +115,14 @@ class Reference:
     def elastic(self, t: float) -> np.ndarray:
         """``(e_bar, e_bar_dot, e_bar_ddot)`` packed, shape (3 n_e,), linear in t.
 
-        Zero outside ``[0, t_d)``; at ``t = 0`` the right limit (the quintic's jerk does
-        not vanish there, so ``e_bar_dot`` jumps).
+        Outside ``[0, t_d)`` the rest rows ``rest_before`` and ``rest_after`` (zero
+        without gravity, the static sag with it); at ``t = 0`` the right limit (the
+        quintic's jerk does not vanish there, so ``e_bar_dot`` jumps).
         """
-        if t < 0.0 or t >= self.t_d:
-            return self._zero
+        if t < 0.0:
+            return self.rest_before
+        if t >= self.t_d:
+            return self.rest_after
         return self.interpolate(self._packed, t)
 
     def interpolate(self, table: np.ndarray, t: float) -> np.ndarray:

@@ -15,6 +15,12 @@ equations of motion with ``q_dd = delta_dd = 0`` and ``q_dot = 0`` are
 
 with M and the velocity terms at ``(theta, q = 0)``. This is eqs 101-102 written without H:
 with the block inverse identity ``H22^-1 H21 = -M21 M11^-1`` they are the same.
+
+Gravity (docs/model.md, section 11): the chain's ``h`` includes the gravity force
+``dU_g/dQ``, so ``f1`` above (``h``'s theta rows) carries the rigid arm's gravity torque
+``g(theta)`` and the quasi-steady state the static sag under the weight. At rest
+(:meth:`SlowModel.gravity_torque`, :meth:`SlowModel.static_deflection`) they are the
+gravity parts alone; without gravity both are zero.
 """
 
 from __future__ import annotations
@@ -52,6 +58,8 @@ class SlowModel:
         T[self.i_alpha_flex, self.flex] = 1.0
         self._T = T
         self._zero = np.zeros(nd)
+        #: Whether the model has gravity: the model-based controllers then add its torque.
+        self.gravity = bool(getattr(chain, "has_gravity", False))
         self.theta_slice = slice(chain.n_flex, chain.n_flex + n)   # i_theta is contiguous
         self._J_diag = np.diag(self.J_flex)
         # e_bar = S_def (M_:,theta theta_dd + h): modal rows over -K_w, joint rows over k_s
@@ -103,6 +111,22 @@ class SlowModel:
         """Quasi-steady ``e_bar = (q_bar, delta_bar)`` for link accelerations ``theta_dd``,
         from :meth:`mass_bias`'s output; shape (n * n_m + n_flex,)."""
         return self.S_def @ (M[:, self.theta_slice] @ theta_dd + h)
+
+    def gravity_force(self, theta: np.ndarray) -> np.ndarray:
+        """The gravity force ``dU_g/dQ`` (n_dof,) [N m or N] at ``(theta, q = 0)`` at rest, the
+        rotors aligned with their links (``h`` of :meth:`mass_bias` without rates)."""
+        return self.mass_bias(theta)[1]
+
+    def gravity_torque(self, theta: np.ndarray) -> np.ndarray:
+        """The rigid arm's gravity torque ``g(theta) = dU_g/dtheta`` at ``q = 0``, shape (n,)
+        [N m] (:meth:`flexrun.models.chain.Chain.gravity_torque` of this model)."""
+        return self.gravity_force(theta)[self.theta_slice]
+
+    def static_deflection(self, theta: np.ndarray) -> np.ndarray:
+        """The quasi-steady ``e_bar`` at rest at ``theta`` (n,): the sag of the elastic
+        coordinates under the weight, ``K_w q_bar = -dU_g/dq``, ``k_s delta_bar =
+        g(theta)``, at ``q = 0``; shape (n_e,), zero without gravity."""
+        return self.S_def @ self.gravity_force(theta)
 
     def inertia(self, theta: np.ndarray, theta_dot: np.ndarray | None = None
                 ) -> tuple[np.ndarray, np.ndarray]:

@@ -90,9 +90,22 @@ def _x_of(result: dict) -> tuple[np.ndarray, str, list[str] | None]:
     return np.arange(len(confs), dtype=float), "configuration theta [rad]", ticks
 
 
+def static_caption(conf: dict) -> str:
+    """The static point under gravity of one configuration as a line of text ("" without
+    gravity): tip deflections [m], holding torques [N m]."""
+    st = conf.get("static")
+    if not st:
+        return ""
+    return ("about the static equilibrium under gravity at theta = ["
+            + ", ".join(f"{v:.4g}" for v in conf["theta"]) + "] rad: tip deflection ["
+            + ", ".join(f"{v:.4g}" for v in st["tip_deflection"]) + "] m, holding torque ["
+            + ", ".join(f"{v:.4g}" for v in st["tau"]) + "] N m")
+
+
 def _frequency_page(result: dict, subject: str) -> ReportFigure:
     fig, (a, b) = _page(f"Natural frequencies of {subject}", "undamped, rigid-body modes "
-                        "removed; pinned: every joint free; clamped: joint 1 held", 1, 2)
+                        "removed; pinned: every joint free; clamped: joint 1 held", 1, 2,
+                        caption=static_caption(result["configurations"][0]))
     x, xlabel, ticks = _x_of(result)
     confs = result["configurations"]
     for ax, kind, k in ((a, "pinned", 0), (b, "clamped", 1)):

@@ -22,6 +22,7 @@ from flexrun.io.atomic import atomic_path
 from flexrun.report.analysis import analysis_figures
 from flexrun.report.control import control_figures
 from flexrun.report.energy import energy_figures
+from flexrun.report.kinematics import kinematics_figures
 from flexrun.report.response import response_figures
 from flexrun.report.robustness import robustness_figures
 from flexrun.report.runs import assign_labels, group_runs, read_runs
@@ -75,6 +76,7 @@ def build_figures(inputs: Iterable, separate: bool = False, sweep: bool | None =
             pages += control_figures(drawn)
             pages += energy_figures(drawn)
             pages += snapshot_figures(drawn)
+        pages += kinematics_figures(group)     # runs that differ only in kinematics
         if sweep is None or sweep:
             pages += sweep_figures(group)
             pages += robustness_figures(group)

@@ -87,7 +87,7 @@ def law_header(li):
                      li[10], li[11], li[12], li[13], li[14], li[15], li[16], li[17], li[18],
                      li[19], li[20], li[21], li[22], li[23], li[24], li[25], li[26], li[27],
                      li[28], li[29], li[30], li[31], li[32], li[33], li[34], li[35], li[36],
-                     li[37], li[38], li[39], li[40], li[41], li[42])
+                     li[37], li[38], li[39], li[40], li[41], li[42], li[43])
 
 
 @kernel
@@ -104,8 +104,11 @@ def law_layout(hd):
     w_row = w_tgd + ne
     w_x = w_row + 3 * ne
     w_y = w_x + 2 * nd + 2
-    w_size = w_y + hd.nxp
-    return LawLayout(w_ref, w_m, w_h, w_k, w_z, w_tg, w_tgd, w_row, w_x, w_y, w_size)
+    w_g = w_y + hd.nxp
+    w_g0 = w_g + nd
+    w_size = w_g0 + nd
+    return LawLayout(w_ref, w_m, w_h, w_k, w_z, w_tg, w_tgd, w_row, w_x, w_y, w_g, w_g0,
+                     w_size)
 
 
 # ---------------------------------------------------------------- pieces of the laws
@@ -267,11 +270,18 @@ def law_at(t, xq, lp, li, hd, wl, wd, dsz, tau):
     h = wl[ll.w_h:ll.w_h + nd].reshape((1, nd))
     dprm = lp[hd.o_dprm:hd.o_dprm + hd.n_dprm]
     dix = li[hd.i_dix:hd.i_dix + hd.n_dix]
+    g = wl[ll.w_g:ll.w_g + nd].reshape((1, nd))
+    if hd.grav:         # the gravity force at rest: h without rates (M is recomputed below)
+        g0 = wl[ll.w_g0:ll.w_g0 + nd]
+        g0[:] = 0.0
+        mass_bias_rows_into(Q.reshape((1, nd)), g0.reshape((1, nd)), dprm, dix, wd, dsz, M, g)
     mass_bias_rows_into(Q.reshape((1, nd)), Qd.reshape((1, nd)), dprm, dix, wd, dsz, M, h)
     tau_s, e_bar, e_bar_dot = slow_control(
-        xq, M[0], h[0], pos, vel, acc, jerk, lp[hd.o_kps:hd.o_kps + n * n].reshape((n, n)),
+        xq, M[0], h[0], g[0], pos, vel, acc, jerk,
+        lp[hd.o_kps:hd.o_kps + n * n].reshape((n, n)),
         lp[hd.o_kvs:hd.o_kvs + n * n].reshape((n, n)), lp[hd.o_jflex:hd.o_jflex + n],
-        lp[hd.o_sdef:hd.o_sdef + ne * nd].reshape((ne, nd)), hd.th0, nd, hd.f1 != 0)
+        lp[hd.o_sdef:hd.o_sdef + ne * nd].reshape((ne, nd)), hd.th0, nd, hd.f1 != 0,
+        hd.grav != 0)
     if not hd.fast:
         tau[:] = tau_s
         return
@@ -295,12 +305,15 @@ def law_at(t, xq, lp, li, hd, wl, wd, dsz, tau):
             tau_s[i] = tau_s[i] + (wl[c3 + i] - wl[c3 + n + i] if hd.f1 else wl[c3 + i])
     elif hd.qss == QSS_REFERENCE:
         oe = hd.o_etab
-        inside = 0.0 <= t < lp[oe]
-        if inside:
+        if 0.0 <= t < lp[oe]:
             interp_row(lp, oe + 2, 3 * ne, hd.e_grid, lp[oe + 1], t, wl, ll.w_row)
+        else:           # at rest: Reference.rest_before / rest_after (0 without gravity)
+            rest = oe + 2 + (hd.e_grid + 1) * 3 * ne + (0 if t < 0.0 else 3 * ne)
+            for k in range(3 * ne):
+                wl[ll.w_row + k] = lp[rest + k]
         for k in range(ne):
-            tg[k] = wl[ll.w_row + k] if inside else 0.0
-            tgd[k] = wl[ll.w_row + ne + k] if inside and hd.rates else 0.0
+            tg[k] = wl[ll.w_row + k]
+            tgd[k] = wl[ll.w_row + ne + k] if hd.rates else 0.0
     elif hd.qss == QSS_COMMANDED:
         for k in range(ne):
             tg[k] = e_bar[k]

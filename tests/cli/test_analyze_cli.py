@@ -109,3 +109,56 @@ def test_report_pages_draw_a_dollar_in_the_name_as_written(tmp_path):
             png, "--format", "png")
     assert r.exit_code == 0, r.output
     assert len(list(png.glob("*.png"))) == 4
+
+
+VERTICAL = ROOT / "experiments/physics/vertical_arm_pd.toml"
+
+
+def _numbers(line: str) -> list[float]:
+    return [float(v) for v in line.split("]", 1)[1].replace(";", ",").strip(" []").split(",")]
+
+
+def test_text_shows_the_static_point_under_gravity():
+    """Under gravity the text output prints what --json holds in "static": the tip
+    deflections, the holding torques and q*, in the configuration's block."""
+    r = run("analyze", VERTICAL, "--at", "theta=[0, 0]", "--at", "theta=[-0.5, 0.3]",
+            "--pair", "tau1:theta1")
+    assert r.exit_code == 0, r.output
+    js = json.loads(run("analyze", VERTICAL, "--json", "--at", "theta=[0, 0]", "--at",
+                        "theta=[-0.5, 0.3]", "--pair", "tau1:theta1").output)
+    blocks = r.output.split("theta = [")[1:]
+    assert len(blocks) == 2
+    for block, conf in zip(blocks, js["configurations"], strict=True):
+        lines = block.splitlines()
+        assert "static equilibrium under gravity" in lines[1]
+        st = conf["static"]
+        tip = next(ln for ln in lines if "tip deflection [m]" in ln)
+        tau = next(ln for ln in lines if "holding torque [N m]" in ln)
+        q = next(ln for ln in lines if "q* (per link)" in ln)
+        np.testing.assert_allclose(_numbers(tip), st["tip_deflection"], rtol=1e-3)
+        np.testing.assert_allclose(_numbers(tau), st["tau"], rtol=1e-3)
+        np.testing.assert_allclose(_numbers(q), np.ravel(st["q"]), rtol=1e-3, atol=1e-9)
+    # horizontal: the links sag downwards and the joints hold the weight
+    st = js["configurations"][0]["static"]
+    assert all(w < 0 for w in st["tip_deflection"]) and all(t > 0 for t in st["tau"])
+
+
+def test_text_has_no_static_point_without_gravity():
+    r = run("analyze", M4, "--at", "theta=[0, 0.5]", "--pair", "tau1:theta1")
+    assert r.exit_code == 0, r.output
+    assert "static equilibrium" not in r.output
+
+
+def test_pdf_pages_state_the_static_point(tmp_path):
+    from flexrun.report.analysis_pages import static_caption
+
+    js = json.loads(run("analyze", VERTICAL, "--json", "--at", "theta=[0, 0]",
+                        "--pair", "tau1:theta1").output)
+    cap = static_caption(js["configurations"][0])
+    assert "static equilibrium under gravity" in cap and "N m" in cap
+    assert f"{js['configurations'][0]['static']['tau'][0]:.4g}" in cap
+    assert static_caption({"theta": [0.0]}) == ""
+    out = tmp_path / "a.pdf"
+    r = run("analyze", VERTICAL, "--at", "theta=[0, 0]", "--pair", "tau1:theta1", "-o", out)
+    assert r.exit_code == 0, r.output
+    assert out.stat().st_size > 0

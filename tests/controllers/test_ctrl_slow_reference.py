@@ -127,8 +127,8 @@ def test_slow_control_kernel_is_eq_106_and_the_commanded_manifold(model4, quinti
     Mr, f1 = slow.inertia(THETA, THETA_DOT)
     want = (Mr @ v + f1, slow.quasi_static(THETA, THETA_DOT, v),
             slow.deflection(M, 0 * h, v_dot))
-    args = (x, M, h, pos, vel, acc, jerk, Kps, Kvs, slow.J_flex, slow.S_def, c.n_flex,
-            c.n_dof, True)
+    args = (x, M, h, 0 * h, pos, vel, acc, jerk, Kps, Kvs, slow.J_flex, slow.S_def, c.n_flex,
+            c.n_dof, True, False)
     for fn in (ck.slow_control, ck.kernels.slow_control):
         for got, w in zip(fn(*args), want, strict=True):
             np.testing.assert_allclose(got, w, rtol=1e-12, atol=1e-14)
