@@ -20,6 +20,7 @@ from flexrun.run.build import build_controller, build_model, build_reference
 from flexrun.run.simulate import simulate
 
 G = [0.0, -9.81]
+HANG = -math.pi / 2
 #: Model III/IV links twenty times stiffer (experiments/physics/vertical_arm_pd.toml)
 LINKS = [{"length": 0.5, "rho": 0.2, "EI": 20.0, "damping": [0.015, 0.02]}] * 2
 PD_KP = [20.0, 10.0]
@@ -31,6 +32,13 @@ CONTROLLERS = {
     "lqr-tracking": ("III", {}),
     "paper-gains": ("IV", {"quasi_static": "commanded", "quasi_static_rates": True}),
 }
+#: The paper's printed fast gains destabilise the twenty-times stiffer links: paper-gains
+#: holds Model IV with links twice as stiff as the paper's (EI = 2 N m^2, sagging to 19 % of
+#: a link), where the rigid model's g(theta) leaves an offset of the order of that sag
+#: (docs/controllers.md); the threshold is relative to pd's sag on the same arm.
+PAPER_LINKS = [{"length": 0.5, "rho": 0.2, "EI": 2.0, "damping": [0.015, 0.02]}] * 2
+HOLD = {"computed-torque": (LINKS, 0.02), "composite-sp": (LINKS, 0.02),
+        "lqr-tracking": (LINKS, 0.02), "paper-gains": (PAPER_LINKS, 0.1)}
 
 
 def _config(preset, controller, gravity=G, theta=(0.0, 0.0), thetaf=(0.0, 0.0), t_end=3.0,
@@ -48,8 +56,24 @@ def _config(preset, controller, gravity=G, theta=(0.0, 0.0), thetaf=(0.0, 0.0), 
 def _settled(res) -> np.ndarray:
     """Largest link-angle error against the setpoint over the last 0.5 s [rad], (n,)."""
     t = res.time
-    err = res.data["outputs/theta"] - res.data["reference/theta"]
+    err = res.data["states/theta"] - res.data["reference/theta_d"]
     return np.abs(err[t >= t[-1] - 0.5]).max(axis=0)
+
+
+def _offset(res) -> np.ndarray:
+    """The steady-state error: the mean link-angle error over the last second [rad], (n,)
+    (a lightly damped oscillation about it averages out)."""
+    t = res.time
+    err = res.data["states/theta"] - res.data["reference/theta_d"]
+    return np.abs(err[t >= t[-1] - 1.0].mean(axis=0))
+
+
+def _raise(preset, controller, links=LINKS, dt=0.0005):
+    """Raised from hanging (-pi/2, 0) to horizontal in 2 s, held to 6 s."""
+    cfg = _config(preset, controller, theta=(HANG, 0.0), t_end=6.0, links=links)
+    return cfg.model_copy(update={
+        "reference": cfg.reference.model_copy(update={"t_d": 2.0}),
+        "solver": cfg.solver.model_copy(update={"dt": dt})})
 
 
 def _worst(a, b) -> float:
@@ -64,36 +88,49 @@ def _worst(a, b) -> float:
     return worst
 
 
-@pytest.fixture(scope="module")
-def pd_sag():
-    """pd holding the horizontal arm: the measured sag (last 0.5 s) and the closed form."""
-    cfg = _config("III", {"name": "pd", "Kp": PD_KP, "Kd": [6.0, 3.0]})
+def _pd_sag(preset, links):
+    """pd raising the arm: its measured offset and the closed form Kp^-1 g(0)."""
+    cfg = _raise(preset, {"name": "pd", "Kp": PD_KP, "Kd": [6.0, 3.0]}, links,
+                 0.0005 if links is LINKS else 0.001)
     res = simulate(cfg)
     tau_g = build_model(cfg).gravity_torque(np.zeros(2))
-    return _settled(res), np.abs(tau_g / np.array(PD_KP))
+    return _offset(res), np.abs(tau_g / np.array(PD_KP))
+
+
+@pytest.fixture(scope="module")
+def pd_sag():
+    return _pd_sag("III", LINKS)
 
 
 def test_pd_sags_by_the_closed_form(pd_sag):
     """pd does not compensate gravity: it sags by Kp^-1 g(0) (the rigid arm's torque over
     the gain; the links' own sag changes it by a few percent)."""
     measured, closed = pd_sag
-    assert np.all(closed > 0.02)                      # a real sag: tens of mrad
-    np.testing.assert_allclose(measured, closed, rtol=0.1)
+    assert np.all(closed > 0.05)                      # a real sag: tens of mrad
+    np.testing.assert_allclose(measured, closed, rtol=0.05)
 
 
 @pytest.mark.parametrize("name", sorted(CONTROLLERS))
 def test_model_based_controller_holds_the_vertical_arm(name, pd_sag):
+    """Raised from hanging to horizontal, each of the four holds it with a steady-state
+    error far below pd's sag (2 %; paper-gains 10 %, see PAPER_LINKS)."""
     preset, opts = CONTROLLERS[name]
-    res = simulate(_config(preset, {"name": name, **opts}))
+    links, share = HOLD[name]
+    res = simulate(_raise(preset, {"name": name, **opts}, links,
+                          0.0005 if links is LINKS else 0.001))
     assert res.ok and res.info["closed_loop"] == "compiled"
-    err = _settled(res)
-    assert np.all(err < 0.02 * pd_sag[1]), (err, pd_sag[1])
+    sag = pd_sag[1] if links is LINKS else _pd_sag(preset, links)[0]
+    err = _offset(res)
+    assert np.all(err < share * sag), (err, sag)
 
 
 @pytest.mark.parametrize("name", sorted(CONTROLLERS))
 def test_compiled_equals_python_under_gravity(name):
     preset, opts = CONTROLLERS[name]
-    cfg = _config(preset, {"name": name, **opts}, thetaf=(0.6, -0.4), t_end=1.5)
+    links = HOLD[name][0]
+    cfg = _config(preset, {"name": name, **opts}, thetaf=(0.6, -0.4), t_end=1.5, links=links)
+    if links is not LINKS:
+        cfg = cfg.model_copy(update={"solver": cfg.solver.model_copy(update={"dt": 0.001})})
     fast, slow = simulate(cfg), simulate(cfg, compiled=False)
     assert (fast.info["closed_loop"], slow.info["closed_loop"]) == ("compiled", "python")
     assert _worst(fast, slow) <= 1e-10
@@ -107,11 +144,11 @@ def test_compiled_equals_python_under_gravity(name):
 def test_other_branches_compiled_equal_python_and_hold(opts):
     """The gravity torque inside h (f1 on), the quasi-steady table with its rest rows, the
     LQR feedforward without rates: the two loops agree, and the arm is held."""
-    cfg = _config("III", opts, theta=(-0.3, 0.2), thetaf=(0.0, 0.0), t_end=2.5)
+    cfg = _raise("III", opts)
     fast, slow = simulate(cfg), simulate(cfg, compiled=False)
     assert _worst(fast, slow) <= 1e-10
     tau_g = build_model(cfg).gravity_torque(np.zeros(2))
-    assert np.all(_settled(fast) < 0.02 * np.abs(tau_g / np.array(PD_KP)))
+    assert np.all(_offset(fast) < 0.02 * np.abs(tau_g / np.array(PD_KP)))
 
 
 def _controller(cfg):
@@ -212,18 +249,49 @@ def test_rest_to_rest_plan_is_refused_under_gravity():
     assert exc.value.field == "controller.path"
 
 
-@pytest.mark.parametrize("velocity_terms", [False, True])
-def test_near_rigid_computed_torque_tracks_as_without_gravity(velocity_terms):
-    """A stiff (near-rigid) arm: with g(theta) compensated the tracking error of a quintic
-    is what it is without gravity (a rigid arm's error dynamics do not see the weight);
-    uncompensated, the weight alone would cost about g / (M_r Kps) ~ 1 rad."""
-    stiff = [{"length": 0.5, "rho": 0.2, "EI": 200.0, "damping": [0.015, 0.02]}] * 2
+def _tracking_errors(EI, velocity_terms):
+    """max_tracking_error of computed torque on a quintic, without and with gravity (the
+    latter started from the static equilibrium, as the former starts from its own)."""
+    links = [{"length": 0.5, "rho": 0.2, "EI": EI, "damping": [0.015, 0.02]}] * 2
     ct = {"name": "computed-torque", "velocity_terms": velocity_terms}
-    runs = [simulate(_config("III", ct, gravity=g, theta=(-0.8, 0.3), thetaf=(0.7, -0.4),
-                             t_end=2.0, links=stiff)) for g in (None, G)]
-    e0, eg = (r.metrics["max_tracking_error"] for r in runs)
-    assert np.all(e0 > 1e-4)                 # a non-trivial error to compare
-    np.testing.assert_allclose(eg, e0, rtol=0.03)
+    dt = 0.0005 * math.sqrt(200.0 / EI)          # the highest mode's frequency ~ sqrt(EI)
+    out = []
+    for g in (None, G):
+        cfg = _config("III", ct, gravity=g, theta=(-0.8, 0.3), thetaf=(0.7, -0.4), t_end=2.0,
+                      links=links)
+        init = {}
+        if g is not None:
+            m = build_model(cfg)
+            Q, _ = m.static_equilibrium(np.array([-0.8, 0.3]))
+            init["q"] = Q[m.n_flex + m.n:].reshape(m.n, m.n_modes).tolist()
+        cfg = cfg.model_copy(update={
+            "initial": cfg.initial.model_copy(update=init),
+            "solver": cfg.solver.model_copy(update={"dt": dt})})
+        out.append(simulate(cfg).metrics["max_tracking_error"])
+    return out
+
+
+def test_near_rigid_computed_torque_tracks_as_without_gravity():
+    """A stiff (near-rigid) arm: with g(theta) compensated the tracking error of a quintic
+    is what it is without gravity (a rigid arm's error dynamics do not see the weight; the
+    error here is eq 106's missing f1); uncompensated, the weight alone would cost about
+    g / (M_r Kps) ~ 1 rad. The difference is the links' sag, O(1/EI)."""
+    e0, eg = _tracking_errors(2000.0, False)
+    assert np.all(e0 > 1e-2)                 # a non-trivial error to compare
+    np.testing.assert_allclose(eg, e0, rtol=0.01)
+    soft = _tracking_errors(200.0, False)
+    assert np.all(np.abs(soft[1] - soft[0]) > 5 * np.abs(eg - e0))
+
+
+def test_near_rigid_computed_torque_with_f1_converges_to_the_rigid_limit():
+    """With f1 (gravity then comes through the chain's h) the rigid-arm error vanishes and
+    what is left with and without gravity is the links' flexibility: the difference falls
+    by about 10x for 10x the stiffness."""
+    stiff = _tracking_errors(2000.0, True)
+    soft = _tracking_errors(200.0, True)
+    d_stiff, d_soft = (np.abs(e[1] - e[0]) for e in (stiff, soft))
+    assert np.all(d_stiff < 0.2 * d_soft)
+    assert np.all(d_stiff < 2e-4)
 
 
 def test_slow_control_kernel_adds_the_gravity_torque():
