@@ -14,7 +14,9 @@ install:
 # Main job: install, simulate the paper's cases (bang-bang Models I-IV, and the Model IV
 # tracking case under three controllers, two payload-mismatch sweeps), write three reports
 # (the paper's Figs 4-11 in order; the three controllers compared; the robustness page) and
-# one animation. Runs already
+# one animation; then the physics beyond the paper (Model I under the linear, second and
+# exact kinematics, the vertical arm under pd and composite control) and its report, with
+# the kinematics page (results/physics_report.pdf). Runs already
 # in the store are reported as cached (their run id hashes the config and model version);
 # the reports and the animation are always redrawn.
 demo: install
@@ -31,6 +33,12 @@ demo: install
 	$(PY) -m flexrun sweep experiments/robustness/payload_mismatch_computed_torque.toml --store results/robustness
 	$(PY) -m flexrun sweep experiments/robustness/payload_mismatch_composite.toml --store results/robustness
 	$(PY) -m flexrun report results/robustness -o results/robustness_report.pdf
+	$(PY) -m flexrun simulate experiments/physics/model1_linear.toml --store results/physics
+	$(PY) -m flexrun simulate experiments/physics/model1_second.toml --store results/physics
+	$(PY) -m flexrun simulate experiments/physics/model1_exact.toml --store results/physics
+	$(PY) -m flexrun simulate experiments/physics/vertical_arm_pd.toml --store results/physics
+	$(PY) -m flexrun simulate experiments/physics/vertical_arm_composite.toml --store results/physics
+	$(PY) -m flexrun report results/physics -o results/physics_report.pdf
 
 test: install
 	MPLBACKEND=Agg $(PY) -m pytest -q -n $(JOBS)

@@ -50,7 +50,7 @@ def _zeros_text(zs: list) -> str:
 
 
 def _print_static(st: dict) -> None:
-    """The static equilibrium under gravity the linear model is about (docs/model.md, 11)."""
+    """The static equilibrium under gravity the linear model is about (docs/model.md, 14)."""
     click.echo("  static equilibrium under gravity (the linear model is about it):")
     click.echo(f"    tip deflection [m]    {', '.join(f'{v:.4g}' for v in st['tip_deflection'])}")
     click.echo(f"    holding torque [N m]  {', '.join(f'{v:.4g}' for v in st['tau'])}")

@@ -8,7 +8,7 @@ rigid-arm velocity terms, both at the measured link angles (see
 :class:`~flexrun.controllers.slow.SlowModel`). ``velocity_terms = true`` adds f1 (the
 paper's eq 106 leaves it out).
 
-Under gravity (docs/model.md, section 11) the slow torque also holds the weight of the
+Under gravity (docs/model.md, section 14) the slow torque also holds the weight of the
 controller's own (design) model: ``+ g(theta)``, the rigid arm's gravity torque at the
 measured link angles (:meth:`SlowModel.gravity_torque`); with ``velocity_terms`` it is part
 of the chain's velocity terms h already, without them it is added. Without gravity nothing

@@ -135,7 +135,7 @@ def equilibrium_linearization(chain, theta: np.ndarray
     """The complete linearisation at link angles ``theta`` (n,) [rad], about its equilibrium.
 
     Without gravity :func:`full_linearization` about rest at :func:`rest_configuration`;
-    with gravity (docs/model.md, section 11) about the static equilibrium ``Q*`` of
+    with gravity (docs/model.md, section 14) about the static equilibrium ``Q*`` of
     :meth:`Chain.static_equilibrium` (links sagging, rotors turned against their springs),
     with the tangent stiffness there (elastic, spring and gravity), i.e. the model in
     deviations from ``(Q*, tau*)``.

@@ -14,7 +14,7 @@ feedforward is the computed torque of the rigid arm along the reference,
 rotors' share of the deflection) when the deflection is in the reference.
 ``deflection = false`` gives the plain version (rigid reference, rigid feedforward).
 
-Under gravity (docs/model.md, section 11) the feedforward holds the weight of the design
+Under gravity (docs/model.md, section 14) the feedforward holds the weight of the design
 model's rigid arm: ``f1`` above is the chain's velocity terms, which include the gravity
 torque ``g(theta_d)`` (also with ``velocity_terms = false``, which drops the rates alone);
 the reference state includes the static sag at rest before and after the move too

@@ -16,7 +16,7 @@ equations of motion with ``q_dd = delta_dd = 0`` and ``q_dot = 0`` are
 with M and the velocity terms at ``(theta, q = 0)``. This is eqs 101-102 written without H:
 with the block inverse identity ``H22^-1 H21 = -M21 M11^-1`` they are the same.
 
-Gravity (docs/model.md, section 11): the chain's ``h`` includes the gravity force
+Gravity (docs/model.md, section 14): the chain's ``h`` includes the gravity force
 ``dU_g/dQ``, so ``f1`` above (``h``'s theta rows) carries the rigid arm's gravity torque
 ``g(theta)`` and the quasi-steady state the static sag under the weight. At rest
 (:meth:`SlowModel.gravity_torque`, :meth:`SlowModel.static_deflection`) they are the

@@ -1,7 +1,7 @@
 """The kinematics page: one case under the linear, second-order and exact kinematics.
 
 ``flexrun report`` draws it for every set of runs (at least two) that differ in
-``kinematics`` and in nothing else but their names (docs/model.md, section 12): the same
+``kinematics`` and in nothing else but their names (docs/model.md, section 15): the same
 model, input, controller and solver. One colour per kinematics (linear blue, second orange,
 exact green, whatever the run order), one line style per link:
 
@@ -206,7 +206,7 @@ def _figure(runs: Sequence[Run], index: int) -> ReportFigure:
     table_h = 0.06 + 0.028 * rows
     fig, axes = new_figure(
         f"Kinematics compared: {subject} ({', '.join(names)})", 2, 2, runs,
-        subtitle="the same case under each kinematics (docs/model.md, section 12); one "
+        subtitle="the same case under each kinematics (docs/model.md, section 15); one "
                  "colour per kinematics" + (", one line style per link" if n > 1 else ""),
         legend=legend, overlay=overlay, hspace=0.55, bottom_extra=table_h + 0.035,
         caption="(e): rate ratio: the largest rate of the link's base frame over its first "

@@ -1,4 +1,4 @@
-"""Gravity compensation of the model-based controllers (docs/model.md, section 11).
+"""Gravity compensation of the model-based controllers (docs/model.md, section 14).
 
 computed-torque, composite-sp, lqr-tracking and paper-gains add the gravity torque of their
 own (design) model's rigid arm, ``g(theta) = dU_g/dtheta`` at ``q = 0``; pd does not, so
