@@ -300,6 +300,8 @@ class CompositeSP(ComputedTorque):
         Kp, Kv = Mr @ self.Kps @ E, Mr @ self.Kvs @ E
         if self.qss == "commanded":      # e_bar = G v, v = -(Kps dtheta + Kvs dtheta_dot)
             M, h = self.slow.mass_bias(self.ref.theta_final)
+            if self.slow.gravity:        # G is the linear part: without the static sag
+                h = np.zeros_like(h)
             G = np.column_stack([self.slow.deflection(M, h, u) for u in np.eye(self.n)])
             Kp = Kp + self.K_f[:, :ne] @ G @ self.Kps @ E
             Kv = Kv + self.K_f[:, :ne] @ G @ self.Kvs @ E

@@ -140,6 +140,12 @@ def equilibrium_linearization(chain, theta: np.ndarray
     with the tangent stiffness there (elastic, spring and gravity), i.e. the model in
     deviations from ``(Q*, tau*)``.
 
+    Parameters
+    ----------
+    chain : Chain
+    theta : ndarray, shape (n,)
+        Link angles [rad].
+
     Returns
     -------
     A : ndarray, shape (2 n_dof, 2 n_dof)

@@ -51,7 +51,18 @@ INDICATORS = (("max_tip_slope", "max tip slope\nmax |v'(l)| [-]"),
 
 
 def kinematics_of(run: Run) -> str:
-    """The run's kinematics (``"linear"`` when its config does not set it)."""
+    """The run's kinematics.
+
+    Parameters
+    ----------
+    run : Run
+
+    Returns
+    -------
+    str
+        ``"linear"``, ``"second"``, ``"exact"`` (``"linear"`` when its config does not set
+        it).
+    """
     return str(run.config.get("kinematics") or "linear")
 
 
@@ -60,9 +71,18 @@ def _order(name: str) -> tuple[int, str]:
 
 
 def kinematics_sets(runs: Sequence[Run]) -> list[list[Run]]:
-    """The sets of runs that differ only in ``kinematics`` (and names), each with at least
-    two kinematics, one run per kinematics (the first given), in the order linear, second,
-    exact."""
+    """The sets of runs that differ only in ``kinematics`` (and names).
+
+    Parameters
+    ----------
+    runs : sequence of Run
+
+    Returns
+    -------
+    list of list of Run
+        Each set with at least two kinematics, one run per kinematics (the first given), in
+        the order linear, second, exact.
+    """
     sets: dict[str, dict[str, Run]] = {}
     for run in runs:
         if not run.config:
@@ -107,11 +127,21 @@ def _range_percent(d: np.ndarray | None, ref: np.ndarray | None) -> np.ndarray |
 
 
 def validity_rows(runs: Sequence[Run]) -> tuple[list[str], list[list[str]]]:
-    """The table under the panels: headings and one row per kinematics and link (text).
+    """The table under the panels.
 
-    Columns: kinematics, link, the :data:`INDICATORS`, the validity warning, and the
-    largest difference of theta_1 and w_i from the reference run ("exact" when among the
-    runs) [% of the reference's range].
+    Parameters
+    ----------
+    runs : sequence of Run
+        One set of :func:`kinematics_sets`.
+
+    Returns
+    -------
+    head : list of str
+        Column headings: kinematics, link, the :data:`INDICATORS`, the validity warning,
+        and the largest difference of theta_1 and w_i from the reference run ("exact" when
+        among the runs) [% of the reference's range].
+    rows : list of list of str
+        One row per kinematics and link, as text.
     """
     ref = _reference(runs)
     vs = kinematics_of(ref)
@@ -184,6 +214,8 @@ def _draw(ax, runs: Sequence[Run], curves, overlay: Overlay) -> None:
 def _series(key: str, scale: float = 1.0, columns: slice = slice(None)):
     def curves(run: Run):
         y = run.get(key)
+        if y is None and key == "outputs/tip_axial" and kinematics_of(run) == "linear":
+            y = np.zeros((len(run.t), run.n))    # not stored: no shortening by definition
         if y is None:
             return None
         return run.t, scale * y.reshape(len(y), -1)[:, columns]
@@ -244,6 +276,16 @@ def _figure(runs: Sequence[Run], index: int) -> ReportFigure:
 
 
 def kinematics_figures(runs: Sequence[Run]) -> list[ReportFigure]:
-    """One kinematics page per set of :func:`kinematics_sets` among ``runs`` (none when no
-    runs differ in their kinematics alone)."""
+    """The kinematics pages of ``runs``.
+
+    Parameters
+    ----------
+    runs : sequence of Run
+
+    Returns
+    -------
+    list of ReportFigure
+        One page per set of :func:`kinematics_sets` (none when no runs differ in their
+        kinematics alone).
+    """
     return [_figure(s, i) for i, s in enumerate(kinematics_sets(runs))]

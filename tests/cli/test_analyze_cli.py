@@ -1,6 +1,7 @@
 """``flexrun analyze`` end to end: text, JSON, selections, sweeps and bad input."""
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -114,8 +115,9 @@ def test_report_pages_draw_a_dollar_in_the_name_as_written(tmp_path):
 VERTICAL = ROOT / "experiments/physics/vertical_arm_pd.toml"
 
 
-def _numbers(line: str) -> list[float]:
-    return [float(v) for v in line.split("]", 1)[1].replace(";", ",").strip(" []").split(",")]
+def _numbers(line: str, label: str) -> list[float]:
+    """The numbers printed after ``label`` on ``line``."""
+    return [float(v) for v in re.findall(r"[-+]?\d[\d.eE+-]*", line.split(label, 1)[1])]
 
 
 def test_text_shows_the_static_point_under_gravity():
@@ -126,7 +128,7 @@ def test_text_shows_the_static_point_under_gravity():
     assert r.exit_code == 0, r.output
     js = json.loads(run("analyze", VERTICAL, "--json", "--at", "theta=[0, 0]", "--at",
                         "theta=[-0.5, 0.3]", "--pair", "tau1:theta1").output)
-    blocks = r.output.split("theta = [")[1:]
+    blocks = r.output.split("\nclosed loop")[0].split("theta = [")[1:]   # one per --at
     assert len(blocks) == 2
     for block, conf in zip(blocks, js["configurations"], strict=True):
         lines = block.splitlines()
@@ -135,9 +137,10 @@ def test_text_shows_the_static_point_under_gravity():
         tip = next(ln for ln in lines if "tip deflection [m]" in ln)
         tau = next(ln for ln in lines if "holding torque [N m]" in ln)
         q = next(ln for ln in lines if "q* (per link)" in ln)
-        np.testing.assert_allclose(_numbers(tip), st["tip_deflection"], rtol=1e-3)
-        np.testing.assert_allclose(_numbers(tau), st["tau"], rtol=1e-3)
-        np.testing.assert_allclose(_numbers(q), np.ravel(st["q"]), rtol=1e-3, atol=1e-9)
+        np.testing.assert_allclose(_numbers(tip, "[m]"), st["tip_deflection"], rtol=1e-3)
+        np.testing.assert_allclose(_numbers(tau, "[N m]"), st["tau"], rtol=1e-3)
+        np.testing.assert_allclose(_numbers(q, "(per link)"), np.ravel(st["q"]), rtol=1e-3,
+                                   atol=1e-9)
     # horizontal: the links sag downwards and the joints hold the weight
     st = js["configurations"][0]["static"]
     assert all(w < 0 for w in st["tip_deflection"]) and all(t > 0 for t in st["tau"])

@@ -320,3 +320,18 @@ def test_slow_control_kernel_adds_the_gravity_torque():
         np.testing.assert_allclose(tau_g, Mr @ v + slow.gravity_torque(theta), rtol=1e-12)
         np.testing.assert_allclose(tau_f1, Mr @ v + f1, rtol=1e-12)
     assert np.abs(slow.gravity_torque(theta)).min() > 0.1
+
+
+def test_shipped_vertical_arm_composite_holds_where_pd_sags():
+    """experiments/physics/vertical_arm_composite.toml against its pd counterpart."""
+    from pathlib import Path
+
+    from flexrun.config import load_config
+
+    physics = Path(__file__).resolve().parents[2] / "experiments" / "physics"
+    comp = simulate(load_config(physics / "vertical_arm_composite.toml"))
+    pd = simulate(load_config(physics / "vertical_arm_pd.toml"))
+    assert comp.ok and pd.ok
+    assert np.all(comp.metrics["final_tracking_error"] < 1e-3)
+    assert np.all(pd.metrics["final_tracking_error"] > 0.05)
+    assert comp.info["closed_loop"] == "compiled"
