@@ -139,8 +139,10 @@ def test_compiled_equals_python_under_gravity(name):
 @pytest.mark.parametrize("opts", [{"name": "computed-torque", "velocity_terms": True},
                                   {"name": "composite-sp", "quasi_static": "reference",
                                    "quasi_static_rates": True},
-                                  {"name": "lqr-tracking", "velocity_terms": False}],
-                         ids=["ct-f1", "composite-reference", "lqr-no-f1"])
+                                  {"name": "lqr-tracking", "velocity_terms": False},
+                                  {"name": "composite-sp", "quasi_static": "commanded",
+                                   "design": {"n_modes": 1}}],
+                         ids=["ct-f1", "composite-reference", "lqr-no-f1", "reduced-design"])
 def test_other_branches_compiled_equal_python_and_hold(opts):
     """The gravity torque inside h (f1 on), the quasi-steady table with its rest rows, the
     LQR feedforward without rates: the two loops agree, and the arm is held."""
