@@ -54,10 +54,10 @@ class Reference:
         self.theta_final = np.asarray(reference(np.array([self.t_d + 1.0]))[0][0], float)
         e = slow.deflection_rows(*slow.mass_bias_rows(pos, vel), acc)
         e[-1] = 0.0   # at rest at t_d (the quintic's rate and acceleration vanish there)
-        zero = np.zeros(e.shape[1])
         #: e_bar, its rate and acceleration (3 n_e,) at rest before 0 and after t_d
         self.rest_before = self.rest_after = np.zeros(3 * e.shape[1])
         if slow.gravity:       # at rest under gravity: the static sag, not zero
+            zero = np.zeros(e.shape[1])
             e[-1] = slow.static_deflection(self.theta_final)
             self.rest_before = np.concatenate([slow.static_deflection(pos[0]), zero, zero])
             self.rest_after = np.concatenate([e[-1], zero, zero])

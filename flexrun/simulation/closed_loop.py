@@ -17,9 +17,10 @@ agree bit for bit on the shipped cases).
 Kinds of law (``LawHeader.kind``):
 
 - :data:`KIND_PD`: ``tau = Kp (theta_d - y) + Kd (theta_dot_d - y_dot)`` (``pd``);
-- :data:`KIND_SLOW`: eq 106 (``computed-torque``) and, with ``fast``, the fast state
-  feedback about a quasi-steady or planned elastic motion (``composite-sp``,
-  ``paper-gains``), on the quintic or on a planned path (``ref``);
+- :data:`KIND_SLOW`: eq 106 (``computed-torque``; with ``grav`` plus the gravity torque of
+  the controller's model) and, with ``fast``, the fast state feedback about a quasi-steady
+  or planned elastic motion (``composite-sp``, ``paper-gains``), on the quintic or on a
+  planned path (``ref``);
 - :data:`KIND_LQR`: ``tau = tau_ff(t) - K (x - x_ref(t))`` from a table (``lqr-tracking``).
 
 These functions call the chain's compiled kernels (:mod:`flexrun.models._kernels`) and the
