@@ -307,15 +307,22 @@ def _validity(config: Config, model, X, metrics: dict) -> str | None:
     warning = None
     if model.params.kinematics == "linear":
         d, r = ind["max_deflection_ratio"], ind["max_rate_ratio"]
+        parts = []
         if np.any(d > d_lim):
             i = int(np.argmax(d))
-            warning = (f"link {i + 1}: max |w|/l = {d[i]:.3g} exceeds the linear model's range "
-                       f"({d_lim:g}); use kinematics = \"exact\" (large deflection)")
-        elif np.any(r > r_lim):
+            parts.append(f"link {i + 1}: max |w|/l = {d[i]:.3g} exceeds the linear model's "
+                         f"range ({d_lim:g})")
+        if np.any(r > r_lim):
             i = int(np.argmax(r))
-            warning = (f"link {i + 1}: its rate reaches {r[i]:.3g} of its first clamped "
-                       f"frequency (limit {r_lim:g}); use kinematics = \"second\" or "
-                       "\"exact\" (centrifugal stiffening)")
+            parts.append(f"link {i + 1}: its rate reaches {r[i]:.3g} of its first clamped "
+                         f"frequency (limit {r_lim:g})")
+        if parts:   # one line; a fast link needs the stiffening, a large deflection "exact"
+            remedy = ('use kinematics = "second" or "exact" (centrifugal stiffening)'
+                      if np.any(r > r_lim) and not np.any(d > d_lim) else
+                      'use kinematics = "exact" (large deflection)' if not np.any(r > r_lim)
+                      else 'use kinematics = "exact" (large deflection; "second" for the '
+                      'stiffening alone)')
+            warning = "; ".join(parts) + "; " + remedy
     metrics["validity_warning"] = int(warning is not None)
     return warning
 
