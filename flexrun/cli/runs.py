@@ -169,11 +169,18 @@ def _cell(v, n: int | None = _CELL) -> str:
     return printable(v) if n is None else _shorten(printable(v), n)
 
 
-def _warned(df) -> list[bool]:
-    """Rows whose metric ``energy_warning`` is 1 (energy balance above the bound)."""
-    if "energy_warning" not in df.columns:
-        return [False] * len(df)
-    return [bool(v == 1) for v in df["energy_warning"].tolist()]
+#: The warning metrics a run may carry, by the word the ``warn`` column shows.
+_WARNINGS = {"energy": "energy_warning", "validity": "validity_warning"}
+
+
+def _warned(df) -> list[str]:
+    """Per row, the warnings it carries, as the ``warn`` cell: ``energy`` (metric
+    ``energy_warning``: energy balance above the bound), ``validity`` (``validity_warning``:
+    the linear kinematics beyond its range, docs/model.md 16), both, or ``""``."""
+    flags = [[bool(v == 1) for v in df[m].tolist()] if m in df.columns else [False] * len(df)
+             for m in _WARNINGS.values()]
+    return [",".join(w for w, on in zip(_WARNINGS, row, strict=True) if on)
+            for row in zip(*flags, strict=True)] if flags else [""] * len(df)
 
 
 def _table(df, cols: list[str], width: int | None = None, fit: bool = True) -> str:
@@ -181,7 +188,8 @@ def _table(df, cols: list[str], width: int | None = None, fit: bool = True) -> s
     terminal's by default; 0: no limit), the lowest-ranked columns left out first with a
     note saying how many, numbers right-aligned, metric headers with units; a failed run's
     whole error on the lines under it (wrapped, never cut); a ``warn`` column marks runs
-    whose energy residual is above the documented bound."""
+    whose energy residual is above the documented bound (``energy``) or whose linear
+    kinematics is beyond its range (``validity``)."""
     width = _terminal_width() if width is None else width
     cols = [c for c in cols if c != "error"]  # printed under its row, whole
     warned = _warned(df)
@@ -189,7 +197,7 @@ def _table(df, cols: list[str], width: int | None = None, fit: bool = True) -> s
         at = cols.index("status") + 1 if "status" in cols else len(cols)
         cols = [*cols[:at], "warn", *cols[at:]]
     records = df.to_dict("records")
-    cells = {c: ["energy" if w else "" for w in warned] if c == "warn"
+    cells = {c: warned if c == "warn"
              else [_cell(r.get(c), None if c == "label" else _CELL) for r in records]
              for c in cols}
     heads = {c: _header(c) for c in cols}
