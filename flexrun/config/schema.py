@@ -80,10 +80,12 @@ def check_label(value: str) -> str:
 
 Label = Annotated[str, AfterValidator(check_label)]
 
-def _field(*default: Any, description: str, unit: str | None = None, **kw: Any) -> Any:
+def _field(*default: Any, description: str, unit: str | None = None,
+           schema: dict | None = None, **kw: Any) -> Any:
     """A config field with its description and unit (``unit`` goes to the JSON schema:
-    an SI unit, ``"-"`` for a dimensionless number; none for text and switches)."""
-    extra = {"unit": unit} if unit is not None else None
+    an SI unit, ``"-"`` for a dimensionless number; none for text and switches), and
+    ``schema``: more JSON-schema keys for a field its validator checks (choices, sizes)."""
+    extra = {**({"unit": unit} if unit is not None else {}), **(schema or {})} or None
     return Field(*default, description=description, json_schema_extra=extra, **kw)
 
 
@@ -456,10 +458,12 @@ class Config(_Strict):
                                                          "link", unit="-")
     gravity: list[float] | None = _field(
         None, description="gravity vector [g_x, g_y] in the base frame (default [0, 0]; "
-        "[0, -9.81] is a vertical-plane arm)", unit="m/s^2")
+        "[0, -9.81] is a vertical-plane arm)", unit="m/s^2",
+        schema={"minItems": 2, "maxItems": 2})
     kinematics: str | None = _field(
         None, description="linear (the paper's, default), second (consistent linearisation: "
-        "centrifugal stiffening) or exact (inextensible large deflection)")
+        "centrifugal stiffening) or exact (inextensible large deflection)",
+        schema={"enum": ["linear", "second", "exact", None]})
     links: list[LinkConfig] = _field(min_length=1, description="the links from the base, one "
                                      "table each")
     joints: list[JointConfig] = _field(min_length=1, description="the joints from the base "

@@ -121,3 +121,11 @@ def test_open_loop_refuses_options():
     r = CliRunner().invoke(main, ["validate", str(ROOT / "experiments/paper/model1_bangbang.toml"),
                                   "--set", "controller.Kp=3"])
     assert r.exit_code == 2 and "unknown option for controller 'open-loop'" in r.output
+
+
+def test_the_physics_fields_state_their_choices_and_size(schema):
+    """An editor checking against the schema sees what the validators refuse: two gravity
+    components and the three kinematics."""
+    p = schema["properties"]
+    assert p["gravity"]["minItems"] == p["gravity"]["maxItems"] == 2
+    assert p["kinematics"]["enum"] == ["linear", "second", "exact", None]
