@@ -165,7 +165,7 @@ def _layout(n, nm, nf, kin, ne, npe):
     if kin == 1:
         w_size = w_x + 6 * nk + 3 * nm
     elif kin == 2:
-        w_size = w_x + 11 * ng + ng * nm + 9 * nm + nm * nm + nk
+        w_size = w_x + 13 * ng + 2 * ng * nm + 9 * nm + nm * nm + nk
     else:
         w_size = w_x
     return Layout(nk, nd, nx, o_len, o_phi, o_dphi, o_gram, o_hub, o_mp, o_m0, o_d, o_b, o_g,
@@ -712,7 +712,14 @@ def _exact_link(Q, Qd, prm, L, i, q0, nm, ne, npe, wf):
     o_ad = o_d1 + 2 * nm
     o_add = o_ad + 2 * nm
     o_jk = o_add + 2 * nm
+    # past exact_into's payload block (nk): e_g phi_j'(x_g) (ng, nm), the elastic factors
+    o_E = o_jk + nm * nm + L.nk
+    o_c1 = o_E + ng * nm
+    o_c2 = o_c1 + ng
     oel = L.w_el + q0
+    # Every sum over the points runs in a local accumulator (the scratch and prm are
+    # arrays the compiler cannot prove apart, so a sum kept in wf is a load and a store
+    # per term).
     uel = 0.0
     for g in range(ng):
         b = pt + g * ps
@@ -740,13 +747,20 @@ def _exact_link(Q, Qd, prm, L, i, q0, nm, ne, npe, wf):
         wf[o_ev + g] = -vpd * vpd / (sq * sq * sq)
         wf[o_v + g] = v
         wf[o_vd + g] = vd
+        for j in range(nm):
+            wf[o_E + g * nm + j] = e * prm[b + 2 + nm + j]
         kap = vpp / sq
         wq = prm[b]
         uel += 0.5 * wq * ei * kap * kap
         c1 = wq * ei * kap / sq
-        c2 = c1 * vpp * vp / (sq * sq)
-        for j in range(nm):
-            wf[oel + j] += c1 * prm[b + 2 + 2 * nm + j] + c2 * prm[b + 2 + nm + j]
+        wf[o_c1 + g] = c1
+        wf[o_c2 + g] = c1 * vpp * vp / (sq * sq)
+    for j in range(nm):
+        acc = 0.0
+        for g in range(ng):
+            b = pt + g * ps
+            acc += wf[o_c1 + g] * prm[b + 2 + 2 * nm + j] + wf[o_c2 + g] * prm[b + 2 + nm + j]
+        wf[oel + j] += acc
     # cumulative integrals: u, its rate and acceleration, du/dq_j at every point
     cf = 0.0
     cd = 0.0
@@ -771,8 +785,7 @@ def _exact_link(Q, Qd, prm, L, i, q0, nm, ne, npe, wf):
             for j in range(nm):
                 acc = 0.0
                 for bb in range(npe):
-                    acc += (prm[osl + a * npe + bb] * wf[o_e + g0 + bb]
-                            * prm[pt + (g0 + bb) * ps + 2 + nm + j])
+                    acc += prm[osl + a * npe + bb] * wf[o_E + (g0 + bb) * nm + j]
                 wf[o_U + g * nm + j] = wf[o_cu + j] + acc
         for bb in range(npe):
             h = g0 + bb
@@ -780,8 +793,12 @@ def _exact_link(Q, Qd, prm, L, i, q0, nm, ne, npe, wf):
             cf += wq * wf[o_f + h]
             cd += wq * wf[o_ed + h]
             cv += wq * wf[o_ev + h]
-            for j in range(nm):
-                wf[o_cu + j] += wq * wf[o_e + h] * prm[pt + h * ps + 2 + nm + j]
+        for j in range(nm):
+            acc = 0.0
+            for bb in range(npe):
+                h = g0 + bb
+                acc += prm[pt + h * ps] * wf[o_E + h * nm + j]
+            wf[o_cu + j] += acc
     # the mass-weighted sums
     m = 0.0
     z1r = 0.0
@@ -794,8 +811,6 @@ def _exact_link(Q, Qd, prm, L, i, q0, nm, ne, npe, wf):
     zdd = 0.0
     zzddr = 0.0
     zzddi = 0.0
-    for r in range(8 * nm + nm * nm):
-        wf[o_d0 + r] = 0.0
     for g in range(ng):
         b = pt + g * ps
         w = rho * prm[b]
@@ -815,19 +830,48 @@ def _exact_link(Q, Qd, prm, L, i, q0, nm, ne, npe, wf):
         zdd += w * ta
         zzddr += w * ta * zr
         zzddi -= w * ta * zi
-        for j in range(nm):
+    for j in range(nm):
+        d0r = 0.0
+        d0i = 0.0
+        d1r = 0.0
+        d1i = 0.0
+        adr = 0.0
+        adi = 0.0
+        addr = 0.0
+        addi = 0.0
+        for g in range(ng):
+            b = pt + g * ps
+            w = rho * prm[b]
+            zr = prm[b + 1] + wf[o_u + g]
+            zi = wf[o_v + g]
+            tr = wf[o_ud + g]
+            ti = wf[o_vd + g]
+            ta = wf[o_uv + g]
             dr = wf[o_U + g * nm + j]
             di = prm[b + 2 + j]
-            wf[o_d0 + 2 * j] += w * dr
-            wf[o_d0 + 2 * j + 1] += w * di
-            wf[o_d1 + 2 * j] += w * (zr * dr + zi * di)
-            wf[o_d1 + 2 * j + 1] += w * (zr * di - zi * dr)
-            wf[o_ad + 2 * j] += w * (dr * tr + di * ti)
-            wf[o_ad + 2 * j + 1] += w * (dr * ti - di * tr)
-            wf[o_add + 2 * j] += w * ta * dr
-            wf[o_add + 2 * j + 1] -= w * ta * di
-            for jj in range(j + 1):
-                wf[o_jk + j * nm + jj] += w * (dr * wf[o_U + g * nm + jj] + di * prm[b + 2 + jj])
+            d0r += w * dr
+            d0i += w * di
+            d1r += w * (zr * dr + zi * di)
+            d1i += w * (zr * di - zi * dr)
+            adr += w * (dr * tr + di * ti)
+            adi += w * (dr * ti - di * tr)
+            addr += w * ta * dr
+            addi -= w * ta * di
+        wf[o_d0 + 2 * j] = d0r
+        wf[o_d0 + 2 * j + 1] = d0i
+        wf[o_d1 + 2 * j] = d1r
+        wf[o_d1 + 2 * j + 1] = d1i
+        wf[o_ad + 2 * j] = adr
+        wf[o_ad + 2 * j + 1] = adi
+        wf[o_add + 2 * j] = addr
+        wf[o_add + 2 * j + 1] = addi
+        for jj in range(j + 1):
+            acc = 0.0
+            for g in range(ng):
+                b = pt + g * ps
+                acc += rho * prm[b] * (wf[o_U + g * nm + j] * wf[o_U + g * nm + jj]
+                                       + prm[b + 2 + j] * prm[b + 2 + jj])
+            wf[o_jk + j * nm + jj] = acc
     return (True, m, z1r, z1i, z2, zdr, zdi, zzdr, zzdi, zdd, zzddr, zzddi, cf, cd, cv, uel)
 
 
