@@ -57,7 +57,7 @@ def frequencies(case: ref.Case) -> None:
               + " |")
 
 
-def convergence(case: ref.Case, best: dict) -> None:
+def convergence(case: ref.Case, coarse: dict, half: dict, best: dict) -> None:
     ne0, dt0 = ref.REFERENCE[case.name]
     print(f"\n### Model {case.name}: the reference's convergence (change of theta / tip "
           "deflection, % of range)\n")
@@ -68,8 +68,6 @@ def convergence(case: ref.Case, best: dict) -> None:
         print(f"| {name} | {pct(ref.relative_error(a['theta'], b['theta']))} | "
               f"{pct(ref.relative_error(a['tip_deflection'], b['tip_deflection']))} |")
 
-    coarse = ref.exudyn_response(case, ne0, dt=dt0)
-    half = ref.exudyn_response(case, ne0, dt=dt0 / 2)
     row(f"step {dt0:g} -> {dt0 / 2:g} s ({ne0} elements)", coarse, half)
     row(f"step {dt0 / 2:g} s -> extrapolated", half, best)
     row(f"elements {ne0 // 2} -> {ne0} (step {dt0:g})",
@@ -120,14 +118,16 @@ def main() -> None:
     for name in args.case or sorted(ref.CASES):
         case = ref.load_case(name)
         t0 = time.perf_counter()
-        best = ref.reference_response(case)
         ne, dt = ref.REFERENCE[name]
+        coarse = ref.exudyn_response(case, ne, dt=dt)
+        half = ref.exudyn_response(case, ne, dt=dt / 2)
+        best = ref.extrapolate(coarse, half)
         print(f"\n## Model {name}: reference {ne} elements per link, steps {dt:g} and "
               f"{dt / 2:g} s extrapolated ({time.perf_counter() - t0:.0f} s); the step change "
               f"{100 * best['step_change']:.3g}% of range")
         if not args.quick:
             frequencies(case)
-            convergence(case, best)
+            convergence(case, coarse, half, best)
         energies(case, best)
         table(case, best)
 

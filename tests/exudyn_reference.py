@@ -53,7 +53,7 @@ from flexrun.models.chain import Chain, ChainParams
 from flexrun.models.chain_model import params_from_data
 
 __all__ = ["CASES", "REFERENCE", "Case", "load_case", "flexrun_response", "exudyn_response",
-           "reference_response", "flexrun_frequencies", "exudyn_frequencies",
+           "reference_response", "extrapolate", "flexrun_frequencies", "exudyn_frequencies",
            "relative_error"]
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -457,14 +457,19 @@ def reference_response(case: Case, n_elements: int | None = None, dt: float | No
     ne0, dt0 = REFERENCE[case.name]
     ne = ne0 if n_elements is None else n_elements
     dt = dt0 if dt is None else dt
-    r1 = exudyn_response(case, ne, dt=dt, **options)
-    r2 = exudyn_response(case, ne, dt=0.5 * dt, **options)
-    out = {k: r2[k] + (r2[k] - r1[k]) / 3.0 for k in r2 if k != "t"}
-    out["t"] = r2["t"]
-    out["step_change"] = max(float(np.max(relative_error(r1[k], r2[k])))
+    return extrapolate(exudyn_response(case, ne, dt=dt, **options),
+                       exudyn_response(case, ne, dt=0.5 * dt, **options))
+
+
+def extrapolate(coarse: dict[str, np.ndarray], fine: dict[str, np.ndarray],
+                ) -> dict[str, np.ndarray]:
+    """Richardson extrapolation of two responses of a second-order method at steps dt and
+    dt/2 (see :func:`reference_response`), with their ``step_change``."""
+    out = {k: fine[k] + (fine[k] - coarse[k]) / 3.0 for k in fine if k != "t"}
+    out["t"] = fine["t"]
+    out["step_change"] = max(float(np.max(relative_error(coarse[k], fine[k])))
                              for k in ("theta", "tip_deflection"))
     return out
-
 
 def relative_error(a: np.ndarray, ref: np.ndarray) -> np.ndarray:
     """``max_t |a - ref| / (max_t ref - min_t ref)`` per column (per joint or link).
