@@ -1,6 +1,7 @@
 """The v2 physics (issue 21) against the linear model, measured in the same run.
 
-Prints medians of repeated warm runs:
+Prints medians of repeated warm runs, interleaved (linear, second, exact, linear, ...), and
+the median of each run's time over the linear run next to it:
 
 - Model I, 5 modes, 5 s RK4 at 1 ms bang-bang, kernels only (``rk4_integrate``):
   "second" and "exact" against "linear" with the same modes (targets: second within 1.5x,
@@ -11,8 +12,8 @@ Prints medians of repeated warm runs:
 
 Usage::
 
-    python benchmarks/physics.py            # 7 repeats
-    python benchmarks/physics.py --quick    # 3 repeats
+    python benchmarks/physics.py            # 11 repeats
+    python benchmarks/physics.py --quick    # 5 repeats
 """
 
 from __future__ import annotations
@@ -56,29 +57,39 @@ def run(chain: Chain, t_end: float = 5.0, dt: float = 1e-3):
     return X[:filled]
 
 
-def median_time(chain: Chain, repeats: int) -> float:
-    run(chain, t_end=0.01)                        # warm (compiles once per structure)
-    times = []
+def paired_times(chains: list[Chain], repeats: int) -> tuple[list[float], list[float]]:
+    """Medians of warm runs of each chain and the medians of each one's time over the first
+    chain's, from interleaved repeats (chain 0, 1, 2, chain 0, 1, 2, ...): on a loaded
+    machine a ratio of neighbouring runs is steadier than a ratio of two medians."""
+    for c in chains:
+        run(c, t_end=0.01)                    # warm (compiles once per structure)
+    times = [[] for _ in chains]
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        run(chain)
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+        for k, c in enumerate(chains):
+            t0 = time.perf_counter()
+            run(c)
+            times[k].append(time.perf_counter() - t0)
+    med = [statistics.median(t) for t in times]
+    ratios = [statistics.median([a / b for a, b in zip(t, times[0], strict=True)])
+              for t in times]
+    return med, ratios
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
-    repeats = 3 if ap.parse_args().quick else 7
+    repeats = 5 if ap.parse_args().quick else 11
     print("| case (Model I, 5 modes, 5 s, RK4 1 ms) | median | linear | ratio | target |")
     print("|---|---|---|---|---|")
     for gravity in ((0.0, 0.0), (0.0, -9.81)):
         g = "" if gravity == (0.0, 0.0) else ", gravity"
-        base = median_time(model_I(5, gravity=gravity), repeats)
-        print(f"| linear{g} | {base:.3f} s | {base:.3f} s | 1.00 | |")
-        for kin, target in (("second", 1.5), ("exact", 4.0)):
-            t = median_time(model_I(5, gravity=gravity, kinematics=kin), repeats)
-            print(f"| {kin}{g} | {t:.3f} s | {base:.3f} s | {t / base:.2f} | {target}x |")
+        chains = [model_I(5, gravity=gravity, kinematics=k)
+                  for k in ("linear", "second", "exact")]
+        med, ratios = paired_times(chains, repeats)
+        print(f"| linear{g} | {med[0]:.3f} s | {med[0]:.3f} s | 1.00 | |")
+        for kin, target, t, r in (("second", 1.5, med[1], ratios[1]),
+                                  ("exact", 4.0, med[2], ratios[2])):
+            print(f"| {kin}{g} | {t:.3f} s | {med[0]:.3f} s | {r:.2f} | {target}x |")
     w = {}
     for kin in ("linear", "second", "exact"):
         c = model_I(5, kinematics=kin)
