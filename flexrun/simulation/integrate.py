@@ -325,11 +325,13 @@ def _adaptive(chain, x0, t_end, method, t_out, signal, feedback, rtol, atol, fla
         sol = solve_ivp(f, (a, b), x, method=method, rtol=rtol, atol=atol, t_eval=t_eval)
         nfev += sol.nfev
         nsteps += len(sol.t)
-        keep = np.isin(sol.t, wanted)
+        st = np.asarray(sol.t, float)   # scipy gives [] when the first step failed
+        keep = np.isin(st, wanted)
         if sol.status < 0 or not np.all(np.isfinite(sol.y)):
-            good = keep & np.all(np.isfinite(sol.y), axis=0)
-            ts.append(sol.t[good])
-            xs.append(sol.y.T[good])
+            y = np.reshape(sol.y, (len(x), -1))
+            good = keep & np.all(np.isfinite(y), axis=0)
+            ts.append(st[good])
+            xs.append(y.T[good])
             t = np.concatenate(ts)
             X = np.concatenate(xs)
             return IntegrationResult(t, X, _applied(signal, feedback, t, X), False, -1,

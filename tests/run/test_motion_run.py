@@ -87,3 +87,16 @@ def test_exact_fails_naming_the_link_when_the_slope_reaches_one():
     assert r.status == "failed" and r.error.startswith("link 1: the slope")
     assert np.all(np.isfinite(r.data["inputs/torque"]))
     assert np.all(np.isfinite(r.data["outputs/tip_deflection"]))
+
+
+def test_an_adaptive_run_failing_at_its_first_step_is_a_failed_result(tmp_path):
+    """A table the solver cannot follow (0.1 rad in 1e-10 s) fails the run with the solver's
+    message; no traceback (scipy returns an empty solution then)."""
+    cfg = tmp_path / "m.toml"
+    cfg.write_text('preset = "I"\n[motion]\njoint = 1\ntype = "table"\nt = [0.0, 1e-10]\n'
+                   'theta = [0.0, 0.1]\n[solver]\nmethod = "RK45"\nt_end = 0.1\n')
+    r = simulate(load_config(cfg))
+    assert r.status == "failed" and "RK45 failed" in r.error
+    res = run("simulate", cfg, "--store", tmp_path / "s")
+    assert res.exit_code == 1 and "Traceback" not in res.output
+    assert "run failed: RK45 failed" in res.output.strip().splitlines()[-1]
