@@ -59,6 +59,8 @@ def _print_static(st: dict) -> None:
 
 
 def _print_text(result: dict) -> None:
+    for note in result.get("notes", ()):
+        click.echo(f"note: {note}")
     for conf in result["configurations"]:
         th = ", ".join(f"{v:.4g}" for v in conf["theta"])
         head = f"theta = [{th}] rad"

@@ -215,7 +215,8 @@ def analyze(config: Config | str | Path, at: Sequence[Sequence[float]] | None = 
     -------
     dict
         ``{"configurations": [...]}``, see :func:`~flexrun.analysis.summary
-        .analyze_configuration`.
+        .analyze_configuration`; ``"notes"``: lines on what the linear model leaves out
+        (a ``[motion]``), when there are any.
     """
     cfg, model = model_of(config, overrides)
     thetas = [None] if not at else list(at)
@@ -257,6 +258,11 @@ def analyze(config: Config | str | Path, at: Sequence[Sequence[float]] | None = 
                 entry["sweep"] = params
             confs.append(entry)
     out: dict[str, Any] = {"configurations": confs}
+    if cfg.motion is not None:
+        joints = cfg.motion.joint if isinstance(cfg.motion.joint, list) else [cfg.motion.joint]
+        held = ", ".join(str(j) for j in joints)
+        out["notes"] = [f"[motion] (joint {held}) is not part of the linear model: it is "
+                        "the free arm about the angles below"]
     cl = closed_loop_of(cfg, model)
     if cl is not None:
         out["closed_loop"] = closed_loop_dict(cl, cfg.controller.name)

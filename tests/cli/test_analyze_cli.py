@@ -165,3 +165,14 @@ def test_pdf_pages_state_the_static_point(tmp_path):
     r = run("analyze", VERTICAL, "--at", "theta=[0, 0]", "--pair", "tau1:theta1", "-o", out)
     assert r.exit_code == 0, r.output
     assert out.stat().st_size > 0
+
+
+def test_a_motion_config_is_analysed_as_the_free_arm_and_says_so():
+    cfg = ROOT / "experiments" / "physics" / "spin_up_4.toml"
+    text = CliRunner().invoke(main, ["analyze", str(cfg)])
+    assert text.exit_code == 0, text.output
+    assert text.output.startswith("note: [motion] (joint 1) is not part of the linear model")
+    js = CliRunner().invoke(main, ["analyze", str(cfg), "--json"])
+    assert json.loads(js.output)["notes"][0].startswith("[motion] (joint 1)")
+    plain = CliRunner().invoke(main, ["analyze", str(M1)])
+    assert "note:" not in plain.output
