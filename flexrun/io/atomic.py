@@ -10,10 +10,19 @@ the entry point (a sweep job, ``simulate``, :func:`flexrun.run_to_store`, a mani
 the index): :func:`claim_temporary` (``runs gc``, the sweep's clean-up) deletes only a
 temporary that no live writer holds. A writer killed with ``kill -9`` loses its lock with
 its process, so what it left is claimed; a writer alive keeps its file.
+
+Many files at once (a sweep worker's group of points): :func:`stage_bytes` writes each
+under its held temporary, :func:`sync_staged` makes them all durable with one flush of the
+file system where it can (``syncfs``; each flush of this machine's disk costs about 4 ms
+however little it writes), then :meth:`Staged.commit` renames each into place and
+:func:`fsync_path` of the directory makes the renames durable: the same guarantee as
+:func:`write_bytes` (a power cut leaves no file, the old one or the whole new one) at one
+or two disk flushes for the group instead of two per file.
 """
 
 from __future__ import annotations
 
+import ctypes
 import fcntl
 import os
 import stat
@@ -22,7 +31,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["atomic_path", "atomic_write_text", "write_bytes", "fsync_path", "claim_temporary"]
+__all__ = ["atomic_path", "atomic_write_text", "write_bytes", "fsync_path", "claim_temporary",
+           "Staged", "stage_bytes", "sync_staged"]
 
 
 def _read_umask() -> int:
@@ -153,3 +163,87 @@ def write_bytes(path: str | Path, data: bytes | memoryview, suffix: str = ".tmp"
             fh.write(data)
             fh.flush()
     return path
+
+
+class Staged:
+    """A file written under its held temporary, not yet in place (:func:`stage_bytes`).
+
+    Attributes
+    ----------
+    path : Path
+        Where it goes.
+    tmp : Path
+        The temporary (beside ``path``; locked by this process until committed or dropped).
+    """
+
+    def __init__(self, path: Path, tmp: Path, fd: int):
+        self.path, self.tmp, self._fd = path, tmp, fd
+
+    def commit(self) -> Path:
+        """Rename the temporary into place (after :func:`sync_staged`); the caller makes
+        the directory durable (:func:`fsync_path`) once for all its files."""
+        try:
+            os.replace(self.tmp, self.path)
+        except BaseException:
+            self.drop()
+            raise
+        self._close()
+        return self.path
+
+    def drop(self) -> None:
+        """Remove the temporary (the file is not wanted after all)."""
+        try:
+            os.unlink(self.tmp)
+        except OSError:
+            pass
+        self._close()
+
+    def _close(self) -> None:
+        if self._fd >= 0:
+            os.close(self._fd)
+            self._fd = -1
+
+
+def stage_bytes(path: str | Path, data: bytes | memoryview, suffix: str = ".tmp") -> Staged:
+    """Write ``data`` under a held temporary beside ``path`` (not synced, not in place).
+
+    Raises
+    ------
+    OSError
+        Nothing is left behind then.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = _held_temporary(path, suffix)
+    try:
+        os.chmod(tmp, 0o666 & ~_UMASK)
+        view = memoryview(data)
+        while view:
+            view = view[os.write(fd, view):]
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        os.close(fd)
+        raise
+    return Staged(path, Path(tmp), fd)
+
+
+def _syncfs(fd: int) -> bool:
+    """``syncfs(fd)`` (Linux): the file system of ``fd`` flushed in one go; False where
+    there is no such call or it failed."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.syncfs(fd) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def sync_staged(staged: list[Staged]) -> None:
+    """Make the temporaries of ``staged`` durable: one ``syncfs`` for more than two files
+    on one file system (where there is one), else ``fsync`` of each."""
+    if len(staged) > 2 and _syncfs(staged[0]._fd):
+        return
+    for s in staged:
+        os.fsync(s._fd)

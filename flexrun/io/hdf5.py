@@ -49,19 +49,26 @@ import numpy as np
 
 from flexrun.config import run_id, to_toml
 from flexrun.errors import StoreError
-from flexrun.io.atomic import write_bytes
+from flexrun.io.atomic import fsync_path, stage_bytes, sync_staged, write_bytes
 from flexrun.io.index import Entry, entry_for_result, stored_metric
 from flexrun.io.provenance import provenance
 from flexrun.io.validity import decode_attr, inspect_result
 from flexrun.io.views import to_dataframe, to_xarray
-from flexrun.io.writer import set_attr, write_datasets
+from flexrun.io.writer import (
+    fill_template,
+    set_attr,
+    structure_key,
+    template_for,
+    write_datasets,
+)
 from flexrun.results.layout import UNITS, is_dimension_path, variable_info
 from flexrun.util.timestamps import utc_timestamp
 from flexrun.util.tomlvalues import parse_stored_config
 from flexrun.version import SCHEMA
 
-__all__ = ["write_result", "write_file", "result_attrs", "read_result", "read_attrs",
-           "ResultFile"]
+__all__ = ["write_result", "write_file", "file_image", "result_attrs", "read_result",
+           "read_attrs", "ResultFile", "StagedResult", "stage_result", "sync_results",
+           "sync_directory"]
 
 
 
@@ -127,21 +134,113 @@ def write_result(result, path: str | Path, with_entry: bool = False
     Path or (Path, Entry)
         ``path``, or ``(path, entry)`` with ``with_entry``.
     """
+    attrs, image = _result_image(result)
+    try:
+        write_bytes(path, image, ".h5.tmp")
+    except OSError as exc:
+        raise StoreError.cannot_write(Path(path).parent, exc) from None
+    if with_entry:
+        return Path(path), entry_for_result(path, attrs, result.metrics)
+    return Path(path)
+
+
+class StagedResult:
+    """A result file written under its temporary name, not yet in place
+    (:func:`stage_result`; :mod:`flexrun.io.atomic` says how a group of them is made
+    durable at once).
+
+    Attributes
+    ----------
+    path : Path
+        Where it goes.
+    """
+
+    def __init__(self, staged, attrs: Mapping[str, Any], metrics: Mapping[str, Any]):
+        self._staged, self._attrs, self._metrics = staged, attrs, metrics
+        self.path = staged.path
+
+    def commit(self) -> tuple[Path, Entry | None]:
+        """Rename it into place: ``(path, its store-index entry)``.
+
+        Raises
+        ------
+        StoreError
+            The rename failed (the temporary is removed).
+        """
+        try:
+            self._staged.commit()
+        except OSError as exc:
+            raise StoreError.cannot_write(self.path.parent, exc) from None
+        return self.path, entry_for_result(self.path, self._attrs, self._metrics)
+
+    def drop(self) -> None:
+        """Remove the temporary: the file is not wanted (another writer's is in place)."""
+        self._staged.drop()
+
+
+def stage_result(result, path: str | Path) -> StagedResult:
+    """:func:`write_result` up to the rename: the file written under a held temporary
+    beside ``path``, not synced (:func:`flexrun.io.atomic.sync_staged`), not in place
+    (:meth:`StagedResult.commit`).
+
+    Raises
+    ------
+    StoreError
+        The directory or the temporary cannot be written (nothing is left behind).
+    """
+    attrs, image = _result_image(result)
+    path = Path(path)
+    try:
+        return StagedResult(stage_bytes(path, image, ".h5.tmp"), attrs, result.metrics)
+    except OSError as exc:
+        raise StoreError.cannot_write(path.parent, exc) from None
+
+
+def sync_results(staged: list[StagedResult]) -> None:
+    """Make staged result files durable before they are committed (one flush of the file
+    system for a group, :func:`flexrun.io.atomic.sync_staged`).
+
+    Raises
+    ------
+    StoreError
+    """
+    if not staged:
+        return
+    try:
+        sync_staged([s._staged for s in staged])
+    except OSError as exc:
+        raise StoreError.cannot_write(staged[0].path.parent, exc) from None
+
+
+def sync_directory(path: str | Path) -> None:
+    """Make the renames of committed files in directory ``path`` durable.
+
+    Raises
+    ------
+    StoreError
+    """
+    try:
+        fsync_path(path)
+    except OSError as exc:
+        raise StoreError.cannot_write(Path(path), exc) from None
+
+
+def _result_image(result) -> tuple[dict[str, Any], bytes]:
+    """The root attributes and the file image of a run's result."""
     attrs = result_attrs(result)
     static = {f"modes/{k}": np.asarray(v, float) for k, v in result.modes.items()}
     analysis = dict(getattr(result, "analysis", None) or {})
     units = None
+    sizes = (len(result.config.links), int(result.config.n_modes))
     if analysis:
         attrs["analysis_pairs"] = str(analysis.pop("analysis/pairs", ""))
         static.update(analysis)
-        n, n_modes = _sizes(attrs, static, result.data)
-        units = {k: variable_info(k, np.shape(v), n, n_modes).units
+        units = {k: variable_info(k, np.shape(v), *sizes).units
                  for k, v in {**result.data, **static}.items()}
         units.update(getattr(result, "analysis_units", {}))
-    path = write_file(path, attrs, result.time, result.data, static, result.metrics, units)
-    if with_entry:
-        return path, entry_for_result(path, attrs, result.metrics)
-    return path
+    image = file_image(attrs, result.time, result.data, static, result.metrics, units,
+                       sizes=sizes)
+    return attrs, image
 
 
 #: Dataset options of a compact file (:func:`write_file` with ``compact=True``).
@@ -189,36 +288,84 @@ def write_file(path: str | Path, attrs: Mapping[str, Any], time: np.ndarray,
     StoreError
         The directory cannot be created.
     """
-    import h5py
-
     path = Path(path)
-    units = UNITS if units is None else units
-    opts = _COMPACT if compact else {}
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise StoreError.cannot_write(path.parent, exc) from None
-    file_opts = {"libver": ("v108", "latest")} if compact else {}
-    # built in memory: no HDF5 call touches the disk, so a write error is an ordinary OSError
-    with h5py.File(f"{path.name}.image", "w", driver="core", backing_store=False,
-                   **file_opts) as f:
-        for k, v in attrs.items():
-            set_attr(f, k, v)
-        n, n_modes = _sizes(attrs, static or {}, series)
-        numeric = {k: v for k, v in (metrics or {}).items()
-                   if v is not None and not isinstance(v, str | bytes)}
-        write_datasets(f, time, series, static or {}, numeric, n, n_modes, units, **opts,
-                       fletcher32=True)
-        g = f.require_group("metrics")
-        for k, v in (metrics or {}).items():
-            set_attr(g, k, _attr_value(v))
-        f.flush()
-        image = f.id.get_file_image()
+    image = file_image(attrs, time, series, static, metrics, units, compact)
     try:
         write_bytes(path, image, ".h5.tmp")
     except OSError as exc:
         raise StoreError.cannot_write(path.parent, exc) from None
     return path
+
+
+def file_image(attrs: Mapping[str, Any], time: np.ndarray, series: Mapping[str, np.ndarray],
+               static: Mapping[str, np.ndarray] | None = None,
+               metrics: Mapping[str, Any] | None = None,
+               units: Mapping[str, str] | None = None, compact: bool = False,
+               sizes: tuple[int, int] | None = None) -> bytes:
+    """The bytes of the result file :func:`write_file` writes (same parameters).
+
+    Parameters
+    ----------
+    sizes : (int, int), optional
+        Links and modes per link, when the caller knows them (else read from
+        ``attrs["config_toml"]``).
+
+    Returns
+    -------
+    bytes
+
+    Notes
+    -----
+    From the second file of one structure on (same datasets, shapes, types, units, time
+    axis) a process fills a template of that structure instead of making every object
+    again (:func:`flexrun.io.writer.template_for`); the file is the same to readers.
+    """
+    units = UNITS if units is None else units
+    opts = _COMPACT if compact else {}
+    static = static or {}
+    n, n_modes = sizes if sizes is not None else _sizes(attrs, static, series)
+    numeric = {k: v for k, v in (metrics or {}).items()
+               if v is not None and not isinstance(v, str | bytes)}
+    metric_attrs = {k: _attr_value(v) for k, v in (metrics or {}).items()}
+    args = (time, series, static, numeric, n, n_modes, units, opts)
+    items = {**series, **static, **{f"metrics/{k}": v for k, v in numeric.items()}}
+    key = None if compact else structure_key(time, items, n, n_modes, units, opts)
+    template = None if key is None else template_for(key, lambda: _template(*args))
+    if template is None:
+        return _image(attrs, metric_attrs, *args, compact=compact)
+    return fill_template(template, items, attrs, metric_attrs)
+
+
+def _image(attrs: Mapping[str, Any], metric_attrs: Mapping[str, Any], time, series, static,
+           numeric, n: int, n_modes: int, units, opts, compact: bool = False) -> bytes:
+    """The image of a result file, every object made (HDF5's core driver, in memory: no
+    HDF5 call touches the disk, so a write error is an ordinary OSError later)."""
+    import h5py
+
+    file_opts = {"libver": ("v108", "latest")} if compact else {}
+    with h5py.File("result.image", "w", driver="core", backing_store=False,
+                   **file_opts) as f:
+        for k, v in attrs.items():
+            set_attr(f, k, v)
+        write_datasets(f, time, series, static, numeric, n, n_modes, units, **opts,
+                       fletcher32=True)
+        g = f.require_group("metrics")
+        for k, v in metric_attrs.items():
+            set_attr(g, k, v)
+        f.flush()
+        return f.id.get_file_image()
+
+
+def _template(*args) -> tuple[bytes, tuple[str, ...]]:
+    """The template of a structure (:func:`flexrun.io.writer.template_for`): the file
+    without data, root or ``/metrics`` attributes, and the paths of its datasets."""
+    time, series, static, numeric = args[:4]
+    paths = (*series, *static, *(f"metrics/{k}" for k in numeric))
+    return _image({}, {}, *args), tuple(paths)
 
 
 def _sizes(attrs: Mapping[str, Any], static: Mapping[str, Any], series: Mapping[str, Any],

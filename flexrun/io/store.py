@@ -45,7 +45,14 @@ from typing import Any
 
 from flexrun.errors import ConfigError, StoreError
 from flexrun.io.atomic import atomic_write_text, claim_temporary, fsync_path
-from flexrun.io.hdf5 import read_result, write_result
+from flexrun.io.hdf5 import (
+    StagedResult,
+    read_result,
+    stage_result,
+    sync_directory,
+    sync_results,
+    write_result,
+)
 from flexrun.io.index import Index, entry_from_verdict
 from flexrun.io.locks import LOCK_DIR, StoreLock, Timeout, is_held, lock_dir, read_only, real_dir
 from flexrun.io.manifest import Manifest
@@ -344,6 +351,20 @@ class Store:
         With ``with_entry``: ``(path, entry)``, the file's index entry made from what was
         written (for the caller to add to :attr:`index`, in batches)."""
         return write_result(result, self.path(result.run_id), with_entry=with_entry)
+
+    def stage(self, result) -> StagedResult:
+        """:meth:`write` up to the rename (:func:`flexrun.io.hdf5.stage_result`): for a
+        group of files made durable together (:meth:`sync`), each committed under its run
+        lock (:meth:`StagedResult.commit`), then :meth:`sync_renames` once."""
+        return stage_result(result, self.path(result.run_id))
+
+    def sync(self, staged: list[StagedResult]) -> None:
+        """Make staged files durable before they are committed (one flush for all)."""
+        sync_results(staged)
+
+    def sync_renames(self) -> None:
+        """Make the renames of committed files durable (the store directory's fsync)."""
+        sync_directory(self.root)
 
     def write_failed(self, config, error: str, wall_time_s: float = 0.0) -> Path:
         """Record ``config`` as failed with ``error`` and no data (e.g. after a timeout)."""

@@ -377,3 +377,112 @@ def _ref(dsid):
     import h5py
 
     return h5py.h5r.create(dsid, b".", h5py.h5r.OBJECT)
+
+
+# ---------------------------------------------------------------------------- templates
+# A sweep writes thousands of files of one structure: the same datasets (paths, shapes,
+# types), the same units, long names, coordinates and dimension scales; only the data and
+# the root and /metrics attributes differ. Creating 50 datasets and 270 attributes costs
+# HDF5 several times what writing the data costs, so from the second file of a structure
+# on, a process copies the image of that structure (every dataset, attribute and scale made
+# once, no data, no root or /metrics attributes) and writes into it the data and the
+# attributes of the run. The file is the same to every reader: same objects, names, types,
+# attributes and attachments (``tests/io/test_writer_template.py`` compares them object by
+# object with a file made the ordinary way).
+#: Structures seen once in this process (the second one of a structure builds its template).
+_SEEN: dict[tuple, int] = {}
+#: Templates of this process by structure (oldest first): ``(image, dataset paths)``.
+_TEMPLATES: dict[tuple, tuple[bytes, tuple[str, ...]]] = {}
+_TEMPLATES_MAX = 8
+
+
+def _plain_array(value) -> np.ndarray:
+    """A dataset's data as :func:`create_variable` stores it (booleans as int8, C order)."""
+    arr = np.asarray(value)
+    if arr.dtype.kind == "b":
+        arr = arr.astype(np.int8)
+    return arr if arr.flags.c_contiguous else arr.copy(order="C")
+
+
+def structure_key(time, items: Mapping[str, Any], n: int, n_modes: int,
+                  units: Mapping[str, str] | None, options: Mapping[str, Any]) -> tuple | None:
+    """What two files must share to be written from one template: the time axis, the
+    numbers of links and modes, and per dataset its path, shape, type and unit; ``None``
+    for data a template cannot hold (text datasets).
+
+    Parameters
+    ----------
+    time : ndarray, shape (N,)
+    items : dict
+        Every dataset (series, static, numeric metrics as ``metrics/<name>``) by path.
+    n, n_modes : int
+    units : dict or None
+        As :func:`write_datasets`.
+    options : dict
+        Dataset creation options.
+    """
+    parts = []
+    for key, value in items.items():
+        arr = np.asarray(value)
+        if arr.dtype.kind not in "fiub":
+            return None
+        unit = None if units is None or key.startswith("metrics/") else units.get(key, "")
+        parts.append((key, arr.shape, arr.dtype.str if arr.dtype.kind != "b" else "i1", unit))
+    t = np.asarray(time, float)
+    return (t.shape, t.tobytes(), n, n_modes, tuple(parts), tuple(sorted(options.items())))
+
+
+def template_for(key: tuple, build) -> tuple[bytes, tuple[str, ...]] | None:
+    """The template of structure ``key``: ``None`` the first time a process sees it (the
+    file is written the ordinary way), built by ``build()`` (``-> (image, paths)``) the
+    second time, then kept (at most :data:`_TEMPLATES_MAX` structures)."""
+    hit = _TEMPLATES.get(key)
+    if hit is not None:
+        return hit
+    if key not in _SEEN:
+        while len(_SEEN) >= 64:
+            _SEEN.pop(next(iter(_SEEN)))
+        _SEEN[key] = 1
+        return None
+    hit = build()
+    while len(_TEMPLATES) >= _TEMPLATES_MAX:
+        _TEMPLATES.pop(next(iter(_TEMPLATES)))
+    _TEMPLATES[key] = hit
+    return hit
+
+
+def fill_template(template: tuple[bytes, tuple[str, ...]], items: Mapping[str, Any],
+                  attrs: Mapping[str, Any], metric_attrs: Mapping[str, Any]) -> bytes:
+    """The image of a file: ``template`` with the data of ``items`` (by dataset path, as
+    :func:`structure_key` saw them) and the root and ``/metrics`` attributes written.
+
+    Returns
+    -------
+    bytes
+        The whole file.
+    """
+    t = _T.setup()
+    h5py = t.h5py
+    image, paths = template
+    fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
+    fapl.set_fapl_core(backing_store=False)
+    fapl.set_file_image(image)
+    fid = h5py.h5f.open(b"template.image", h5py.h5f.ACC_RDWR, fapl=fapl)
+    try:
+        for key in paths:
+            arr = _plain_array(items[key])
+            if not arr.size:
+                continue
+            ds = h5py.h5d.open(fid, key.encode())
+            tid = t.number(arr.dtype)
+            ds.write(h5py.h5s.ALL, h5py.h5s.ALL, arr, mtype=tid)
+        for k, v in attrs.items():
+            set_attr(fid, k, v)
+        if metric_attrs:
+            g = h5py.h5g.open(fid, b"metrics")
+            for k, v in metric_attrs.items():
+                set_attr(g, k, v)
+        h5py.h5f.flush(fid)
+        return fid.get_file_image()
+    finally:
+        fid.close()

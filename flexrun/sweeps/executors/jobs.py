@@ -371,7 +371,6 @@ def run_group(group: JobGroup) -> list[Outcome]:
     found: dict[int, Any] = {}
     results: dict[int, Any] = {}
     entries: dict[int, Any] = {}
-    unwritten: StoreError | None = None
     todo = []
     for k, j in enumerate(jobs):
         state = None if j.force else store.status(j.run_id)
@@ -393,17 +392,8 @@ def run_group(group: JobGroup) -> list[Outcome]:
             res = _failed(jobs[k].config, res, time.perf_counter() - start, tb)
         else:
             res = _checked(res)
-        try:
-            with store.run_lock(jobs[k].run_id):
-                state = None if jobs[k].force else store.status(jobs[k].run_id)
-                if state is not None and state.ok:   # another sweep wrote it meanwhile
-                    found[k] = state
-                    continue
-                _, entries[k] = store.write(res, with_entry=True)
-        except StoreError as exc:  # full disk: this member and the rest are not kept
-            unwritten = exc
-            break
         results[k] = res
+    unwritten = _store_group(store, jobs, results, found, entries)
     share = (time.perf_counter() - t0) / len(jobs)
     cpu = (time.thread_time() - c0) / len(jobs)
     worker = _worker_name()
@@ -412,13 +402,50 @@ def run_group(group: JobGroup) -> list[Outcome]:
         if k in found:
             outcomes.append(Outcome.found_done(j, found[k], job_time_s=share, cpu_time_s=cpu,
                                                worker=worker))
-        elif k not in results:
+        elif k not in entries:
             outcomes.append(Outcome.not_stored(j, unwritten, share))
         else:
             outcomes.append(Outcome.computed_now(j, results[k], entry=entries.get(k),
                                                  job_time_s=share, cpu_time_s=cpu,
                                                  worker=worker))
     return outcomes
+
+
+def _store_group(store: Store, jobs: tuple[Job, ...], results: dict[int, Any],
+                 found: dict[int, Any], entries: dict[int, Any]) -> StoreError | None:
+    """Write the results of a group's members (by member position) into the store.
+
+    Every file is written under its temporary name first, all are made durable together
+    (one flush, :meth:`Store.sync`), then each is renamed into place under its run lock,
+    unless another sweep wrote that run meanwhile (it goes to ``found``), and the renames
+    are made durable once. ``entries`` gets the index entry of each file put in place.
+    Returns the error that stopped the writes (a full disk: the members not in ``entries``
+    or ``found`` are not kept), else None.
+    """
+    staged: dict[int, Any] = {}
+    try:
+        try:
+            for k, res in results.items():
+                staged[k] = store.stage(res)
+            store.sync(list(staged.values()))
+            for k, item in list(staged.items()):
+                j = jobs[k]
+                with store.run_lock(j.run_id):
+                    state = None if j.force else store.status(j.run_id)
+                    if state is not None and state.ok:   # another sweep wrote it meanwhile
+                        found[k] = state
+                        item.drop()
+                    else:
+                        entries[k] = item.commit()[1]
+                del staged[k]
+        finally:
+            for item in staged.values():   # not put in place: no temporary left
+                item.drop()
+            if entries:
+                store.sync_renames()
+    except StoreError as exc:  # full disk: this member and the rest are not kept
+        return exc
+    return None
 
 
 def warm_up(config=None) -> None:
