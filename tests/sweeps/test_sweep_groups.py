@@ -149,3 +149,41 @@ def test_a_group_holds_no_run_lock_while_it_computes(tmp_path, monkeypatch):
     assert [o.status for o in outcomes] == ["ok"] * 3 and len(list(tmp_path.glob("*.h5"))) == 3
     assert seen[0] == ("compute", ())
     assert [s for s in seen[1:]] == [("lock", (f"{i:016x}",)) for i in range(3)]
+
+
+def test_a_groups_files_are_synced_together_and_one_written_meanwhile_is_kept(
+        tmp_path, monkeypatch):
+    """The members' files are written under temporaries, made durable with one flush for
+    the group, then renamed under each run lock; a member another sweep wrote meanwhile is
+    kept as that sweep wrote it (``computed=False``), and no temporary is left."""
+    import flexrun.io.hdf5 as hdf5
+    import flexrun.sweeps.executors.jobs as jobs
+    from flexrun.config import parse_config, run_id
+    from flexrun.io import atomic
+
+    configs = [parse_config({"preset": "I", "payload": {"mass": 0.1 * k},
+                             "solver": {"t_end": 0.05}}) for k in range(4)]
+    group = JobGroup(jobs=tuple(Job(index=i, run_id=run_id(c), config=c,
+                                    store=str(tmp_path)) for i, c in enumerate(configs)))
+    synced: list[int] = []
+    real_sync = atomic.sync_staged
+    monkeypatch.setattr(atomic, "sync_staged",
+                        lambda staged: (synced.append(len(staged)), real_sync(staged))[1])
+    monkeypatch.setattr(hdf5, "sync_staged", atomic.sync_staged)
+    store = Store(tmp_path)
+    real_status = Store.status
+    other = run_id(configs[2])
+
+    def status(self, run_id):   # another sweep writes member 2 after this group computed it
+        if run_id == other and not self.path(other).exists() and synced:
+            store.write(jobs.simulate(configs[2]))
+        return real_status(self, run_id)
+
+    monkeypatch.setattr(Store, "status", status)
+    outcomes = jobs.run_group(group)
+    assert [o.status for o in outcomes] == ["ok"] * 4
+    assert [o.computed for o in outcomes] == [True, True, False, True]
+    assert synced == [4]   # one flush for the group's four files
+    assert not list(tmp_path.glob(".*.tmp")) and len(list(tmp_path.glob("*.h5"))) == 4
+    for c in configs:
+        assert store.status(run_id(c)).ok
