@@ -14,13 +14,22 @@ Each figure is printed with its target and the baseline measured in the same run
   with every point stored (5 s), ``open_sweep(...).to_xarray()`` (10 s) and ``flexrun
   report`` of the sweep (60 s).
 
+- ``point``: one point end to end in one process (no pool), CPU time per stage, median
+  over ``--n`` points of 5 s: building the sweep, the pre-check, ``simulate``, writing the
+  file (the first of a structure and the rest), checking it whole, the planner's status
+  from the index.
+
 Every command runs in a fresh process; the CPU time of all its processes is printed
 beside the wall time (on a machine shared with other jobs the wall time moves with the
-load, which is printed too). Usage::
+load, which is printed too). ``--root DIR`` runs the ``large`` commands with the flexrun of
+another checkout as well (a baseline in the same run: ``git archive REV | tar -x -C DIR``),
+alternating with this one. Usage::
 
     python benchmarks/sweeps.py                 # small, then large
     python benchmarks/sweeps.py --only small
     python benchmarks/sweeps.py --only large --n 10000
+    python benchmarks/sweeps.py --only large --n 2000 --root /tmp/base --no-report
+    python benchmarks/sweeps.py --only point --n 32
 """
 
 from __future__ import annotations
@@ -61,14 +70,16 @@ def row(name: str, value: str, target: str = "", verdict: str = "") -> None:
     print(f"| {name:<58} | {value:>22} | {target:>22} | {verdict:>6} |", flush=True)
 
 
-def run(args: list[str], first_line: bool = False, timeout: float | None = None) -> dict:
-    """``flexrun ARGS`` in a fresh process: wall, CPU of all its processes, the driver's
-    peak memory [MB] and (``first_line``) when its first line of output came [s]."""
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
+def run(args: list[str], first_line: bool = False, timeout: float | None = None,
+        root: Path = ROOT) -> dict:
+    """``flexrun ARGS`` in a fresh process (the flexrun of checkout ``root``): wall, CPU of
+    all its processes, the driver's peak memory [MB] and (``first_line``) when its first
+    line of output came [s]."""
+    env = {**os.environ, "PYTHONPATH": str(root), "MPLBACKEND": "Agg"}
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.Popen([sys.executable, "-c", _WRAPPED, *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
+                            stderr=subprocess.PIPE, text=True, env=env, cwd=root)
     first = None
     out = []
     if first_line:
@@ -148,61 +159,145 @@ def small(tmp: Path, dask: bool) -> None:
     print(f"\n({load()})")
 
 
-def large(tmp: Path, n: int) -> None:
+def large(tmp: Path, n: int, roots: dict[str, Path], report: bool = True) -> None:
     import h5py
 
     print(f"\n## {n} open-loop Model III points of 0.05 s, -j 2; {load()}\n")
     cfg = tmp / "open.toml"
     cfg.write_text(OPEN)
-    store = tmp / "big"
-    args = ["sweep", str(cfg), "--param", f"payload.mass=linspace(0,0.5,{n})", "--set",
-            "solver.t_end=0.05", "-j", "2", "--store", str(store), "--sweep-id", "big"]
-    r = run(args, first_line=True)
-    files = sorted(store.glob("*.h5"))
-    whole = 0
-    for p in files:
-        with h5py.File(p, "r") as f:
-            whole += f.attrs["status"] == "ok" and f["states/theta"].shape[0] == 51
-    row(f"{n} points, -j 2 [s]", f"{r['wall']:.1f} (CPU/2 {r['cpu'] / 2:.1f})", "40",
-        verdict(r["wall"], 40))
-    row("  driver peak memory [MB]", f"{r['rss_mb']:.0f}", "1024", verdict(r["rss_mb"], 1024))
-    row("  whole ok files", f"{whole} of {n}", str(n), "met" if whole == n else "missed")
-    row("  first progress line [s]", f"{r['first']:.2f}", "2", verdict(r["first"], 2.0))
-    for label in ("first", "second"):
-        r = run(["runs", "ls", "--sweep", "big", "--store", str(store)])
-        row(f"runs ls --sweep, fresh process, {label} time [s]", f"{r['wall']:.2f}", "3",
-            verdict(r["wall"], 3))
-    r = run([*args, "-q"])
-    row("re-run, every point stored [s]", f"{r['wall']:.2f}", "5", verdict(r["wall"], 5))
-    code = ("import time, sys; t0 = time.perf_counter(); import flexrun; "
-            f"ds = flexrun.open_sweep('big', store={str(store)!r}).to_xarray(); "
-            "print(time.perf_counter() - t0)")
-    t0 = time.perf_counter()
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True, env={**os.environ, "PYTHONPATH": str(ROOT)}).stdout
-    inside = float(out.split()[-1])
-    row("open_sweep(...).to_xarray(), imports included [s]",
-        f"{inside:.2f} (process {time.perf_counter() - t0:.2f})", "10", verdict(inside, 10))
-    try:
-        r = run(["report", "big", "--store", str(store), "-o", str(tmp / "big.pdf")],
-                timeout=300)
-        row("flexrun report of the sweep [s]", f"{r['wall']:.1f}", "60", verdict(r["wall"], 60))
-    except SystemExit as exc:
-        row("flexrun report of the sweep", f"failed: {exc}", "60", "missed")
+
+    def each(label, fn):   # alternating checkouts, each figure side by side
+        for name, root in roots.items():
+            fn(f"{label} [{name}]" if len(roots) > 1 else label, name, root)
+
+    def args(name):
+        return ["sweep", str(cfg), "--param", f"payload.mass=linspace(0,0.5,{n})", "--set",
+                "solver.t_end=0.05", "-j", "2", "--store", str(tmp / f"big-{name}"),
+                "--sweep-id", "big"]
+
+    def sweep(label, name, root):
+        r = run(args(name), first_line=True, root=root)
+        whole = 0
+        for p in sorted((tmp / f"big-{name}").glob("*.h5")):
+            with h5py.File(p, "r") as f:
+                whole += f.attrs["status"] == "ok" and f["states/theta"].shape[0] == 51
+        row(f"{label}, -j 2 [s]", f"{r['wall']:.1f} (CPU/2 {r['cpu'] / 2:.1f})", "40",
+            verdict(r["wall"], 40))
+        row("  driver peak memory [MB]", f"{r['rss_mb']:.0f}", "1024",
+            verdict(r["rss_mb"], 1024))
+        row("  whole ok files", f"{whole} of {n}", str(n), "met" if whole == n else "missed")
+        row("  first progress line [s]", f"{r['first']:.2f}", "2", verdict(r["first"], 2.0))
+
+    def ls(label, name, root):
+        for when in ("first", "second"):
+            r = run(["runs", "ls", "--sweep", "big", "--store", str(tmp / f"big-{name}")],
+                    root=root)
+            row(f"{label}, {when} time [s]", f"{r['wall']:.2f}", "3", verdict(r["wall"], 3))
+
+    def rerun(label, name, root):
+        r = run([*args(name), "-q"], root=root)
+        row(f"{label} [s]", f"{r['wall']:.2f}", "5", verdict(r["wall"], 5))
+
+    def cube(label, name, root):
+        code = ("import time, sys; t0 = time.perf_counter(); import flexrun; "
+                f"ds = flexrun.open_sweep('big', store={str(tmp / f'big-{name}')!r})"
+                ".to_xarray(); print(time.perf_counter() - t0)")
+        t0 = time.perf_counter()
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             check=True, cwd=root,
+                             env={**os.environ, "PYTHONPATH": str(root)}).stdout
+        inside = float(out.split()[-1])
+        row(f"{label}, imports included [s]",
+            f"{inside:.2f} (process {time.perf_counter() - t0:.2f})", "10",
+            verdict(inside, 10))
+
+    def pdf(label, name, root):
+        try:
+            r = run(["report", "big", "--store", str(tmp / f"big-{name}"), "-o",
+                     str(tmp / f"big-{name}.pdf")], timeout=300, root=root)
+            row(f"{label} [s]", f"{r['wall']:.1f}", "60", verdict(r["wall"], 60))
+        except SystemExit as exc:
+            row(label, f"failed: {exc}", "60", "missed")
+
+    each(f"{n} points", sweep)
+    each("runs ls --sweep, fresh process", ls)
+    each("re-run, every point stored", rerun)
+    each("open_sweep(...).to_xarray()", cube)
+    if report:
+        each("flexrun report of the sweep", pdf)
     print(f"\n({load()})")
+
+
+def point(n: int) -> None:
+    """CPU time per stage of one point in one process (median over ``n`` points)."""
+    from flexrun.io import writer
+    from flexrun.io.store import Store
+    from flexrun.io.validity import inspect_result
+    from flexrun.run.simulate import preflight, simulate
+    from flexrun.sweeps import build_sweep
+
+    data = {"name": "point", "preset": "III",
+            "input": {"type": "bang-bang", "amplitude": 0.2}, "solver": {"t_end": 5.0},
+            "sweep": {"params": {"payload.mass": f"linspace(0, 0.5, {n})"}}}
+    simulate(build_sweep({**data, "sweep": {"params": {"payload.mass": [0.77]}}},
+                         "warm").points[0].config)          # kernels loaded
+    writer._SEEN.clear()
+    writer._TEMPLATES.clear()
+    stages: dict[str, list[float]] = {k: [] for k in (
+        "build the sweep (per point)", "pre-check (model, controller, RK4 step)",
+        "simulate", "write the file", "check it whole", "status from the index")}
+    first_write = 0.0
+    with tempfile.TemporaryDirectory(prefix="flexrun-point-") as tmp:
+        store = Store(tmp)
+        c = time.process_time()
+        sweep = build_sweep(data, "point.toml")
+        stages["build the sweep (per point)"].append((time.process_time() - c) / n)
+        for k, p in enumerate(sweep.points):
+            times = []
+            for fn in (preflight, simulate):
+                c = time.process_time()
+                out = fn(p.config, allow_large=True)
+                times.append(time.process_time() - c)
+            c = time.process_time()
+            _, entry = store.write(out, with_entry=True)
+            w = time.process_time() - c
+            c = time.process_time()
+            v = inspect_result(store.path(p.run_id), p.run_id)
+            check = time.process_time() - c
+            assert v.ok, v.reason
+            store.index.put([entry])
+            c = time.process_time()
+            store.status(p.run_id)
+            status = time.process_time() - c
+            if k == 0:
+                first_write = w
+            else:
+                for key, t in zip(list(stages)[1:], [*times, w, check, status], strict=True):
+                    stages[key].append(t)
+    print(f"\n## One point in one process, CPU time [ms], median of {n - 1} Model III "
+          f"points of 5 s; {load()}\n")
+    for key, ts in stages.items():
+        row(key, f"{1e3 * statistics.median(ts):.2f}")
+    row("write the first file of a structure", f"{1e3 * first_write:.2f}")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--only", choices=("small", "large"))
-    ap.add_argument("--n", type=int, default=10_000, help="points of the large sweep")
+    ap.add_argument("--only", choices=("small", "large", "point"))
+    ap.add_argument("--n", type=int, default=None,
+                    help="points of the large sweep (10,000) or of point (32)")
     ap.add_argument("--no-dask", action="store_true")
+    ap.add_argument("--no-report", action="store_true", help="large: no flexrun report")
+    ap.add_argument("--root", type=Path, help="large: also with this checkout's flexrun")
     args = ap.parse_args()
+    roots = {"this": ROOT, **({"baseline": args.root.resolve()} if args.root else {})}
     with tempfile.TemporaryDirectory(prefix="flexrun-sweeps-") as tmp:
+        if args.only == "point":
+            point(args.n or 32)
         if args.only in (None, "small"):
             small(Path(tmp), dask=not args.no_dask)
         if args.only in (None, "large"):
-            large(Path(tmp), args.n)
+            large(Path(tmp), args.n or 10_000, roots, report=not args.no_report)
 
 
 if __name__ == "__main__":

@@ -325,7 +325,8 @@ def sweep(config: Path, params, overrides, jobs, executor, scheduler, security_f
     t_start = time.monotonic()
     if not quiet and not dry_run:
         _announce_large(config, params, overrides, sweep_id)
-    sw = load_sweep(config, list(params), list(overrides), sweep_id, allow_large=allow_large)
+    sw = load_sweep(config, list(params), list(overrides), sweep_id, allow_large=allow_large,
+                    store=Store(store))
     selected = parse_points(points_text, len(sw.points)) if points_text else None
     command = _command(config, params, overrides, store, jobs, executor, scheduler, sweep_id,
                        job_timeout, points_text, allow_large, analyze, security_file)

@@ -8,26 +8,27 @@ controller looked up) before a single job starts.
 
 from __future__ import annotations
 
+import functools
 import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from flexrun.config import Config, parse_config, read_config_data, run_id
-from flexrun.errors import ConfigError, UnknownPlugin
+from flexrun.errors import ConfigError, StoreError, UnknownPlugin
 from flexrun.io.store import check_sweep_id
 from flexrun.registry import controller_registry, model_registry
 from flexrun.run.limits import check_run, check_sweep_points
 from flexrun.sweeps.grammar import params_text
 from flexrun.sweeps.spec import SweepSpec, parse_spec
 from flexrun.util.dotted import diff_flat, flatten
+from flexrun.util.jsonsafe import json_safe
 from flexrun.util.tomlvalues import format_literal
 from flexrun.version import MODEL_VERSION
 
 __all__ = ["Point", "Sweep", "build_sweep", "load_sweep", "sweep_size", "describe_point"]
 
 
-@dataclass(kw_only=True)
 class Point:
     """One point of a sweep: a resolved, validated config.
 
@@ -38,17 +39,44 @@ class Point:
     params : dict
         The swept keys and their values here.
     config : Config
+        Built on first use for a point known from the sweep's manifest
+        (:func:`build_sweep` with ``known``): a re-run of a sweep builds only the configs
+        of the points that run.
     run_id : str
     delta : dict
         The point's resolved config against the sweep's base, flattened:
         ``{dotted key: value}``, ``None`` for keys the point removes.
     """
 
-    index: int
-    params: dict[str, Any]
-    config: Config
-    run_id: str
-    delta: dict[str, Any]
+    __slots__ = ("index", "params", "run_id", "delta", "_config", "_make")
+
+    def __init__(self, *, index: int, params: dict[str, Any], run_id: str,
+                 delta: dict[str, Any], config: Config | None = None, make=None):
+        self.index, self.params, self.run_id, self.delta = index, params, run_id, delta
+        self._config, self._make = config, make
+
+    @property
+    def config(self) -> Config:
+        if self._config is None:
+            self._config = self._make()
+            self._make = None
+        return self._config
+
+    @property
+    def built(self) -> bool:
+        """Whether the config has been built (else it is built on first use)."""
+        return self._config is not None
+
+    def __eq__(self, other) -> bool:
+        if not isinstance(other, Point):
+            return NotImplemented
+        return (self.index, self.params, self.run_id, self.delta) == (
+            other.index, other.params, other.run_id, other.delta)
+
+    __hash__ = None
+
+    def __repr__(self) -> str:
+        return f"Point(index={self.index}, params={self.params!r}, run_id={self.run_id!r})"
 
     def label(self) -> str:
         return params_text(self.params)
@@ -120,7 +148,7 @@ def sweep_size(data: dict, source: str = "config", params: list[str] = (),
 
 def build_sweep(data: dict, source: str = "config", params: list[str] = (),
                 overrides: list[str] = (), sweep_id: str | None = None, *,
-                allow_large: bool = False) -> Sweep:
+                allow_large: bool = False, known=None) -> Sweep:
     """Expand config data with a ``[sweep]`` table into validated points.
 
     Parameters
@@ -137,6 +165,11 @@ def build_sweep(data: dict, source: str = "config", params: list[str] = (),
         Defaults to :func:`sweep_id_for`.
     allow_large : bool
         Skip the limits of :mod:`flexrun.run.limits` (sweep points, and each point's size).
+    known : Manifest, optional
+        The sweep's manifest in the store. When it records this very definition (same
+        identity and points), the points take their run ids and deltas from it and build
+        their configs on first use (a re-run builds only the points that run); three of
+        them are built at once to check the record (any difference: all are built).
 
     Raises
     ------
@@ -152,24 +185,66 @@ def build_sweep(data: dict, source: str = "config", params: list[str] = (),
     base_data.pop("sweep", None)
     label = base.label
     base_flat = flatten({k: v for k, v in base_data.items() if k != "name"})
-    points = []
-    for i, combo in enumerate(combos):
+    sid = check_sweep_id(sweep_id) if sweep_id is not None else sweep_id_for(source, spec)
+
+    def make(i: int, combo: dict) -> Config:
         text = params_text(combo)
         ov = list(overrides) + [f"{k}={format_literal(v)}" for k, v in combo.items()]
         cfg = parse_config(data, source=f"{source} (sweep point {i}: {text})", overrides=ov)
         cfg.name = f"{label} [{text}]"
         cfg.sweep = None  # each point is a single run
         check_run(cfg, allow_large)
+        return cfg
+
+    def built(i: int, combo: dict) -> Point:
+        cfg = make(i, combo)
         resolved = cfg.resolved()
         resolved.pop("sweep", None)
         resolved.pop("name", None)
         delta = {k: b for k, (_, b) in diff_flat(base_flat, flatten(resolved)).items()}
-        points.append(Point(index=i, params=dict(combo), config=cfg, run_id=run_id(cfg),
-                            delta=delta))
-    _check_plugins(points, source)
-    sid = check_sweep_id(sweep_id) if sweep_id is not None else sweep_id_for(source, spec)
-    return Sweep(id=sid, source=source, spec=spec, base=base, overrides=list(overrides),
-                 points=points)
+        return Point(index=i, params=dict(combo), config=cfg, run_id=run_id(cfg), delta=delta)
+
+    sweep = Sweep(id=sid, source=source, spec=spec, base=base, overrides=list(overrides),
+                  points=[])
+    varied = {"model", "preset", "controller.name"} & set(spec.params)
+    recorded = None if varied else _recorded_points(known, sweep, combos)
+    if recorded is not None:
+        # the manifest of this very definition: its run ids and deltas, each config built
+        # when the point runs; a few points are built now to check the record
+        points = [Point(index=i, params=dict(c), run_id=rid, delta=delta,
+                        make=functools.partial(make, i, c))
+                  for i, (c, (rid, delta)) in enumerate(zip(combos, recorded, strict=True))]
+        sample = sorted({0, len(points) // 2, len(points) - 1})
+        for i in sample:
+            check = built(i, combos[i])
+            if (check.run_id, json_safe(check.delta)) != (points[i].run_id,
+                                                          json_safe(points[i].delta)):
+                points = None   # another flexrun resolves these configs differently
+                break
+            points[i] = check
+        if points is not None:
+            _check_plugins([points[i] for i in sample], source)   # one model, one controller
+            sweep.points = points
+            return sweep
+    sweep.points = [built(i, combo) for i, combo in enumerate(combos)]
+    _check_plugins(sweep.points, source)
+    return sweep
+
+
+def _recorded_points(known, sweep: Sweep, combos: list[dict]) -> list | None:
+    """``[(run_id, delta)]`` per point from ``known`` (the sweep's manifest) when it
+    records this very definition (same identity, same points in the same order), else
+    None."""
+    if known is None or len(known.points) != len(combos):
+        return None
+    if json_safe(sweep.identity()) != known.identity:
+        return None
+    out = []
+    for combo, p in zip(combos, known.points, strict=True):
+        if p.get("params") != json_safe(combo) or not isinstance(p.get("delta"), dict):
+            return None
+        out.append((p["run_id"], p["delta"]))
+    return out
 
 
 def _check_plugins(points: list[Point], source: str) -> None:
@@ -190,11 +265,26 @@ def _check_plugins(points: list[Point], source: str) -> None:
 
 
 def load_sweep(path: str | Path, params: list[str] = (), overrides: list[str] = (),
-               sweep_id: str | None = None, *, allow_large: bool = False) -> Sweep:
-    """Read a TOML config and expand its sweep (see :func:`build_sweep`)."""
+               sweep_id: str | None = None, *, allow_large: bool = False,
+               store=None) -> Sweep:
+    """Read a TOML config and expand its sweep (see :func:`build_sweep`).
+
+    With ``store`` (a :class:`~flexrun.io.store.Store`), the sweep's manifest there, if
+    any, is ``known`` to :func:`build_sweep` (an unreadable one is ignored here: running
+    the sweep reports it)."""
     path = Path(path)
     data = read_config_data(path)
-    return build_sweep(data, str(path), params, overrides, sweep_id, allow_large=allow_large)
+    known = None
+    if store is not None:
+        base, spec, _ = sweep_size(data, str(path), params, overrides)
+        sid = check_sweep_id(sweep_id) if sweep_id is not None else sweep_id_for(str(path),
+                                                                               spec)
+        try:
+            known = store.load_manifest(sid)
+        except StoreError:
+            known = None
+    return build_sweep(data, str(path), params, overrides, sweep_id, allow_large=allow_large,
+                       known=known)
 
 
 def describe_point(point: Point) -> str:

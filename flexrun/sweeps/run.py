@@ -203,6 +203,8 @@ def run_sweep(sweep: Sweep, store: str | Path | Store = "results",
             on_event(kind, payload)
 
     to_run = [e.point for e in plan if e.action == "run"]
+    for pt in to_run:   # configs built on first use (a known sweep): refused before any work
+        pt.config  # noqa: B018
     if backend is None and to_run and not dry_run:
         backend = LocalPool()
     on_workers = (not dry_run and len(to_run) > PRECHECK_ON_WORKERS
