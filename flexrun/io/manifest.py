@@ -81,10 +81,18 @@ class Manifest:
         return [Path(root) / f"{pt['run_id']}.h5" for pt in self.points]
 
     def to_json(self) -> str:
-        """The manifest as strict JSON (non-finite numbers as ``null``)."""
+        """The manifest as strict JSON (non-finite numbers as ``null``): one line per
+        point, the rest indented.
+
+        Written through the json module's C encoder (``indent`` would take the pure-Python
+        one: 1 ms a point); :func:`~flexrun.util.jsonsafe.json_safe` only for the parts
+        that hold something JSON does not (numpy numbers, NaN)."""
         # fields one level deep (asdict's recursive deep copy was most of a save's cost)
-        data = {f.name: getattr(self, f.name) for f in fields(self)}
-        return json.dumps(json_safe(data), indent=1, allow_nan=False)
+        data = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "points"}
+        head = json.dumps(json_safe(data), indent=1, allow_nan=False)
+        points = ",\n  ".join(_dumps(p) for p in self.points)
+        return f'{head[:-2]},\n "points": [\n  {points}\n ]\n}}' if self.points else (
+            f'{head[:-2]},\n "points": []\n}}')
 
     @classmethod
     def from_json(cls, text: str, where: str) -> Manifest:
@@ -155,3 +163,12 @@ class Manifest:
         except OSError as exc:  # the store is the folder above sweeps/
             raise StoreError.cannot_write(path.parent.parent, exc) from None
         return path
+
+
+def _dumps(value: Any) -> str:
+    """``value`` as strict JSON on one line (through :func:`json_safe` when the C encoder
+    refuses it as it is: numpy numbers, NaN)."""
+    try:
+        return json.dumps(value, allow_nan=False)
+    except (TypeError, ValueError):
+        return json.dumps(json_safe(value), allow_nan=False)
