@@ -464,6 +464,56 @@ class ResultFile:
                 self.data[name] = arr
         self.time = self.data.get("time", np.empty(0))
 
+    @classmethod
+    def from_entry(cls, path: str | Path, entry: Entry) -> ResultFile:
+        """A result file the store's index found whole, unchanged since (``entry`` is
+        fresh: :meth:`flexrun.io.index.Index.fresh` with ``attrs=True``): the root and
+        metric attributes from the entry, the datasets read without the whole-file check
+        again (HDF5's checksums still catch flipped bytes on the read).
+
+        Raises
+        ------
+        StoreError
+            The entry holds no attributes, or a dataset cannot be read.
+        """
+        import h5py
+
+        if entry.attrs is None or entry.state not in ("ok", "failed"):
+            raise StoreError(f"{path}: no whole-file record in the store's index")
+        self = cls.__new__(cls)
+        self.path = Path(path)
+        self.attrs = {k: _from_json(v) for k, v in entry.attrs.items()}
+        self.metrics = {k: _from_json(v) for k, v in entry.metrics.items()}
+        self.data, self.coords = {}, {}
+        names: list[bytes] = []
+        try:
+            with h5py.File(self.path, "r") as f:
+                fid = f.id
+
+                def dataset(name, info):
+                    if info.type == h5py.h5o.TYPE_DATASET:
+                        names.append(name)
+
+                h5py.h5o.visit(fid, dataset, info=True)
+                for raw in names:
+                    ds = h5py.h5d.open(fid, raw)
+                    arr = np.empty(ds.shape, dtype=ds.dtype)
+                    if arr.size:
+                        ds.read(h5py.h5s.ALL, h5py.h5s.ALL, arr)
+                    name = raw.decode()
+                    if is_dimension_path(name):
+                        if "/" not in name:
+                            self.coords[name] = _plain_array(arr)
+                    elif name.startswith("metrics/"):
+                        self.metrics.setdefault(name.split("/", 1)[1],
+                                                _plain(_plain_array(arr)))
+                    else:
+                        self.data[name] = arr
+        except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
+            raise StoreError(f"{self.path}: not a readable flexrun result ({exc})") from None
+        self.time = self.data.get("time", np.empty(0))
+        return self
+
     @functools.cached_property
     def units(self) -> dict[str, str]:
         """The ``units`` attribute of every dataset in :attr:`data` (``""`` when it has none).
@@ -533,6 +583,17 @@ def _plain_array(v):
 
 
 _plain = decode_attr  # text decoded with replacement: a crafted attribute never raises
+
+
+def _from_json(v: Any) -> Any:
+    """An attribute as the index keeps it (JSON: NaN as null, arrays as lists) as reading
+    it from the file gives it (NaN, float arrays; lists of text stay lists)."""
+    if v is None:
+        return float("nan")
+    if isinstance(v, list) and all(x is None or isinstance(x, int | float) and not
+                                   isinstance(x, bool) for x in v):
+        return np.array([np.nan if x is None else x for x in v], dtype=float)
+    return v
 
 
 def read_result(path: str | Path | ResultFile, layout: bool = True) -> ResultFile:

@@ -42,12 +42,12 @@ __all__ = ["Entry", "Index", "INDEX_NAME", "stamp_of", "row_from_attrs", "entry_
 #: The index file in a store.
 INDEX_NAME = ".index.sqlite"
 #: Bumped when what an entry holds changes: an index of another version is rebuilt.
-INDEX_VERSION = 2
+INDEX_VERSION = 3
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT);
 CREATE TABLE IF NOT EXISTS files (
     name TEXT PRIMARY KEY, size INTEGER, mtime_ns INTEGER, inode INTEGER,
-    state TEXT, reason TEXT, metrics TEXT, row TEXT);
+    state TEXT, reason TEXT, metrics TEXT, row TEXT, attrs TEXT);
 """
 
 
@@ -93,6 +93,9 @@ class Entry:
         The stored metrics (JSON-safe).
     row : dict or None
         The file's row of the run table (``None`` for an invalid file).
+    attrs : dict or None
+        The file's root attributes (JSON-safe; ``None`` for an invalid file, or when not
+        asked for, :meth:`Index.get`): what a report needs of a run without opening it.
     """
 
     name: str
@@ -101,6 +104,7 @@ class Entry:
     reason: str | None = None
     metrics: dict = field(default_factory=dict)
     row: dict | None = None
+    attrs: dict | None = None
 
 
 def _decoded(v: Any) -> Any:
@@ -130,7 +134,8 @@ def entry_from_verdict(path: Path, stamp: tuple[int, int, int], verdict) -> Entr
     if verdict.whole:
         return Entry(path.name, stamp, verdict.state, verdict.reason,
                      json_safe(verdict.metrics),
-                     row_from_attrs(verdict.attrs, verdict.metrics, path.name))
+                     row_from_attrs(verdict.attrs, verdict.metrics, path.name),
+                     json_safe(verdict.attrs))
     return Entry(path.name, stamp, "invalid", verdict.reason)
 
 
@@ -182,7 +187,7 @@ def entry_for_result(path: str | Path, attrs: Mapping[str, Any], metrics: Mappin
     status = plain.get("status") or "ok"
     reason = (plain.get("error") or "failed") if status == "failed" else None
     return Entry(path.name, stamp, status, reason, json_safe(stored),
-                 row_from_attrs(plain, stored, path.name))
+                 row_from_attrs(plain, stored, path.name), json_safe(plain))
 
 
 class Index:
@@ -219,7 +224,8 @@ class Index:
             got = db.execute("SELECT value FROM meta WHERE key='version'").fetchone()
             if got is None or got[0] != str(INDEX_VERSION):
                 db.execute("BEGIN IMMEDIATE")
-                db.execute("DELETE FROM files")
+                db.execute("DROP TABLE IF EXISTS files")   # another version's columns
+                db.execute(_SCHEMA.split(";")[1])
                 db.execute("INSERT OR REPLACE INTO meta VALUES ('version', ?)",
                            (str(INDEX_VERSION),))
                 db.execute("COMMIT")
@@ -249,11 +255,12 @@ class Index:
             self._db = None
 
     # ------------------------------------------------------------------ reading, writing
-    def get(self, names: Iterable[str], rows: bool = True, metrics: bool = True
-            ) -> dict[str, Entry]:
+    def get(self, names: Iterable[str], rows: bool = True, metrics: bool = True,
+            attrs: bool = False) -> dict[str, Entry]:
         """The entries of these file names that the index holds (not checked against the
         files: :meth:`fresh` does that); ``rows`` / ``metrics`` False leave those out
-        (``None`` / empty: decoding them is most of the cost for a whole store)."""
+        (``None`` / empty: decoding them is most of the cost for a whole store), and the
+        root attributes only with ``attrs``."""
         names = list(names)
         if not names:
             return {}
@@ -269,25 +276,26 @@ class Index:
             else:
                 marks = ",".join("?" * len(names))
                 found = db.execute(f"SELECT * FROM files WHERE name IN ({marks})", names)
-            for name, size, mtime, inode, state, reason, m, row in found:
+            for name, size, mtime, inode, state, reason, m, row, a in found:
                 out[name] = Entry(name, (size, mtime, inode), state, reason,
                                   json.loads(m) if m and metrics else {},
-                                  json.loads(row) if row and rows else None)
+                                  json.loads(row) if row and rows else None,
+                                  json.loads(a) if a and attrs else None)
         except (sqlite3.Error, ValueError):
             return {}
         return out
 
-    def fresh(self, paths: Iterable[Path], rows: bool = True, metrics: bool = True
-              ) -> tuple[dict[str, Entry], dict[str, tuple]]:
+    def fresh(self, paths: Iterable[Path], rows: bool = True, metrics: bool = True,
+              attrs: bool = False) -> tuple[dict[str, Entry], dict[str, tuple]]:
         """The entries that still describe the files on disk, and the stamps of the files
-        that are there (by name); a file without a fresh entry must be read. ``rows`` and
-        ``metrics`` as :meth:`get`."""
+        that are there (by name); a file without a fresh entry must be read. ``rows``,
+        ``metrics`` and ``attrs`` as :meth:`get`."""
         stamps = {}
         for p in paths:
             s = stamp_of(p)
             if s is not None:
                 stamps[Path(p).name] = s
-        held = self.get(stamps, rows=rows, metrics=metrics)
+        held = self.get(stamps, rows=rows, metrics=metrics, attrs=attrs)
         return {n: e for n, e in held.items() if e.stamp == stamps[n]}, stamps
 
     def put(self, entries: Iterable[Entry]) -> None:
@@ -295,7 +303,8 @@ class Index:
         no index: nothing fails."""
         rows = [(e.name, *e.stamp, e.state, e.reason,
                  json.dumps(json_safe(e.metrics), allow_nan=True),
-                 None if e.row is None else json.dumps(e.row, allow_nan=True))
+                 None if e.row is None else json.dumps(e.row, allow_nan=True),
+                 None if e.attrs is None else json.dumps(e.attrs, allow_nan=True))
                 for e in entries if e is not None]
         if not rows:
             return
@@ -304,7 +313,7 @@ class Index:
             return
         try:
             db.execute("BEGIN IMMEDIATE")
-            db.executemany("INSERT OR REPLACE INTO files VALUES (?,?,?,?,?,?,?,?)", rows)
+            db.executemany("INSERT OR REPLACE INTO files VALUES (?,?,?,?,?,?,?,?,?)", rows)
             db.execute("COMMIT")
         except sqlite3.Error:
             with contextlib.suppress(sqlite3.Error):

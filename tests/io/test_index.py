@@ -105,3 +105,61 @@ def test_a_fifo_in_place_of_the_index_blocks_no_reader(tmp_path):
     fresh = Store(tmp_path)   # opening the FIFO would block: it is never opened
     assert fresh.status(ok.run_id).ok
     assert [r["run_id"] for r in fresh.records()] == [ok.run_id]
+
+
+def test_a_result_read_from_its_index_entry_is_the_result_read_whole(tmp_path):
+    """``ResultFile.from_entry``: attributes and metrics from the index, the datasets read
+    without the whole-file check again; the same as ``read_result`` for every reader."""
+    import numpy as np
+
+    from flexrun.io.hdf5 import ResultFile, read_result
+
+    ok, pd, _ = _results()
+    store = Store(tmp_path)
+    for r in (ok, pd):
+        p, entry = store.write(r, with_entry=True)
+        store.index.put([entry])
+        held, _ = Index(tmp_path).fresh([p], attrs=True)
+        fast, whole = ResultFile.from_entry(p, held[p.name]), read_result(p)
+        assert fast.attrs.keys() == whole.attrs.keys()
+        for k, v in whole.attrs.items():
+            np.testing.assert_array_equal(fast.attrs[k], v, err_msg=k)
+        assert fast.metrics.keys() == whole.metrics.keys()
+        for k, v in whole.metrics.items():
+            np.testing.assert_array_equal(np.asarray(fast.metrics[k]), np.asarray(v),
+                                          err_msg=k)
+        assert fast.data.keys() == whole.data.keys() and fast.coords.keys() == whole.coords.keys()
+        for k, v in whole.data.items():
+            np.testing.assert_array_equal(fast.data[k], v, err_msg=k)
+        assert fast.label == whole.label and fast.config_data() == whole.config_data()
+    # an entry without attributes (another flexrun's index) is no record to read from
+    held, _ = Index(tmp_path).fresh([p], attrs=False)
+    import pytest
+
+    from flexrun.errors import StoreError
+
+    with pytest.raises(StoreError):
+        ResultFile.from_entry(p, held[p.name])
+
+
+def test_report_runs_of_a_sweep_come_from_the_index_unless_a_file_changed(tmp_path,
+                                                                          monkeypatch):
+    import flexrun.report.runs as runs_module
+    from flexrun.report.runs import read_runs
+
+    ok, pd, _ = _results()
+    store = Store(tmp_path)
+    paths = []
+    for r in (ok, pd):
+        p, entry = store.write(r, with_entry=True)
+        store.index.put([entry])
+        paths.append(p)
+    whole = []
+    real = runs_module.read_result
+    monkeypatch.setattr(runs_module, "read_result", lambda p: whole.append(p) or real(p))
+    runs = read_runs([tmp_path], store=tmp_path)
+    assert len(runs) == 2 and whole == []
+    with h5py.File(paths[0], "a") as f:            # changed: its entry no longer counts
+        f.attrs["label"] = "changed"
+    runs = read_runs([tmp_path], store=tmp_path)
+    assert whole == [paths[0]] and "changed" in {r.base_label for r in runs}
