@@ -41,12 +41,12 @@ from flexrun.sweeps.planner import (
     plan_sweep,
 )
 from flexrun.sweeps.run import SweepEvent, SweepReport, run_sweep
-from flexrun.sweeps.spec import METHODS, SweepSpec, parse_spec
+from flexrun.sweeps.spec import SAMPLERS, SweepSpec, parse_spec
 
 __all__ = [
     # grammar and spec
     "Axis", "parse_values", "parse_param", "format_value", "params_text",
-    "SweepSpec", "parse_spec", "METHODS",
+    "SweepSpec", "parse_spec", "SAMPLERS",
     # build
     "Point", "Sweep", "build_sweep", "load_sweep", "sweep_size", "describe_point",
     # planning and running

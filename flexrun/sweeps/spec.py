@@ -26,10 +26,11 @@ from flexrun.errors import ConfigError
 from flexrun.sweeps.grammar import KEY, Axis, parse_param, parse_values
 from flexrun.util.dotted import flatten
 
-__all__ = ["SweepSpec", "parse_spec", "METHODS"]
+__all__ = ["SweepSpec", "parse_spec", "SAMPLERS"]
 
-#: Sampling methods of a sweep.
-METHODS = ("grid", "zip", "random", "lhs")
+#: Sampling methods of a sweep (``[sweep] method``); the solvers are
+#: :data:`flexrun.simulation.integrate.METHODS`.
+SAMPLERS = ("grid", "zip", "random", "lhs")
 _SPEC_KEYS = {"method", "params", "zip", "samples", "seed", "name"}
 
 
@@ -178,8 +179,8 @@ def parse_spec(table: dict | None, where: str = "config", params: list[str] = ()
         raise ConfigError(f"unknown key {sorted(unknown)[0]!r}; expected one of "
                           f"{sorted(_SPEC_KEYS)}", source=where, field="sweep")
     method = str(table.get("method", "grid")).lower()
-    if method not in METHODS:
-        raise ConfigError(f"unknown method {method!r}; expected one of {list(METHODS)}",
+    if method not in SAMPLERS:
+        raise ConfigError(f"unknown method {method!r}; expected one of {list(SAMPLERS)}",
                           source=where, field="sweep.method")
     spec = SweepSpec(method=method)
     raw = table.get("params", {})

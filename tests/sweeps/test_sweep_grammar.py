@@ -176,3 +176,19 @@ def test_a_bad_point_fails_the_whole_sweep():
         build_sweep(data_with({"params": {"controller.name": "open-loop, no-such-controller"}}))
     with pytest.raises(ConfigError, match="nothing to sweep"):
         build_sweep(dict(BASE))
+
+
+def test_samplers_have_their_own_name():
+    """Issue 20: one name, one meaning. The sweep's sampling methods are ``SAMPLERS``;
+    ``METHODS`` is the solvers' (flexrun.simulation.integrate)."""
+    import pytest
+
+    import flexrun.sweeps as sweeps
+    from flexrun.errors import ConfigError
+    from flexrun.simulation.integrate import METHODS
+    from flexrun.sweeps.spec import parse_spec
+
+    assert sweeps.SAMPLERS == ("grid", "zip", "random", "lhs")
+    assert not hasattr(sweeps, "METHODS") and "rk4" in METHODS
+    with pytest.raises(ConfigError, match="expected one of .'grid', 'zip', 'random', 'lhs'"):
+        parse_spec({"method": "rk4"})
