@@ -268,14 +268,18 @@ class Index:
         if db is None:
             return {}
         out: dict[str, Entry] = {}
+        # only the columns asked for: a row and the attributes are kilobytes of text each
+        cols = ", ".join(["name, size, mtime_ns, inode, state, reason",
+                          "metrics" if metrics else "NULL", "row" if rows else "NULL",
+                          "attrs" if attrs else "NULL"])
         try:
             if len(names) > 500:   # a whole store: one scan is cheaper than many lookups
                 wanted = set(names)
-                cur = db.execute("SELECT * FROM files")
+                cur = db.execute(f"SELECT {cols} FROM files")
                 found = (r for r in cur if r[0] in wanted)
             else:
                 marks = ",".join("?" * len(names))
-                found = db.execute(f"SELECT * FROM files WHERE name IN ({marks})", names)
+                found = db.execute(f"SELECT {cols} FROM files WHERE name IN ({marks})", names)
             for name, size, mtime, inode, state, reason, m, row, a in found:
                 out[name] = Entry(name, (size, mtime, inode), state, reason,
                                   json.loads(m) if m and metrics else {},
