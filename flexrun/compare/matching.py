@@ -18,7 +18,8 @@ from flexrun.compare.core import compare_results
 from flexrun.compare.outcome import Comparison, RunComparison
 from flexrun.compare.tolerance import DEFAULT_ATOL, DEFAULT_RTOL, ToleranceTable, as_tolerance
 from flexrun.errors import StoreError
-from flexrun.io.hdf5 import read_attrs
+from flexrun.io.hdf5 import ResultFile, read_attrs
+from flexrun.io.index import whole_entries
 from flexrun.io.manifest import Manifest
 from flexrun.io.store import result_files
 from flexrun.util.tomlvalues import parse_stored_config
@@ -48,9 +49,10 @@ def run_files(target: str | Path) -> list[Path] | None:
     return None
 
 
-def _identity(path: Path) -> dict[str, str]:
-    """Run id, config hash and a parameter key of a result file, from its attributes only."""
-    a, _ = read_attrs(path, validate=False)
+def _identity(path: Path, entry=None) -> dict[str, str]:
+    """Run id, config hash and a parameter key of a result file, from its attributes only
+    (from its index ``entry`` when the store's index knows the file unchanged)."""
+    a = entry.attrs if entry is not None else read_attrs(path, validate=False)[0]
     key = ""
     try:
         cfg = parse_stored_config(a.get("config_toml", ""), where=str(path))
@@ -62,11 +64,13 @@ def _identity(path: Path) -> dict[str, str]:
             "")), "parameters": key, "label": str(a.get("label", ""))}
 
 
-def _match(base: list[Path], new: list[Path]) -> tuple[list[tuple[Path, Path | None, str]],
-                                                         list[Path]]:
-    """Pair baseline and new files by run id, then config hash, then parameters."""
-    ib = {p: _identity(p) for p in base}
-    inew = {p: _identity(p) for p in new}
+def _match(base: list[Path], new: list[Path], indexed: Mapping[Path, Any] | None = None
+           ) -> tuple[list[tuple[Path, Path | None, str]], list[Path]]:
+    """Pair baseline and new files by run id, then config hash, then parameters
+    (``indexed``: index entries of files whose attributes need not be read)."""
+    indexed = indexed or {}
+    ib = {p: _identity(p, indexed.get(p)) for p in base}
+    inew = {p: _identity(p, indexed.get(p)) for p in new}
     pairs: dict[Path, tuple[Path, str]] = {}
     free_new = list(new)
     for key in ("run_id", "config_hash", "parameters"):
@@ -87,6 +91,13 @@ def _match(base: list[Path], new: list[Path]) -> tuple[list[tuple[Path, Path | N
     out = [(p, pairs[p][0] if p in pairs else None, pairs[p][1] if p in pairs else "")
            for p in base]
     return out, free_new
+
+
+def _opened(path: Path, indexed: Mapping[Path, Any]):
+    """``path`` as a ResultFile from its index entry when it has one, else the path (read
+    and checked whole by :func:`compare_results`)."""
+    entry = indexed.get(path)
+    return path if entry is None else ResultFile.from_entry(path, entry)
 
 
 def compare_paths(baseline: str | Path, new: str | Path, rtol: float = DEFAULT_RTOL,
@@ -126,18 +137,22 @@ def compare_paths(baseline: str | Path, new: str | Path, rtol: float = DEFAULT_R
         return Comparison(baseline, new, [rc], settings=settings)
     if not base_files:
         raise StoreError(f"{baseline}: no result files (*.h5)")
-    pairs, extra = _match(base_files, new_files)
+    # files the stores' indexes know whole and unchanged: attributes from the index, the
+    # datasets read without the whole-file check again
+    indexed = whole_entries([*base_files, *new_files])
+    pairs, extra = _match(base_files, new_files, indexed)
     runs = []
     for pb, pn, how in pairs:
         if pn is None:
-            ident = _identity(pb)
+            ident = _identity(pb, indexed.get(pb))
             runs.append(RunComparison(pb, None, run_id=ident["run_id"], label=ident["label"],
                                       status="missing",
                                       reasons=[f"no run in {new} matches {pb.name}"],
                                       matched_by=""))
             continue
         try:
-            rc = compare_results(pb, pn, tolerances=table, window=window, norm=norm)
+            rc = compare_results(_opened(pb, indexed), _opened(pn, indexed),
+                                 tolerances=table, window=window, norm=norm)
         except StoreError as exc:  # one damaged file is one incomparable run, not the end
             rc = RunComparison(pb, pn, run_id=pb.stem, status="incomparable",
                                reasons=[str(exc)])

@@ -37,7 +37,7 @@ from flexrun.util.jsonsafe import json_safe
 from flexrun.util.tomlvalues import parse_stored_config
 
 __all__ = ["Entry", "Index", "INDEX_NAME", "stamp_of", "row_from_attrs", "entry_for_result",
-           "entry_from_verdict", "stored_metric"]
+           "entry_from_verdict", "stored_metric", "whole_entries"]
 
 #: The index file in a store.
 INDEX_NAME = ".index.sqlite"
@@ -344,3 +344,27 @@ class Index:
             return
         if gone:
             self.forget(gone)
+
+
+def whole_entries(files: Iterable[Path]) -> dict[Path, Entry]:
+    """The result files among ``files`` that their store's index (the index of the folder
+    each is in) found whole (``ok`` or ``failed``) and that are unchanged since, with their
+    entries and root attributes: a reader may take their attributes and metrics from the
+    entry and read their datasets without the whole-file check again
+    (:meth:`flexrun.io.hdf5.ResultFile.from_entry`). Files of a folder without an index
+    are not among them (nothing is created)."""
+    by_dir: dict[Path, list[Path]] = {}
+    for p in files:
+        p = Path(p)
+        by_dir.setdefault(p.parent, []).append(p)
+    out: dict[Path, Entry] = {}
+    for folder, paths in by_dir.items():
+        index = Index(folder)
+        held, _ = index.fresh(paths, rows=False, attrs=True)
+        index.close()
+        for p in paths:
+            entry = held.get(p.name)
+            if entry is not None and entry.attrs is not None and entry.state in ("ok",
+                                                                               "failed"):
+                out[p] = entry
+    return out

@@ -17,7 +17,7 @@ import numpy as np
 
 from flexrun.errors import StoreError
 from flexrun.io.hdf5 import ResultFile, read_result
-from flexrun.io.index import Index
+from flexrun.io.index import whole_entries
 from flexrun.io.manifest import Manifest
 from flexrun.io.store import Store, result_files
 from flexrun.util.dotted import flatten
@@ -271,7 +271,7 @@ def read_runs(inputs: Iterable[str | Path | ResultFile | Run], store: str | Path
         src = resolve_input(item, store)
         notes += src.notes
         found = []
-        indexed = _indexed(src.files) if src.is_set else {}
+        indexed = whole_entries(src.files) if src.is_set else {}
         for path in src.files:
             if path.resolve() in seen:
                 continue
@@ -294,24 +294,6 @@ def read_runs(inputs: Iterable[str | Path | ResultFile | Run], store: str | Path
         raise StoreError("no result with data to report")
     assign_labels(runs)
     return runs
-
-
-def _indexed(files: Sequence[Path]) -> dict[Path, Any]:
-    """The files of a sweep or directory that their store's index found whole and that
-    are unchanged since (by their identity, :meth:`flexrun.io.index.Index.fresh`): these
-    are read without the whole-file check again, their attributes from the index."""
-    by_dir: dict[Path, list[Path]] = {}
-    for p in files:
-        by_dir.setdefault(p.parent, []).append(p)
-    out: dict[Path, Any] = {}
-    for folder, paths in by_dir.items():
-        held, _ = Index(folder).fresh(paths, rows=False, attrs=True)
-        for p in paths:
-            entry = held.get(p.name)
-            if entry is not None and entry.attrs is not None and entry.state in ("ok",
-                                                                               "failed"):
-                out[p] = entry
-    return out
 
 
 def _sorted_by_parameters(runs: list[Run]) -> list[Run]:

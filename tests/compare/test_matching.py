@@ -75,3 +75,40 @@ def test_run_files_of_a_file_a_directory_and_a_manifest(synthetic, tmp_path):
               for i, rid in enumerate(("a" * 16, "b" * 16))]
     path = Manifest("s", "s.toml", {}, points=points).write(tmp_path / "store/sweeps/s.json")
     assert run_files(path) == [a]          # only the points that have a result
+
+
+def test_sweeps_compare_from_their_indexes_unless_a_file_changed(tmp_path, monkeypatch):
+    """Stores whose index knows a file unchanged give its attributes (matching) and let it
+    be read without the whole-file check again; a changed file is checked whole, and the
+    verdict is the same either way."""
+    import h5py
+
+    import flexrun.compare.core as core
+    import flexrun.compare.matching as matching
+    from flexrun.config import parse_config
+    from flexrun.io.store import Store
+    from flexrun.run.simulate import simulate
+
+    results = [simulate(parse_config({"preset": "III", "payload": {"mass": m},
+                                      "solver": {"t_end": 0.02}})) for m in (0.0, 0.1)]
+    for side in ("base", "new"):
+        store = Store(tmp_path / side)
+        store.index.put([store.write(r, with_entry=True)[1] for r in results])
+    attrs_read, whole = [], []
+    real_attrs, real_read = matching.read_attrs, core.read_result
+    monkeypatch.setattr(matching, "read_attrs",
+                        lambda p, **k: attrs_read.append(p) or real_attrs(p, **k))
+    monkeypatch.setattr(core, "read_result",
+                        lambda p, **k: whole.append(p) or real_read(p, **k))
+    cmp = compare_paths(tmp_path / "base", tmp_path / "new")
+    assert cmp.status == "pass" and len(cmp.runs) == 2
+    assert attrs_read == [] and all(not isinstance(p, str) and hasattr(p, "data")
+                                    for p in whole)
+    changed = tmp_path / "new" / f"{results[1].run_id}.h5"
+    with h5py.File(changed, "a") as f:                   # its identity changes
+        f["states/theta"][3, 0] += 1.0
+    attrs_read.clear()
+    whole.clear()
+    cmp = compare_paths(tmp_path / "base", tmp_path / "new")
+    assert attrs_read == [changed] and changed in whole
+    assert {r.run_id: r.status for r in cmp.runs}[results[1].run_id] == "regression"
