@@ -6,6 +6,7 @@ h5py's low-level API (h5d, h5a, h5ds), in the layout of :mod:`flexrun.results.la
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Mapping
 from typing import Any
 
@@ -394,6 +395,8 @@ _SEEN: dict[tuple, int] = {}
 #: Templates of this process by structure (oldest first): ``(image, dataset paths)``.
 _TEMPLATES: dict[tuple, tuple[bytes, tuple[str, ...]]] = {}
 _TEMPLATES_MAX = 8
+#: At most this many bytes of templates in a process (a template is a whole file's image).
+_TEMPLATE_BYTES = 256 * 2**20
 
 
 def _plain_array(value) -> np.ndarray:
@@ -428,8 +431,10 @@ def structure_key(time, items: Mapping[str, Any], n: int, n_modes: int,
             return None
         unit = None if units is None or key.startswith("metrics/") else units.get(key, "")
         parts.append((key, arr.shape, arr.dtype.str if arr.dtype.kind != "b" else "i1", unit))
-    t = np.asarray(time, float)
-    return (t.shape, t.tobytes(), n, n_modes, tuple(parts), tuple(sorted(options.items())))
+    t = np.ascontiguousarray(time, float)
+    # the time axis by its digest: a key stays small whatever the number of samples
+    return (t.shape, hashlib.sha256(t.tobytes()).digest(), n, n_modes, tuple(parts),
+            tuple(sorted(options.items())))
 
 
 def template_for(key: tuple, build) -> tuple[bytes, tuple[str, ...]] | None:
@@ -439,13 +444,17 @@ def template_for(key: tuple, build) -> tuple[bytes, tuple[str, ...]] | None:
     hit = _TEMPLATES.get(key)
     if hit is not None:
         return hit
-    if key not in _SEEN:
-        while len(_SEEN) >= 64:
+    if _SEEN.get(key) != 1:   # first seen, or too large for a template (2)
+        while key not in _SEEN and len(_SEEN) >= 64:
             _SEEN.pop(next(iter(_SEEN)))
-        _SEEN[key] = 1
+        _SEEN.setdefault(key, 1)
         return None
     hit = build()
-    while len(_TEMPLATES) >= _TEMPLATES_MAX:
+    if len(hit[0]) > _TEMPLATE_BYTES // 4:   # a long run: not worth the memory
+        _SEEN[key] = 2
+        return hit
+    while _TEMPLATES and (len(_TEMPLATES) >= _TEMPLATES_MAX or sum(
+            len(v[0]) for v in _TEMPLATES.values()) + len(hit[0]) > _TEMPLATE_BYTES):
         _TEMPLATES.pop(next(iter(_TEMPLATES)))
     _TEMPLATES[key] = hit
     return hit

@@ -130,3 +130,32 @@ def test_failed_result_with_fewer_samples_is_not_filled_into_a_whole_one(tmp_pat
         assert f["time"].shape == (keep,)
         assert f["states/theta"].shape[0] == keep
     assert inspect_result(tmp_path / "cut.h5", cut.run_id).state == "failed"
+
+
+def test_templates_are_made_the_second_time_and_a_huge_one_never(monkeypatch):
+    """A structure seen once is written the ordinary way; the second time its template is
+    made and kept; a template over a quarter of the templates' memory budget is used once
+    and never made again (its files are written the ordinary way)."""
+    monkeypatch.setattr(writer, "_TEMPLATE_BYTES", 4000)
+    _fresh()
+    made = []
+
+    def build(size):
+        def make():
+            made.append(size)
+            return b"x" * size, ()
+        return make
+
+    assert writer.template_for(("small",), build(10)) is None
+    assert writer.template_for(("small",), build(10)) == (b"x" * 10, ())
+    assert writer.template_for(("small",), build(10)) is not None and made == [10]
+    assert writer.template_for(("huge",), build(2000)) is None
+    assert writer.template_for(("huge",), build(2000)) is not None
+    assert writer.template_for(("huge",), build(2000)) is None
+    assert made == [10, 2000] and ("huge",) not in writer._TEMPLATES
+    for k in range(6):          # the budget: the oldest templates go first
+        writer.template_for((k,), build(900))
+        writer.template_for((k,), build(900))
+    assert sum(len(v[0]) for v in writer._TEMPLATES.values()) <= 4000
+    assert (5,) in writer._TEMPLATES and ("small",) not in writer._TEMPLATES
+    _fresh()
