@@ -17,6 +17,7 @@ import numpy as np
 
 from flexrun.errors import StoreError
 from flexrun.io.hdf5 import ResultFile, read_result
+from flexrun.io.index import whole_entries
 from flexrun.io.manifest import Manifest
 from flexrun.io.store import Store, result_files
 from flexrun.util.dotted import flatten
@@ -270,12 +271,16 @@ def read_runs(inputs: Iterable[str | Path | ResultFile | Run], store: str | Path
         src = resolve_input(item, store)
         notes += src.notes
         found = []
+        indexed = whole_entries(src.files) if src.is_set else {}
         for path in src.files:
             if path.resolve() in seen:
                 continue
             seen.add(path.resolve())
             try:
-                found.append(Run(read_result(path), swept=src.swept, sweep_id=src.sweep_id,
+                entry = indexed.get(path)
+                result = (ResultFile.from_entry(path, entry) if entry is not None
+                          else read_result(path))
+                found.append(Run(result, swept=src.swept, sweep_id=src.sweep_id,
                                  sweep_method=src.method))
             except StoreError as exc:
                 if not src.is_set:
