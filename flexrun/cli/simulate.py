@@ -112,7 +112,8 @@ def simulate(config: Path, store: Path, overrides: tuple[str, ...], quiet: bool,
         if result.info.get("substeps", 1) > 1:
             rows.append(("rk4 sub-steps", result.info["substep_reason"]))
         _print_rows(rows + _metric_rows(cfg, result.metrics))
-    warning = energy_warning(result.metrics)
+    # a failed run's own error says what went wrong; its accuracy is beside the point
+    warning = energy_warning(result.metrics) if result.ok else None
     if warning:
         click.echo(f"warning: {warning}", err=True)
     if result.info.get("validity_warning"):

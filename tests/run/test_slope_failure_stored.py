@@ -1,6 +1,7 @@
 """An "exact" run whose slope reaches 1 (docs/model.md, section 15) through the CLI: exit
-code 1, the link named, and the stored result "failed" with no NaN or inf anywhere in it
-(every float dataset and metric), for a free run and for a prescribed spin-up."""
+code 1, the link named (no energy-accuracy warning beside it), and the stored result
+"failed" with no NaN or inf anywhere in it (every float dataset and metric), for a free
+run and for a prescribed spin-up."""
 
 from pathlib import Path
 
@@ -34,5 +35,6 @@ def test_slope_failure_stores_no_nan(tmp_path, config, settings):
     res = run("simulate", config, "--store", tmp_path, *args)
     assert res.exit_code == 1, res.output
     assert "error: run failed: link 1: the slope |v'| reached 1" in res.output
+    assert "less accurate than documented" not in res.output   # no accuracy warning on it
     (path,) = tmp_path.glob("*.h5")
     assert _non_finite(path) == []
