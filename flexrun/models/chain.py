@@ -521,7 +521,8 @@ class Chain:
             return None
         slopes = self.max_slope(last)
         i = int(np.argmax(slopes))
-        return (f"{SlopeError(i + 1)}; last stored max |v'| = {slopes[i]:.3g}; the exact "
+        shown = np.floor(slopes[i] * 1e4) / 1e4   # truncated: a stored state is below 1
+        return (f"{SlopeError(i + 1)}; last stored max |v'| = {shown:.4f}; the exact "
                 "kinematics of a link holds only while |v'| < 1")
 
     def kinetic_energy(self, Q: np.ndarray, Qd: np.ndarray) -> float:
