@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import textwrap
 
 from click.testing import CliRunner, Result
@@ -28,6 +29,18 @@ def run(*args) -> Result:
     return CliRunner().invoke(main, [str(a) for a in args])
 
 
+#: numba's announcement of a kernel it compiles (flexrun/models/compilation.py): progress a
+#: cold kernel cache prints before the work, not part of any message under test.
+_COMPILING = re.compile(r"^compiling .+; once per structure$")
+
+
+def message_lines(text: str) -> list[str]:
+    """The non-empty lines of a command's output, stripped, without compile announcements
+    (so that "one line" holds whether or not the kernel cache was warm)."""
+    return [ln.strip() for ln in text.splitlines()
+            if ln.strip() and not _COMPILING.match(ln.strip())]
+
+
 def assert_refused(config, settings, store, field: str) -> None:
     """``flexrun simulate CONFIG --set S ... --store STORE`` exits 2 with one line naming
     ``field`` and writes no result."""
@@ -36,6 +49,6 @@ def assert_refused(config, settings, store, field: str) -> None:
         args += ["--set", setting]
     res = run(*args)
     assert res.exit_code == 2, res.output
-    lines = res.output.strip().splitlines()
+    lines = message_lines(res.output)
     assert len(lines) == 1 and field in lines[0], res.output
     assert not store.exists() or not any(store.rglob("*.h5"))

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 from click.testing import CliRunner
+from config_cases import message_lines
 
 import flexrun
 from flexrun.cli import main
@@ -70,7 +71,7 @@ def test_bad_input_is_one_line_and_exit_2():
                  ("--sweep-at", "theta.1=interval(0, 1)"), ("--set", "links.0.EI=-1")):
         r = run("analyze", M4, *args)
         assert r.exit_code == 2, (args, r.output)
-        lines = r.output.strip().splitlines()
+        lines = message_lines(r.output)
         assert len(lines) == 1 and lines[0].startswith("error: "), (args, r.output)
         assert "Traceback" not in r.output
 

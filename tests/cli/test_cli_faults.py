@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from config_cases import message_lines
 
 from flexrun.cli import main
 
@@ -44,7 +45,7 @@ def test_bad_config_files_one_line_exit_2(tmp_path, command):
     for kind, (path, what) in bad_configs(tmp_path).items():
         r = CliRunner().invoke(main, [command, str(path), *map(str, extra)])
         assert r.exit_code == 2, (kind, r.output)
-        lines = r.output.strip().splitlines()
+        lines = message_lines(r.output)
         assert len(lines) == 1 and lines[0].startswith("error: "), (kind, r.stderr)
         assert what in lines[0] and str(path) in lines[0], (kind, lines)
         assert "Usage" not in r.output and isinstance(r.exception, SystemExit)

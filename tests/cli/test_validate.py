@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from config_cases import message_lines
 
 from flexrun.cli import main
 
@@ -53,7 +54,7 @@ def test_validate_reports_the_substeps():
 def test_unknown_names_get_a_suggestion(override, suggestion):
     r = run("validate", PAPER / "model4_bangbang.toml", "--set", override)
     assert r.exit_code == 2 and suggestion in r.output, r.output
-    assert len(r.output.strip().splitlines()) == 1
+    assert len(message_lines(r.output)) == 1
 
 
 def test_misspelt_controller_option_gets_a_suggestion():

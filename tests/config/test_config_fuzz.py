@@ -7,6 +7,7 @@ import re
 
 import tomli_w
 from click.testing import CliRunner
+from config_cases import message_lines
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -59,7 +60,7 @@ def check_refusal(result, source: str, store) -> None:
     assert isinstance(result.exception, SystemExit | type(None)), repr(result.exception)
     assert result.exit_code in (0, 2), result.output
     if result.exit_code == 2:
-        lines = result.output.strip().splitlines()
+        lines = message_lines(result.output)
         assert len(lines) == 1 and lines[0].startswith("error: ") and source in lines[0], lines
         assert "\x1b" not in lines[0] and "\x00" not in lines[0]
     assert not store.exists()
@@ -108,7 +109,7 @@ def test_fuzzed_set_values(tmp_path_factory, path, raw):
         assert len(list(store.glob("*.h5"))) == 1
         return
     assert r.exit_code == 2, r.output
-    lines = r.output.strip().splitlines()
+    lines = message_lines(r.output)
     assert len(lines) == 1 and lines[0].startswith("error: "), lines
     assert "\x1b" not in lines[0] and "\x00" not in lines[0]
     assert "--set" in lines[0] or NAMES_FIELD.search(lines[0]), lines  # a stability refusal

@@ -11,7 +11,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
-from config_cases import assert_refused, run
+from config_cases import assert_refused, message_lines, run
 
 from flexrun.config import parse_config
 from flexrun.errors import ConfigError
@@ -45,7 +45,7 @@ def _motion(tmp_path, kind: str = "spin-up", extra: str = "") -> Path:
 
 def _one_line(res, field: str) -> str:
     assert res.exit_code == 2, res.output
-    lines = res.output.strip().splitlines()
+    lines = message_lines(res.output)
     assert len(lines) == 1 and field in lines[0] and "Traceback" not in res.output, res.output
     return lines[0]
 

@@ -7,6 +7,7 @@ import textwrap
 
 import pytest
 from click.testing import CliRunner
+from config_cases import message_lines
 
 from flexrun.cli import main
 
@@ -65,7 +66,7 @@ def test_exit_code_from_a_real_process(tmp_path):
                           timeout=300)
     assert proc.returncode == 2, proc.stderr
     assert "controller.R" in proc.stderr and "Traceback" not in proc.stderr
-    assert len(proc.stderr.strip().splitlines()) == 1
+    assert len(message_lines(proc.stderr)) == 1
 
 
 def test_a_good_controller_config_runs(tmp_path):

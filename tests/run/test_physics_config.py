@@ -9,7 +9,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from config_cases import run
+from config_cases import message_lines, run
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "experiments" / "paper"
@@ -26,7 +26,7 @@ def test_bad_physics_keys_exit_2_naming_the_field(tmp_path, override, field, wor
             "--set", override)
     assert r.exit_code == 2, r.output
     assert field in r.output and words in r.output
-    assert len(r.output.strip().splitlines()) == 1
+    assert len(message_lines(r.output)) == 1
     assert not (tmp_path / "st").exists() or not list((tmp_path / "st").glob("*.h5"))
 
 

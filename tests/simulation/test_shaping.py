@@ -6,6 +6,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from config_cases import message_lines
 
 from flexrun.analysis.frequencies import pinned_modes
 from flexrun.config import load_config
@@ -133,6 +134,6 @@ def test_bad_shaper_exits_2_naming_the_field(tmp_path, setting, field):
     res = run("simulate", MODEL1, "--set", 'shaper.type="ZV"', "--set", setting,
               "--store", store)
     assert res.exit_code == 2, res.output
-    lines = res.output.strip().splitlines()
+    lines = message_lines(res.output)
     assert len(lines) == 1 and field in lines[0], res.output
     assert not store.exists() or not any(store.rglob("*.h5"))

@@ -9,6 +9,7 @@ import subprocess
 
 import pytest
 from click.testing import CliRunner
+from config_cases import message_lines
 from damage import DAMAGE, foreign
 
 from flexrun.cli import main
@@ -61,7 +62,7 @@ def test_sweep_ids_cannot_leave_the_store(make_config, tmp_path, bad):
     before = set(tmp_path.rglob("*"))
     r = run("sweep", cfg, "--store", store, "--param", "payload.mass=0.1", "--sweep-id", bad)
     assert r.exit_code == 2, r.output
-    lines = r.output.strip().splitlines()
+    lines = message_lines(r.output)
     assert len(lines) == 1 and "bad sweep id" in lines[0] and "\x1b" not in lines[0]
     assert set(tmp_path.rglob("*")) == before  # nothing created, inside or outside
     assert not os.path.exists("/anywhere")

@@ -4,6 +4,7 @@ RK4 stability limit run on sub-steps instead of failing."""
 from __future__ import annotations
 
 import h5py
+from config_cases import message_lines
 
 M4 = """\
 name = "payload past the RK4 limit"
@@ -49,7 +50,7 @@ def test_refused_point_stops_the_sweep_before_anything_runs(tmp_path, run_cli):
     err = proc.stderr
     assert "point " in err and "payload.mass=" in err and "solver.dt" in err, err
     assert "stable only for dt <" in err and "Traceback" not in err
-    assert len(err.strip().splitlines()) == 1
+    assert len(message_lines(err)) == 1
     assert not list(store.glob("**/*.h5")) and not list(store.glob("**/*.json"))
 
 
