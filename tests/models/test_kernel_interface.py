@@ -93,7 +93,7 @@ def test_layout_blocks_do_not_overlap():
             assert list(np.diff([getattr(L, f) for f in prm])) == prm_sizes
             wf = fields[fields.index("w_m"):fields.index("w_size") + 1]
             extra = {0: 0, 1: 6 * nk + 3 * nm,
-                     2: 11 * ng + ng * nm + 9 * nm + nm * nm + nk}[kin]
+                     2: 13 * ng + 2 * ng * nm + 9 * nm + nm * nm + nk}[kin]
             wf_sizes = [nd * nd, nd, nd, nd, nm, 2 * nm, 2 * k, 6 * nk, 6 * nx, n, nd, 1, nd,
                         extra]
             assert list(np.diff([getattr(L, f) for f in wf])) == wf_sizes
