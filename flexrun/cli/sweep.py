@@ -98,6 +98,8 @@ class _Progress:
 
     def __init__(self, total: int, quiet: bool, desc: str, parallel: int = 1):
         self.total, self.quiet, self.done, self.failed = total, quiet, 0, 0
+        #: Points computed now whose linear kinematics ran beyond its range.
+        self.warned = 0
         self.parallel = max(1, parallel)
         self.work, self.timed = 0.0, 0
         self.t0 = time.monotonic()
@@ -127,13 +129,16 @@ class _Progress:
             self.failed += 1
             first = (outcome.error or "failed").strip().splitlines()[0]
             self.message(f"FAILED {describe_point(point)} run {outcome.run_id}: {first}")
+        warned = outcome.ok and (outcome.metrics or {}).get("validity_warning") == 1
+        self.warned += bool(warned and outcome.computed)
         if self.bar is not None:
             self.bar.update(1)
             self.bar.set_postfix(failed=self.failed, refresh=False)
         elif not self.quiet and outcome.ok:
             eta = self.eta()
             note = "" if outcome.computed else " (done by another process)"
-            click.echo(f"[{self.done}/{self.total}] ok {describe_point(point)} "
+            status = "ok, validity warning," if warned else "ok"
+            click.echo(f"[{self.done}/{self.total}] {status} {describe_point(point)} "
                        f"{outcome.run_id} {outcome.sim_time_s:.2f} s{note}; eta {eta:.0f} s")
 
     def eta(self) -> float:
@@ -188,6 +193,12 @@ def _print_summary(report, progress, rerun: str, quiet: bool) -> int:
         click.echo(f"sweep {report.sweep.id}: {n} points: {counts.get('ok', 0)} ok, "
                    f"{counts.get('failed', 0)} failed, {counts.get('pending', 0)} not run; "
                    f"{computed} computed now, {report.count(Action.CACHED)} were in store{wall}")
+    if progress is not None and progress.warned:
+        k = progress.warned
+        click.echo(f"warning: {k} point{'s' if k != 1 else ''} computed now ran the linear "
+                   "kinematics beyond its range (validity_warning = 1, the warn column of "
+                   f"`flexrun runs ls --sweep {report.sweep.id}`); use kinematics = \"exact\" "
+                   "(large deflection) or \"second\"", err=True)
     failed = report.failed
     if failed:
         keys = list(report.sweep.spec.params)
