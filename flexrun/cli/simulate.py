@@ -46,9 +46,13 @@ def _compile_note(info) -> str:
     return f"; compiling {c:.1f} s (once per structure)" if c > 0 else ""
 
 
-def _fmt(v) -> str:
+#: How a NaN of a metric reads where NaN has a meaning (docs/model.md, outputs and metrics).
+_NAN_MEANS = {"settling_time": "not settled"}
+
+
+def _fmt(v, nan: str = "nan") -> str:
     a = np.atleast_1d(np.asarray(v, dtype=float))
-    return ", ".join(f"{x:.4g}" for x in a)
+    return ", ".join(nan if np.isnan(x) else f"{x:.4g}" for x in a)
 
 
 def _with_unit(name: str, value) -> str:
@@ -56,7 +60,11 @@ def _with_unit(name: str, value) -> str:
     if isinstance(value, str):
         return value
     unit = metric_info(name, value).unit
-    return _fmt(value) + (f" {unit}" if unit and unit != "-" else "")
+    nan = _NAN_MEANS.get(name, "nan")
+    text = _fmt(value, nan)
+    if unit and unit != "-" and set(text.split(", ")) != {nan}:
+        text += f" {unit}"
+    return text
 
 
 @main.command()

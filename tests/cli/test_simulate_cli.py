@@ -144,3 +144,14 @@ def test_python_dash_m_and_no_traceback(tmp_path, case):
 def test_every_shipped_config_validates(path):
     r = run("validate", path)
     assert r.exit_code == 0, r.output
+
+
+def test_a_link_that_never_settles_reads_not_settled():
+    """settling_time is NaN for a link still outside the band at the end (pd's gravity sag,
+    experiments/physics/vertical_arm_pd.toml): printed as what it means."""
+    from flexrun.cli.simulate import _with_unit
+
+    assert _with_unit("settling_time", [float("nan"), 1.25]) == "not settled, 1.25 s"
+    assert _with_unit("settling_time", [float("nan")] * 2) == "not settled, not settled"
+    assert _with_unit("rms_tracking_error", [float("nan")]) == "nan"
+    assert _with_unit("rms_tracking_error", [0.5]) == "0.5 rad"
