@@ -251,7 +251,6 @@ def inspect_result(path: str | Path, run_id: str | None = None, *, load: bool = 
     """
     import h5py
 
-    from flexrun.util.tomlvalues import parse_stored_config
 
     path = Path(path)
     try:
@@ -272,78 +271,19 @@ def inspect_result(path: str | Path, run_id: str | None = None, *, load: bool = 
                        if "metrics" in f else {})
             _check_metrics(metrics)
             status = attrs.get("status") or "ok"
-            if layout:
-                stored = parse_stored_config(attrs["config_toml"], where=str(path))
-                try:
-                    shapes, n_samples = expected_shapes(stored)
-                except Exception as exc:  # any failure of a stored config makes the file bad
-                    raise InvalidResult(f"stored config is not valid ({str(exc)[:120]})") from None
-                if run_id is not None:
-                    _check_identity(stored, run_id)
-            else:
-                shapes, n_samples = {}, MAX_ELEMENTS
-            found: dict[str, Any] = {}
-
-            def collect(name, obj):  # returns None: visititems stops at any other value
-                if isinstance(obj, h5py.Dataset):
-                    found[name] = obj
-
-            f.visititems(collect)
+            shapes, n_samples = _expected_shapes(attrs, path, run_id, layout)
+            found = _datasets(f)
             if "baseline_downsample" in attrs and "time" in found and found["time"].ndim == 1:
-                # a golden baseline keeps a subset of the samples (at most all of them)
-                kept = found["time"].shape[0]
-                if kept > n_samples:
-                    raise InvalidResult(f"baseline has {kept} samples, the config implies at most "
-                                   f"{n_samples}")
-                shapes = {k: (kept, *v[1:]) if LAYOUT.get(k, REFERENCE.get(k, ("",)))[0] == "N"
-                          else v for k, v in shapes.items()}
-                n_samples = kept
-            for name, shape in shapes.items():
-                ds = found.get(name)
-                if ds is None:
-                    if status == "ok" or (name == "time" and found):
-                        raise InvalidResult(f"dataset {name!r} is missing")
-                    continue
-                got = tuple(ds.shape)
-                ok = got == shape or (status == "failed" and len(got) == len(shape)
-                                      and got[1:] == shape[1:] and got[:1] <= shape[:1])
-                if not ok:
-                    raise InvalidResult(f"dataset {name!r} has shape {got}, the config implies "
-                                        f"{shape}")
-            for name, ds in found.items():
-                if ds.dtype.kind not in "fiu" and (name in shapes or ds.dtype.kind not in "SOU"):
-                    raise InvalidResult(f"dataset {name!r} has type {ds.dtype}, not numbers")
-                if not layout and ds.size > MAX_ELEMENTS:
-                    raise InvalidResult(f"dataset {name!r} declares {ds.size:.3g} elements")
-                if layout and name not in shapes:  # coordinates, controller series, metrics
-                    bound = max(n_samples, 64)
-                    if ds.ndim and (ds.shape[0] > bound or ds.size > bound * 4096):
-                        raise InvalidResult(f"dataset {name!r} has shape {ds.shape}, more than "
-                                            f"the {n_samples} samples of the config")
+                shapes, n_samples = _baseline_shapes(shapes, n_samples, found["time"].shape[0])
+            _check_shapes(shapes, found, status)
+            _check_datasets(found, shapes, n_samples, layout)
             if layout:  # a vector metric is per link (or joint): n values
                 _check_metric_sizes(metrics, found, shapes["modes/omega"][0])
-            declared = sum(int(ds.size) * ds.dtype.itemsize for ds in found.values())
-            on_disk = max(os.path.getsize(path), 1)
-            if declared > MAX_DATA_BYTES or (declared > _RATIO_FLOOR
-                                             and declared > MAX_RATIO * on_disk):
-                raise InvalidResult(f"declares {declared / 2**20:.4g} MB of data in a file of "
-                                    f"{on_disk / 2**20:.3g} MB")
+            _check_declared_size(found, path)
             checksummed = all(ds.fletcher32 for name, ds in found.items()
                               if ds.ndim and ds.size and ds.dtype.kind in "fiu"
                               and not re.fullmatch(r"(.*/)?dim\d+", name))
-            data: dict[str, np.ndarray] = {}
-            for name in sorted(found):
-                try:
-                    arr = _read(found[name], load)
-                    if name == "time":
-                        _check_time(found[name], arr)
-                except InvalidResult:
-                    raise
-                except (OSError, ValueError) as exc:
-                    raise InvalidResult(f"dataset {name!r} cannot be read (checksum or data "
-                                   f"damaged: {str(exc).splitlines()[0][:80]})") from None
-                if load:
-                    data[name] = arr
+            data = _read_all(found, load)
     except InvalidResult as exc:
         return Verdict("invalid", str(exc), attrs, metrics)
     except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
@@ -354,3 +294,104 @@ def inspect_result(path: str | Path, run_id: str | None = None, *, load: bool = 
                        attrs, metrics)
     reason = (attrs.get("error") or "failed") if status == "failed" else None
     return Verdict(status, reason, attrs, metrics, data, checksummed)
+
+
+def _expected_shapes(attrs: dict, path: Path, run_id: str | None,
+                     layout: bool) -> tuple[dict[str, tuple], int]:
+    """The dataset shapes and the number of samples the stored config implies (none to
+    check without ``layout``); the run id checked against the stored config."""
+    from flexrun.util.tomlvalues import parse_stored_config
+
+    if not layout:
+        return {}, MAX_ELEMENTS
+    stored = parse_stored_config(attrs["config_toml"], where=str(path))
+    try:
+        shapes, n_samples = expected_shapes(stored)
+    except Exception as exc:  # any failure of a stored config makes the file bad
+        raise InvalidResult(f"stored config is not valid ({str(exc)[:120]})") from None
+    if run_id is not None:
+        _check_identity(stored, run_id)
+    return shapes, n_samples
+
+
+def _datasets(f) -> dict[str, Any]:
+    """Every dataset of the open file ``f`` by its path."""
+    import h5py
+
+    found: dict[str, Any] = {}
+
+    def collect(name, obj):  # returns None: visititems stops at any other value
+        if isinstance(obj, h5py.Dataset):
+            found[name] = obj
+
+    f.visititems(collect)
+    return found
+
+
+def _baseline_shapes(shapes: dict[str, tuple], n_samples: int,
+                     kept: int) -> tuple[dict[str, tuple], int]:
+    """The shapes of a golden baseline, which keeps ``kept`` of the samples (at most all)."""
+    if kept > n_samples:
+        raise InvalidResult(f"baseline has {kept} samples, the config implies at most "
+                            f"{n_samples}")
+    shapes = {k: (kept, *v[1:]) if LAYOUT.get(k, REFERENCE.get(k, ("",)))[0] == "N" else v
+              for k, v in shapes.items()}
+    return shapes, kept
+
+
+def _check_shapes(shapes: dict[str, tuple], found: dict[str, Any], status: str) -> None:
+    """Every dataset the layout implies is there with its shape (a failed run's series may
+    stop early)."""
+    for name, shape in shapes.items():
+        ds = found.get(name)
+        if ds is None:
+            if status == "ok" or (name == "time" and found):
+                raise InvalidResult(f"dataset {name!r} is missing")
+            continue
+        got = tuple(ds.shape)
+        ok = got == shape or (status == "failed" and len(got) == len(shape)
+                              and got[1:] == shape[1:] and got[:1] <= shape[:1])
+        if not ok:
+            raise InvalidResult(f"dataset {name!r} has shape {got}, the config implies {shape}")
+
+
+def _check_datasets(found: dict[str, Any], shapes: dict[str, tuple], n_samples: int,
+                    layout: bool) -> None:
+    """Numbers where numbers belong, and no dataset larger than the run can have made."""
+    for name, ds in found.items():
+        if ds.dtype.kind not in "fiu" and (name in shapes or ds.dtype.kind not in "SOU"):
+            raise InvalidResult(f"dataset {name!r} has type {ds.dtype}, not numbers")
+        if not layout and ds.size > MAX_ELEMENTS:
+            raise InvalidResult(f"dataset {name!r} declares {ds.size:.3g} elements")
+        if layout and name not in shapes:  # coordinates, controller series, metrics
+            bound = max(n_samples, 64)
+            if ds.ndim and (ds.shape[0] > bound or ds.size > bound * 4096):
+                raise InvalidResult(f"dataset {name!r} has shape {ds.shape}, more than "
+                                    f"the {n_samples} samples of the config")
+
+
+def _check_declared_size(found: dict[str, Any], path: Path) -> None:
+    """The data the file declares fits the bound and the file's size on disk."""
+    declared = sum(int(ds.size) * ds.dtype.itemsize for ds in found.values())
+    on_disk = max(os.path.getsize(path), 1)
+    if declared > MAX_DATA_BYTES or (declared > _RATIO_FLOOR and declared > MAX_RATIO * on_disk):
+        raise InvalidResult(f"declares {declared / 2**20:.4g} MB of data in a file of "
+                            f"{on_disk / 2**20:.3g} MB")
+
+
+def _read_all(found: dict[str, Any], load: bool) -> dict[str, np.ndarray]:
+    """Read every dataset (its checksum verified); the arrays kept with ``load``."""
+    data: dict[str, np.ndarray] = {}
+    for name in sorted(found):
+        try:
+            arr = _read(found[name], load)
+            if name == "time":
+                _check_time(found[name], arr)
+        except InvalidResult:
+            raise
+        except (OSError, ValueError) as exc:
+            raise InvalidResult(f"dataset {name!r} cannot be read (checksum or data "
+                                f"damaged: {str(exc).splitlines()[0][:80]})") from None
+        if load:
+            data[name] = arr
+    return data
