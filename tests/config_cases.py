@@ -24,6 +24,23 @@ def model4_bangbang(t_end: float, name: str | None = None) -> str:
     """)
 
 
+#: Two links: joint 1 rigid, joint 2 flexible; joint 1 prescribed (the [motion] table is
+#: open: a type's parameters follow, MOTION_PARAMETERS).
+MOTION_BASE = textwrap.dedent("""\
+    n_modes = 2
+    links = [ { length = 0.5, rho = 0.2, EI = 20.0 }, { length = 0.4, rho = 0.2, EI = 20.0 } ]
+    joints = [ { type = "rigid", Ir = 0.02 },
+               { type = "flexible", Ir = 0.01, G = 5.0, ks = 60.0 } ]
+    [solver]
+    t_end = 0.02
+    [motion]
+    joint = 1
+""")
+#: The parameters of each type of motion, as TOML lines of the [motion] table.
+MOTION_PARAMETERS = {"spin-up": "Omega = 1.0\nT = 0.5\n", "quintic": "thetaf = 1.0\nt_d = 0.5\n",
+                     "table": "t = [0.0, 0.5]\ntheta = [0.0, 1.0]\n"}
+
+
 def run(*args) -> Result:
     """``flexrun ARGS`` in-process (click's runner), arguments turned into text."""
     return CliRunner().invoke(main, [str(a) for a in args])

@@ -1,27 +1,13 @@
 """The ``[motion]`` table (docs/config.md, docs/model.md section 17): what it accepts, and
 every refusal in one line naming the file and the field, exit code 2, nothing written."""
 
-import textwrap
 
 import pytest
-from config_cases import assert_refused, run
+from config_cases import MOTION_BASE, MOTION_PARAMETERS, assert_refused, run
 
 from flexrun.config import config_hash, load_config
 
-#: Two links: joint 1 rigid, joint 2 flexible; joint 1 spun up.
-BASE = textwrap.dedent("""\
-    n_modes = 2
-    links = [ { length = 0.5, rho = 0.2, EI = 20.0 }, { length = 0.4, rho = 0.2, EI = 20.0 } ]
-    joints = [ { type = "rigid", Ir = 0.02 },
-               { type = "flexible", Ir = 0.01, G = 5.0, ks = 60.0 } ]
-    [solver]
-    t_end = 0.02
-    [motion]
-    joint = 1
-""")
-#: The parameters of each type of motion, as TOML lines of the [motion] table.
-PARAMETERS = {"spin-up": "Omega = 1.0\nT = 0.5\n", "quintic": "thetaf = 1.0\nt_d = 0.5\n",
-              "table": "t = [0.0, 0.5]\ntheta = [0.0, 1.0]\n"}
+BASE, PARAMETERS = MOTION_BASE, MOTION_PARAMETERS
 
 
 def _write(path, kind="spin-up", parameters=None):

@@ -7,11 +7,10 @@ repeated here."""
 
 from __future__ import annotations
 
-import textwrap
 from pathlib import Path
 
 import pytest
-from config_cases import assert_refused, message_lines, run
+from config_cases import MOTION_BASE, MOTION_PARAMETERS, assert_refused, message_lines, run
 
 from flexrun.config import parse_config
 from flexrun.errors import ConfigError
@@ -22,19 +21,7 @@ from flexrun.run.build import build_model
 PAPER = Path(__file__).resolve().parents[2] / "experiments" / "paper"
 MODEL1 = PAPER / "model1_bangbang.toml"
 
-#: Two links, joint 1 rigid and prescribed, joint 2 flexible (the [motion] line is added).
-MOTION = textwrap.dedent("""\
-    n_modes = 2
-    links = [ { length = 0.5, rho = 0.2, EI = 20.0 }, { length = 0.4, rho = 0.2, EI = 20.0 } ]
-    joints = [ { type = "rigid", Ir = 0.02 },
-               { type = "flexible", Ir = 0.01, G = 5.0, ks = 60.0 } ]
-    [solver]
-    t_end = 0.02
-    [motion]
-    joint = 1
-""")
-KINDS = {"spin-up": "Omega = 1.0\nT = 0.5\n", "quintic": "thetaf = 1.0\nt_d = 0.5\n",
-         "table": "t = [0.0, 0.5]\ntheta = [0.0, 1.0]\n"}
+MOTION, KINDS = MOTION_BASE, MOTION_PARAMETERS
 
 
 def _motion(tmp_path, kind: str = "spin-up", extra: str = "") -> Path:
