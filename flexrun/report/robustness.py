@@ -32,6 +32,7 @@ from flexrun.report.style import (
     ReportFigure,
     axis_label,
     label_metric_panel,
+    metric_display,
     new_figure,
     shorten,
 )
@@ -76,14 +77,6 @@ def _metric(runs: Sequence[Run], name: str) -> np.ndarray:
     for i, v in enumerate(vals):
         out[i, :v.size] = v
     return out
-
-
-def _display(name: str, y: np.ndarray) -> tuple[np.ndarray, str]:
-    unit = metric_info(name).unit
-    finite = y[np.isfinite(y)]
-    if unit == "rad" and finite.size and np.max(np.abs(finite)) < 0.1:
-        return y * 1e3, "mrad"
-    return y, unit
 
 
 def robustness_figures(runs: Sequence[Run]) -> list[ReportFigure]:
@@ -138,7 +131,7 @@ def _factor_page(runs, factor: Factor, names, controllers) -> ReportFigure:
                            "design]), run on plants that differ in " + factor.key + "; a "
                            "missing settling time: never settled within the band.")
     for i, (ax, name) in enumerate(zip(axes, names, strict=False)):
-        y, unit = _display(name, tables[name])
+        y, unit = metric_display(name, tables[name])
         for ci, ctrl in enumerate(controllers):
             idx = np.array([j for j, r in enumerate(runs) if _controller(r) == ctrl])
             idx = idx[np.argsort(x[idx], kind="stable")]
@@ -170,7 +163,7 @@ def _distribution_page(runs, names, controllers, factors) -> ReportFigure:
                            "controller and link or joint (median, quartiles, 1.5 IQR "
                            "whiskers, outliers as points).")
     for i, (ax, name) in enumerate(zip(axes, names, strict=False)):
-        y, unit = _display(name, tables[name])
+        y, unit = metric_display(name, tables[name])
         k = y.shape[1]
         ticks, labels = [], []
         for ci, ctrl in enumerate(controllers):

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from flexrun.report.runs import Factor, Run, common_label, parameter_unit, varied_factors
+from flexrun.results.catalogue import metric_info
 from flexrun.util.text import shorten
 from flexrun.version import __version__
 
@@ -431,6 +432,28 @@ def finish(ax, letter_index: int, title: str, xlabel: str, ylabel: str,
         handles = [Line2D([], [], color="k", ls=STYLES[signals.index(s) % len(STYLES)], lw=1)
                    for s in present]
         ax.legend(handles, [shorten(s.name, 16) for s in present], **place)
+
+
+def metric_display(name: str, y: np.ndarray) -> tuple[np.ndarray, str]:
+    """Values of metric ``name`` and their unit as drawn: small angles in mrad.
+
+    Parameters
+    ----------
+    name : str
+        Metric name (its unit from the metric catalogue).
+    y : ndarray
+        Values in the metric's unit.
+
+    Returns
+    -------
+    (ndarray, str)
+        The values as drawn and their unit.
+    """
+    unit = metric_info(name).unit
+    finite = y[np.isfinite(y)]
+    if unit == "rad" and finite.size and np.max(np.abs(finite)) < 0.1:
+        return y * 1e3, "mrad"
+    return y, unit
 
 
 def label_metric_panel(ax, letter: str, title: str, key: str, unit: str) -> None:

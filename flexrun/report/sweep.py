@@ -47,6 +47,7 @@ from flexrun.report.style import (
     axis_label,
     compact_ticks,
     label_metric_panel,
+    metric_display,
     new_figure,
     parameter_unit,
 )
@@ -125,15 +126,6 @@ def _positions(factor: Factor) -> tuple[np.ndarray, list | None]:
     return x, [shorten(str(v), 16) for v in levels]
 
 
-def _display(name: str, y: np.ndarray) -> tuple[np.ndarray, str]:
-    """Values and unit as drawn: small angles in mrad."""
-    unit = metric_info(name).unit
-    finite = y[np.isfinite(y)]
-    if unit == "rad" and finite.size and np.max(np.abs(finite)) < 0.1:
-        return y * 1e3, "mrad"
-    return y, unit
-
-
 def sweep_figures(runs: Sequence[Run], factors: Sequence[Factor] | None = None,
                   ) -> list[ReportFigure]:
     """Metric-against-parameter pages (tables for categorical factors, heat maps for a
@@ -172,7 +164,7 @@ def _rows_of(names: Sequence[str], table: dict[str, np.ndarray]) -> list[tuple[s
     metric (``settling time, link 1``); small angles in mrad."""
     rows = []
     for name in names:
-        y, unit = _display(name, table[name])
+        y, unit = metric_display(name, table[name])
         info = metric_info(name)
         for c in range(y.shape[1]):
             what = info.title + (f", {info.element(c)}" if y.shape[1] > 1 and info.per !=
@@ -424,7 +416,7 @@ def _factor_page(runs, factor: Factor, others: Sequence[Factor], names: Sequence
                            colourbar=colourbar, hspace=0.9 if rotate else 0.75,
                            bottom_extra=0.05 if rotate else 0.0)
     for n_ax, (ax, name) in enumerate(zip(axes, names, strict=False)):
-        y, unit = _display(name, table[name])
+        y, unit = metric_display(name, table[name])
         info = metric_info(name)
         for c in range(y.shape[1]):
             if lines:
