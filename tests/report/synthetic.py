@@ -25,13 +25,19 @@ def base_run() -> RunResult:
 
 
 def write_sweep(base: RunResult, directory: Path, points: list[dict[str, float]],
-                method: str) -> Path:
+                method: str, indexed: bool = False) -> Path:
     """One result per point (``{"payload.mass": 0.1, ...}``), the signals scaled by the
-    point's position, the config's ``[sweep]`` table naming the method and parameters."""
+    point's position, the config's ``[sweep]`` table naming the method and parameters.
+
+    ``indexed``: also the folder's store index, with the entries made from what was
+    written, as a sweep's driver adds them (:func:`flexrun.io.index.entry_for_result`): a
+    reader then takes the files as whole without checking each again (0.06 s a file)."""
     directory.mkdir(parents=True, exist_ok=True)
     from flexrun.io.hdf5 import write_result
+    from flexrun.io.index import Index
 
     keys = list(points[0])
+    entries = []
     for i, point in enumerate(points):
         sets = [f"{k}={v!r}" for k, v in point.items()]
         sets.append(f'sweep={{method = "{method}", params = {{'
@@ -43,7 +49,12 @@ def write_sweep(base: RunResult, directory: Path, points: list[dict[str, float]]
         metrics = run_metrics(base.time, data, 0.9, [lk.length for lk in cfg.links])
         res = RunResult(cfg, run_id(cfg), config_hash(cfg), "ok", None, base.time, data,
                         base.modes, metrics, dict(base.info))
-        write_result(res, directory / f"{res.run_id}.h5")
+        _, entry = write_result(res, directory / f"{res.run_id}.h5", with_entry=True)
+        entries.append(entry)
+    if indexed:
+        index = Index(directory)
+        index.put(entries)
+        index.close()
     return directory
 
 

@@ -22,25 +22,46 @@ def base():
     return base_run()
 
 
+#: The synthetic sweeps: points, method, and whether the folder has its store index.
+SWEEPS = {"grid12": (lambda: grid(4, 3), "grid", False),
+          "lhs8": (lambda: samples(8), "lhs", False),
+          # a sweep's store has its index (the driver adds each result's entry): its 300
+          # files are read as whole without the whole-file check of a plain folder
+          # (0.06 s a file; the two small sweeps here are read through that check)
+          "many300": (lambda: samples(300), "random", True)}
+
+
 @pytest.fixture(scope="module")
-def sweeps(tmp_path_factory, base):
+def sweep_pages(tmp_path_factory, base):
+    """``sweep_pages(name)`` -> (folder, pages of ``build_figures([folder])``), each sweep
+    written and its report built once per module (on the worker that first asks for it)."""
     root = tmp_path_factory.mktemp("synthetic")
-    return {
-        "grid12": write_sweep(base, root / "grid12", grid(4, 3), "grid"),
-        "lhs8": write_sweep(base, root / "lhs8", samples(8), "lhs"),
-        "many300": write_sweep(base, root / "many300", samples(300), "random"),
-    }
+    built = {}
+
+    def get(name: str):
+        if name not in built:
+            points, method, indexed = SWEEPS[name]
+            folder = write_sweep(base, root / name, points(), method, indexed=indexed)
+            built[name] = (folder, build_figures([folder]))
+        return built[name]
+    return get
 
 
 def _renderer(fig):
-    """Drawn as ``flexrun report`` draws it: with ``text.parse_math`` off."""
+    """Laid out as ``flexrun report`` draws it: with ``text.parse_math`` off.
+
+    The whole draw runs (tick placement, title positions, legend locations, text layout,
+    with the Agg renderer's font metrics) with the renderer's output switched off, as in
+    matplotlib's ``Figure.draw_without_rendering``: every extent checked here is the one a
+    rendering draw gives (compared on every page of these reports, all identical), at
+    half the cost of rasterising pages nobody looks at."""
     import matplotlib
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-    canvas = FigureCanvasAgg(fig)
-    with matplotlib.rc_context({"text.parse_math": False}):
-        canvas.draw()
-    return canvas.get_renderer()
+    renderer = FigureCanvasAgg(fig).get_renderer()
+    with matplotlib.rc_context({"text.parse_math": False}), renderer._draw_disabled():
+        fig.draw(renderer)
+    return renderer
 
 
 def _tick_labels(fig) -> list[str]:
@@ -102,13 +123,14 @@ def check_page(page) -> None:
                 assert not _overlap(box, other.get_window_extent(r)), (page.name,
                                                                       "legends overlap")
     # the page's own texts (title, subtitle, notes, footer) stay clear of every panel,
-    # its tick labels and axis labels included
+    # its tick labels and axis labels included (each panel's extent computed once)
+    panels = [ax.get_tightbbox(r) for ax in fig.axes]
     for t in fig.texts + ([fig._suptitle] if fig._suptitle else []):
         if not t.get_text().strip():
             continue
         ext = t.get_window_extent(r)
-        for ax in fig.axes:
-            assert not _overlap(ext, ax.get_tightbbox(r)), (page.name, t.get_text()[:50])
+        for panel in panels:
+            assert not _overlap(ext, panel), (page.name, t.get_text()[:50])
     # a panel's labels stay clear of its neighbours' data
     for ax in fig.axes:
         for lab in (ax.yaxis.label, ax._left_title):
@@ -130,8 +152,8 @@ def test_one_run_report_pages_are_readable(tracking):
 
 @pytest.mark.parametrize("name, mode", [("grid12", "distinct"), ("lhs8", "distinct"),
                                         ("many300", "band")])
-def test_sweep_report_pages_are_readable(sweeps, name, mode):
-    pages = build_figures([sweeps[name]])
+def test_sweep_report_pages_are_readable(sweep_pages, name, mode):
+    _, pages = sweep_pages(name)
     runs = pages[0].runs
     assert overlay_for(runs).mode == mode
     kinds = [p.kind for p in pages]
@@ -146,8 +168,8 @@ def test_sweep_report_pages_are_readable(sweeps, name, mode):
         # its speed is a benchmark's figure (benchmarks/report_bench.py), not a test's
 
 
-def test_lhs_pages_are_scatter_plots_per_parameter(sweeps):
-    pages = [p for p in build_figures([sweeps["lhs8"]]) if p.kind == "sweep"]
+def test_lhs_pages_are_scatter_plots_per_parameter(sweep_pages):
+    pages = [p for p in sweep_pages("lhs8")[1] if p.kind == "sweep"]
     names = {p.name for p in pages}
     assert {"sweep_payload_mass", "sweep_links_0_EI"} <= names   # a page per parameter
     for page in pages:
