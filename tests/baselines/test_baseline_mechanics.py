@@ -15,8 +15,11 @@ TEST = "tests/baselines/test_regression.py::test_case_against_baseline"
 
 def _pytest(baselines, *args):
     env = dict(os.environ, FLEXRUN_BASELINES=str(baselines), MPLBACKEND="Agg")
+    # without hypothesis's plugin (no test here uses it; it imports hypothesis for its
+    # summary, 1.7 s of the 6.7 s CPU of each of these sessions)
     return subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-                           TEST, "--baseline-case", "model1_bangbang", *args],
+                           "-p", "no:hypothesispytest", TEST, "--baseline-case",
+                           "model1_bangbang", *args],
                           cwd=REPO, env=env, capture_output=True, text=True, timeout=600)
 
 
