@@ -61,11 +61,13 @@ def test_fifo_as_config_does_not_hang_the_cli(tmp_path):
 
 
 def test_nul_in_name_refused_before_the_run(tmp_path):
+    # in-process: the NUL comes from the TOML escape, not from the argument list
     store = tmp_path / "store"
-    r = flexrun("simulate", "experiments/paper/model4_bangbang.toml", "-o", store,
-                "--set", 'name="a\\u0000b"')
-    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "name:" in r.stderr
+    r = CliRunner().invoke(main, ["simulate", str(ROOT / "experiments/paper/model4_bangbang.toml"),
+                                  "-o", str(store), "--set", 'name="a\\u0000b"'])
+    assert r.exit_code == 2 and r.stderr.count("\n") == 1 and "name:" in r.stderr
     assert "control characters" in r.stderr and not store.exists()
+    assert isinstance(r.exception, SystemExit)               # no traceback: a clean exit
 
 
 def test_unreadable_file(tmp_path):
