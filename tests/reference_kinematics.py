@@ -105,14 +105,23 @@ def mass_matrix(chain: Chain, Q: np.ndarray) -> np.ndarray:
     Q = np.asarray(Q, float)
     kin = chain.params.kinematics
     m = bodies(chain, Q)[0]
-    J = _jac(lambda X: bodies(chain, X)[1], Q)              # (nd, K)
+    K = len(m)
+
+    def positions(X):
+        """r, r0, dr and the payload angle of one evaluation of the bodies, (3 K + 1,)."""
+        _, r, r0, dr, angle = bodies(chain, X)
+        return np.concatenate([r, r0, dr, [angle]])
+
+    # one set of differences for the four (the same numbers as four sets: each column is
+    # the same evaluation of bodies, a quarter of the calls)
+    D = _jac(positions, Q)                                   # (nd, 3 K + 1)
+    J = D[:, :K]                                             # (nd, K)
     M = np.real((J.conj() * m) @ J.T)
     if kin == "second":
-        J0 = _jac(lambda X: bodies(chain, X)[2], Q)
-        dJ = _jac(lambda X: bodies(chain, X)[3], Q)
+        J0, dJ = D[:, K:2 * K], D[:, 2 * K:3 * K]
         W = np.real((J0.conj() * m) @ dJ.T)
         M += W + W.T
-    a = _jac(lambda X: np.array([bodies(chain, X)[4]]), Q)[:, 0]
+    a = np.real(D[:, 3 * K])
     M += chain.params.payload.inertia * np.outer(a, a)
     for i, jt in enumerate(chain.params.joints):
         k = chain.i_actuated[i]
