@@ -5,6 +5,8 @@ PY ?= python3
 export NUMBA_CACHE_DIR ?= $(HOME)/.cache/flexrun/numba
 # test processes: pytest-xdist workers (one per core; JOBS=0 runs the suite in one process)
 JOBS ?= 2
+# what `make test` does first (CI installs once, then lints, then runs `make test TEST_DEPS=`)
+TEST_DEPS ?= install
 
 .PHONY: install demo test bench lint regen-baselines
 
@@ -40,8 +42,10 @@ demo: install
 	$(PY) -m flexrun simulate experiments/physics/vertical_arm_composite.toml --store results/physics
 	$(PY) -m flexrun report results/physics -o results/physics_report.pdf
 
-test: install
-	MPLBACKEND=Agg $(PY) -m pytest -q -n $(JOBS)
+# worksteal: a worker that runs out of tests takes queued ones from the other (the suite's
+# tests range from milliseconds to a minute); tests/conftest.py puts the longest modules first
+test: $(TEST_DEPS)
+	MPLBACKEND=Agg $(PY) -m pytest -q -n $(JOBS) $(if $(filter 0,$(JOBS)),,--dist worksteal)
 
 bench:
 	$(PY) benchmarks/run.py

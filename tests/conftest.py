@@ -39,14 +39,25 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 REPO = Path(__file__).resolve().parent.parent
 
 
+#: Modules of the longest tests (tens of seconds each on 2 cores), run first: with
+#: ``-n 2 --dist worksteal`` (``make test``) a long test that starts last would leave one
+#: worker running it alone at the end. Only the order changes (a module stays together).
+FIRST = ("tests/test_readme.py", "tests/report/test_report_layout.py",
+         "tests/cli/test_values_hardening_cli.py", "tests/controllers/test_ctrl_compiled.py",
+         "tests/baselines/test_baseline_mechanics.py", "tests/cli/test_analyze_cli.py",
+         "tests/models/test_kinematics_exact.py", "tests/models/test_chain.py")
+
+
 def pytest_collection_modifyitems(config, items):
-    """Deselect the ``slow`` tests unless the ``-m`` expression mentions ``slow``."""
-    if "slow" in (config.getoption("markexpr") or ""):
-        return
-    slow = [item for item in items if item.get_closest_marker("slow")]
-    if slow:
-        config.hook.pytest_deselected(items=slow)
-        items[:] = [item for item in items if not item.get_closest_marker("slow")]
+    """Deselect the ``slow`` tests unless the ``-m`` expression mentions ``slow``; move the
+    modules of :data:`FIRST` to the front (a stable sort)."""
+    if "slow" not in (config.getoption("markexpr") or ""):
+        slow = [item for item in items if item.get_closest_marker("slow")]
+        if slow:
+            config.hook.pytest_deselected(items=slow)
+            items[:] = [item for item in items if not item.get_closest_marker("slow")]
+    first = {REPO / name: rank for rank, name in enumerate(FIRST)}
+    items.sort(key=lambda item: first.get(item.path, len(first)))
 
 
 def pytest_addoption(parser):
