@@ -17,6 +17,7 @@ import math
 import numpy as np
 
 from flexrun.controllers.slow import SlowModel
+from flexrun.models._kernels import quintic_terms
 
 __all__ = ["Reference"]
 
@@ -79,12 +80,8 @@ class Reference:
             return pos[0], vel[0], acc[0]
         if not 0.0 < t < self.t_d:
             return (self._theta0 if t <= 0.0 else self._theta_f), self._zn, self._zn
-        s = t / self.t_d
-        s2 = s * s
-        p = self._theta0 + (s2 * s * (10.0 - 15.0 * s + 6.0 * s2)) * self._span
-        v = (30.0 * s2 * (1.0 - 2.0 * s + s2) / self.t_d) * self._span
-        a = (60.0 * s * (1.0 - 3.0 * s + 2.0 * s2) / self.t_d**2) * self._span
-        return p, v, a
+        disp, v, a, _ = quintic_terms(t / self.t_d, self._span, self.t_d)
+        return self._theta0 + disp, v, a
 
     def theta_rows(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`theta` at many times t (N,): each (N, n), the same numbers."""
@@ -94,10 +91,8 @@ class Reference:
             return np.asarray(pos, float), np.asarray(vel, float), np.asarray(acc, float)
         inside = (t > 0.0) & (t < self.t_d)
         s = np.where(inside, t / self.t_d, 0.0)[:, None]
-        s2 = s * s
-        p = self._theta0 + (s2 * s * (10.0 - 15.0 * s + 6.0 * s2)) * self._span
-        v = (30.0 * s2 * (1.0 - 2.0 * s + s2) / self.t_d) * self._span
-        a = (60.0 * s * (1.0 - 3.0 * s + 2.0 * s2) / self.t_d**2) * self._span
+        disp, v, a, _ = quintic_terms(s, self._span, self.t_d)
+        p = self._theta0 + disp
         rest = np.where((t <= 0.0)[:, None], self._theta0, self._theta_f)
         out = inside[:, None]
         return np.where(out, p, rest), np.where(out, v, 0.0), np.where(out, a, 0.0)
@@ -109,8 +104,7 @@ class Reference:
         if not self._quintic:
             eps = 1e-6 * self.t_d
             return (self.theta(t + eps)[2] - self.theta(t - eps)[2]) / (2 * eps)
-        s = t / self.t_d
-        return (60.0 * (1.0 - 6.0 * s + 6.0 * s * s) / self.t_d**3) * self._span
+        return quintic_terms(t / self.t_d, self._span, self.t_d)[3]
 
     def elastic(self, t: float) -> np.ndarray:
         """``(e_bar, e_bar_dot, e_bar_ddot)`` packed, shape (3 n_e,), linear in t.

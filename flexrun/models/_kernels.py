@@ -1176,16 +1176,25 @@ def _solve_blocks(M, o, nd, nk, idg, ob, x):
 
 
 @kernel
-def rhs_into(x, tau, prm, ix, wf, sz, dx):
-    """Derivative of the augmented state ``x = (Q, Q_dot, W_in, W_d)`` into ``dx``.
+def forces_into(x, tau, prm, ix, wf, sz, dx):
+    """M(Q) and h(Q, Q_dot) of the internal-order state x into ``wf`` (at ``w_m``, ``w_h``)
+    and the generalised forces ``F = B tau - K Q - D Q_dot - h`` (``- dU_el/dQ`` with the
+    exact kinematics) into ``wf`` at ``w_f``; ``dx[:nd]`` gets Q_dot.
 
-    x and dx are in internal order (see :func:`compact`) and may not alias. tau has shape
-    (n,) [N m].
+    The common part of :func:`rhs_into` and of the prescribed-motion right-hand side
+    (:func:`flexrun.models.prescribed.prescribed_rhs_into`). tau has shape (n,) [N m].
+
+    Returns
+    -------
+    power : float
+        Input power ``(B tau) . Q_dot`` [W].
+    dissipated : float
+        Damping power ``Q_dot . D Q_dot`` [W].
     """
     n = len(sz[0])
     L = _lay(sz)
-    nk, nd, o_d, o_b, o_kv, i_kptr, i_kcol = L.nk, L.nd, L.o_d, L.o_b, L.o_kv, L.i_kptr, L.i_kcol
-    oM, oh, oF, oidg = L.w_m, L.w_h, L.w_f, L.w_idg
+    nd, o_d, o_b, o_kv, i_kptr, i_kcol = L.nd, L.o_d, L.o_b, L.o_kv, L.i_kptr, L.i_kcol
+    oh, oF = L.w_h, L.w_f
     kin = len(sz[3])
     Q = x[:nd]
     Qd = x[nd:2 * nd]
@@ -1206,7 +1215,20 @@ def rhs_into(x, tau, prm, ix, wf, sz, dx):
         power += bt * Qd[a]
         dissipated += Qd[a] * (da * Qd[a])
         dx[a] = Qd[a]
-    _solve_blocks(wf, oM, nd, nk, oidg, oF, dx[nd:2 * nd])
+    return power, dissipated
+
+
+@kernel
+def rhs_into(x, tau, prm, ix, wf, sz, dx):
+    """Derivative of the augmented state ``x = (Q, Q_dot, W_in, W_d)`` into ``dx``.
+
+    x and dx are in internal order (see :func:`compact`) and may not alias. tau has shape
+    (n,) [N m].
+    """
+    L = _lay(sz)
+    nd = L.nd
+    power, dissipated = forces_into(x, tau, prm, ix, wf, sz, dx)
+    _solve_blocks(wf, L.w_m, nd, L.nk, L.w_idg, L.w_f, dx[nd:2 * nd])
     dx[2 * nd] = power
     dx[2 * nd + 1] = dissipated
 
@@ -1315,6 +1337,47 @@ def input_into(sig, t, side, tol, tau):
         tau[j] = input_value(sig, j, t, side, tol)
 
 
+# ---------------------------------------------------------------- the quintic reference
+@kernel
+def quintic_terms(s, d, t_d):
+    """The quintic of eq 112 at the normalised time ``s = t / t_d`` in [0, 1]: the
+    displacement from theta_0 and its first three time derivatives.
+
+    ``theta_d = theta_0 + (6 s^5 - 15 s^4 + 10 s^3) d`` with ``d = theta_f - theta_0``.
+    This is the one place the quintic is computed: :class:`flexrun.simulation.inputs.Quintic`,
+    :class:`flexrun.controllers.reference.Reference` and the compiled closed loop
+    (:func:`flexrun.simulation.closed_loop.reference_into`) call it. Written for numpy
+    and numba alike: s and d may be floats or broadcasting arrays. The powers ``s^3..s^5``
+    are ``np.power`` (the C library's ``pow`` in numpy, in numba and for Python floats),
+    ``s^2`` and the powers of t_d are products, so every caller gets the same numbers.
+    The callers handle the rest before 0 and after t_d (angles held, derivatives zero).
+
+    Parameters
+    ----------
+    s : float or ndarray
+        ``t / t_d`` [-], in [0, 1].
+    d : float or ndarray
+        Span ``theta_f - theta_0`` [rad].
+    t_d : float
+        Duration [s].
+
+    Returns
+    -------
+    disp, rate, acc, jerk : float or ndarray
+        ``theta_d - theta_0`` [rad] and its first three derivatives [rad/s, rad/s^2,
+        rad/s^3], the broadcast shape of s and d.
+    """
+    s2 = s * s
+    s3 = np.power(s, 3.0)
+    s4 = np.power(s, 4.0)
+    s5 = np.power(s, 5.0)
+    disp = (6.0 * s5 - 15.0 * s4 + 10.0 * s3) * d
+    rate = (30.0 * s4 - 60.0 * s3 + 30.0 * s2) * d / t_d
+    acc = (120.0 * s3 - 180.0 * s2 + 60.0 * s) * d / (t_d * t_d)
+    jerk = (360.0 * s2 - 360.0 * s + 60.0) * d / (t_d * t_d * t_d)
+    return disp, rate, acc, jerk
+
+
 # ---------------------------------------------------------------- RK4
 @kernel
 def rk4_step_into(x, t, dt, prm, ix, sig, tol, wf, sz, xn):
@@ -1350,6 +1413,46 @@ def rk4_step_into(x, t, dt, prm, ix, sig, tol, wf, sz, xn):
 
 
 @kernel
+def first_rows(x0, t0, tol, t_out, X, pending):
+    """The output rows at the start (``t_out <= t0 + tol``) take the initial state x0 (Q
+    order); their indices go to ``pending`` (rows whose torque the first step fills in).
+
+    Returns
+    -------
+    int
+        The number of rows written (the index of the next output row).
+    """
+    jo = 0
+    while jo < t_out.shape[0] and t_out[jo] <= t0 + tol:
+        X[jo] = x0
+        pending[jo] = jo
+        jo += 1
+    return jo
+
+
+@kernel
+def fill_rows(V, pending, npend, v):
+    """``V[pending[p]] = v`` for the first ``npend`` pending rows (a torque known only once
+    the step that starts at the rows' time is taken)."""
+    for p in range(npend):
+        for j in range(v.shape[0]):
+            V[pending[p], j] = v[j]
+
+
+@kernel
+def hermite_into(s, h, x, k1, xn, f1, xo):
+    """The cubic Hermite interpolant of an RK4 step of length h at ``s = (t - t_step) / h``
+    in [0, 1] into ``xo``: from x with derivative k1 to xn with derivative f1 (O(h^4),
+    like RK4)."""
+    h00 = 2 * s**3 - 3 * s**2 + 1
+    h10 = s**3 - 2 * s**2 + s
+    h01 = -2 * s**3 + 3 * s**2
+    h11 = s**3 - s**2
+    for a in range(x.shape[0]):
+        xo[a] = h00 * x[a] + h10 * h * k1[a] + h01 * xn[a] + h11 * h * f1[a]
+
+
+@kernel
 def rk4_integrate_into(x0, t0, dt, n_steps, t_out, prm, ix, sig, wf, sz, X):
     """Fixed-step RK4 from t0 over n_steps, sampled at ``t_out`` into X (rows must be NaN).
 
@@ -1377,10 +1480,7 @@ def rk4_integrate_into(x0, t0, dt, n_steps, t_out, prm, ix, sig, wf, sz, X):
     f1 = wf[o + 3 * nx:o + 4 * nx]      # k4 is free once the step is combined
     xo = wf[o + 5 * nx:o + 6 * nx]      # an output row in internal order
     tau = wf[ot:ot + n]
-    jo = 0
-    while jo < nout and t_out[jo] <= t0 + tol:
-        X[jo] = x0
-        jo += 1
+    jo = first_rows(x0, t0, tol, t_out, X, np.empty(nout, dtype=np.int64))
     nfev = 0
     for step in range(n_steps):
         t = t0 + step * dt
@@ -1400,13 +1500,7 @@ def rk4_integrate_into(x0, t0, dt, n_steps, t_out, prm, ix, sig, wf, sz, X):
                     rhs_into(xn, tau, prm, ix, wf, sz, f1)
                     nfev += 1
                     have_f1 = True
-                s = (t_out[jo] - t) / dt
-                h00 = 2 * s**3 - 3 * s**2 + 1
-                h10 = s**3 - 2 * s**2 + s
-                h01 = -2 * s**3 + 3 * s**2
-                h11 = s**3 - s**2
-                for a in range(nx):
-                    xo[a] = h00 * x[a] + h10 * dt * k1[a] + h01 * xn[a] + h11 * dt * f1[a]
+                hermite_into((t_out[jo] - t) / dt, dt, x, k1, xn, f1, xo)
                 from_internal(xo, ix, X[jo])
             jo += 1
         x, xn = xn, x

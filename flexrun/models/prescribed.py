@@ -40,9 +40,12 @@ from flexrun.models._jit import kernels as _mk
 from flexrun.models._kernels import (
     _lay,
     chol_solve_into,
+    fill_rows,
+    first_rows,
+    forces_into,
     from_internal,
+    hermite_into,
     input_into,
-    mass_bias_into,
     to_internal,
     work,
 )
@@ -66,11 +69,8 @@ def prescribed_rhs_into(x, tau, pi, pv, prm, ix, wf, sz, S, drive, dx):
     prescribed joint takes no input). ``S`` (``mf^2 + 3 mf`` with mf the free kinematic
     coordinates) is scratch. x and dx may not alias.
     """
-    n = len(sz[0])
     L = _lay(sz)
-    nk, nd, o_d, o_b, o_kv, i_kptr, i_kcol = L.nk, L.nd, L.o_d, L.o_b, L.o_kv, L.i_kptr, L.i_kcol
-    oM, oh, oF = L.w_m, L.w_h, L.w_f
-    kin = len(sz[3])
+    nk, nd, oM, oF = L.nk, L.nd, L.w_m, L.w_f
     m = pi[0]
     mf = nk - m
     for c in range(m):
@@ -78,25 +78,7 @@ def prescribed_rhs_into(x, tau, pi, pv, prm, ix, wf, sz, S, drive, dx):
         x[a] = pv[c]
         x[nd + a] = pv[m + c]
         tau[pi[1 + m + c]] = 0.0
-    Q = x[:nd]
-    Qd = x[nd:2 * nd]
-    mass_bias_into(Q, Qd, prm, ix, wf, sz)
-    power = 0.0
-    dissipated = 0.0
-    for a in range(nd):
-        bt = 0.0
-        for j in range(n):
-            bt += prm[o_b + a * n + j] * tau[j]
-        kq = 0.0
-        for p in range(ix[i_kptr + a], ix[i_kptr + a + 1]):
-            kq += prm[o_kv + p] * Q[ix[i_kcol + p]]
-        da = prm[o_d + a]
-        wf[oF + a] = bt - kq - da * Qd[a] - wf[oh + a]
-        if kin == 2:
-            wf[oF + a] -= wf[L.w_el + a]
-        power += bt * Qd[a]
-        dissipated += Qd[a] * (da * Qd[a])
-        dx[a] = Qd[a]
+    power, dissipated = forces_into(x, tau, prm, ix, wf, sz, dx)
     # the free kinematic block: M_ff y = F_f - M_fk theta_dd_k
     ob = mf * mf
     for r in range(mf):
@@ -190,14 +172,8 @@ def prescribed_rk4_into(x0, h, n_steps, t_out, prm, ix, sig, pi, PV, sz, X, D, l
     S = np.empty(scratch_size(pi, sz))
     wf = work(sz)
     pending = np.empty(nout, dtype=np.int64)
-    npend = 0
     to_internal(x0, ix, x)
-    jo = 0
-    while jo < nout and t_out[jo] <= tol:
-        X[jo] = x0
-        pending[npend] = jo
-        npend += 1
-        jo += 1
+    jo = npend = first_rows(x0, 0.0, tol, t_out, X, pending)
     nfev = 0
     for step in range(n_steps):
         t = step * h
@@ -205,9 +181,7 @@ def prescribed_rk4_into(x0, h, n_steps, t_out, prm, ix, sig, pi, PV, sz, X, D, l
         j = 2 * step
         input_into(sig, t, 1.0, tol, tau)
         prescribed_rhs_into(x, tau, pi, PV[j], prm, ix, wf, sz, S, drive, k1)
-        for p in range(npend):
-            for c in range(m):
-                D[pending[p], c] = drive[c]
+        fill_rows(D, pending, npend, drive)
         npend = 0
         for a in range(nx):
             xs[a] = x[a] + 0.5 * h * k1[a]
@@ -244,22 +218,14 @@ def prescribed_rk4_into(x0, h, n_steps, t_out, prm, ix, sig, pi, PV, sz, X, D, l
                                         f1)
                     nfev += 1
                     have_f1 = True
-                s = (t_out[jo] - t) / h
-                h00 = 2 * s**3 - 3 * s**2 + 1
-                h10 = s**3 - 2 * s**2 + s
-                h01 = -2 * s**3 + 3 * s**2
-                h11 = s**3 - s**2
-                for a in range(nx):
-                    xo[a] = h00 * x[a] + h10 * h * k1[a] + h01 * xn[a] + h11 * h * f1[a]
+                hermite_into((t_out[jo] - t) / h, h, x, k1, xn, f1, xo)
                 from_internal(xo, ix, X[jo])
             jo += 1
         x, xn = xn, x
     if npend:
         input_into(sig, n_steps * h, 1.0, tol, tau)
         prescribed_rhs_into(x, tau, pi, PV[2 * n_steps], prm, ix, wf, sz, S, drive, k1)
-        for p in range(npend):
-            for c in range(m):
-                D[pending[p], c] = drive[c]
+        fill_rows(D, pending, npend, drive)
     return jo, n_steps, nfev
 
 

@@ -70,9 +70,12 @@ from flexrun.models._compile import compile_marked, interface, kernel
 from flexrun.models._jit import kernels as _mk
 from flexrun.models._kernels import (
     _S_HEADER,
+    fill_rows,
+    first_rows,
     from_internal,
     input_value,
     mass_bias_rows_into,
+    quintic_terms,
     rhs_into,
     rk4_step_into,
     to_internal,
@@ -131,8 +134,8 @@ def reference_into(t, lp, hd, wl):
     """The reference at t into ``wl`` (from ``w_ref = 0``): theta_d, theta_dot_d,
     theta_dd_d and the jerk (n each), for a planned path the whole table row.
 
-    The quintic is ``Reference.theta`` and ``Reference.jerk``; a table is
-    ``PlannedReference`` (its after-row from t_d on).
+    The quintic is :func:`~flexrun.models._kernels.quintic_terms` (as in ``Reference.theta``
+    and ``Reference.jerk``); a table is ``PlannedReference`` (its after-row from t_d on).
     """
     n = hd.n
     r = hd.o_ref
@@ -146,17 +149,12 @@ def reference_into(t, lp, hd, wl):
                 wl[3 * n + i] = 0.0
             return
         s = t / t_d
-        s2 = s * s
-        cp = s2 * s * (10.0 - 15.0 * s + 6.0 * s2)
-        cv = 30.0 * s2 * (1.0 - 2.0 * s + s2) / t_d
-        ca = 60.0 * s * (1.0 - 3.0 * s + 2.0 * s2) / t_d**2
-        cj = 60.0 * (1.0 - 6.0 * s + 6.0 * s * s) / t_d**3
         for i in range(n):
-            span = lp[r + n + i]
-            wl[i] = lp[r + i] + cp * span
-            wl[n + i] = cv * span
-            wl[2 * n + i] = ca * span
-            wl[3 * n + i] = cj * span
+            disp, rate, acc, jerk = quintic_terms(s, lp[r + n + i], t_d)
+            wl[i] = lp[r + i] + disp
+            wl[n + i] = rate
+            wl[2 * n + i] = acc
+            wl[3 * n + i] = jerk
         return
     t_d = lp[r]
     if t >= t_d:
@@ -494,22 +492,14 @@ def closed_loop_into(x0, dt, n_steps, t_out, prm, ix, sig, limit, lp, li, hold, 
     h = dt / n_sub
     tt = np.empty(n)
     pending = np.empty(nout, dtype=np.int64)
-    npend = 0
     to_internal(x0, ix, x)
-    jo = 0
-    while jo < nout and t_out[jo] <= tol:
-        X[jo] = x0
-        pending[npend] = jo
-        npend += 1
-        jo += 1
+    jo = npend = first_rows(x0, 0.0, tol, t_out, X, pending)
     nfev = 0
     for step in range(n_steps):
         t = step * dt
         t1 = (step + 1) * dt
         torque_into(t, x, 1, sig, limit, lp, li, ix, wl, wd, dsz, xq, fb, tau)
-        for p in range(npend):
-            for j in range(n):
-                TAU[pending[p], j] = tau[j]
+        fill_rows(TAU, pending, npend, tau)
         npend = 0
         if hold and ai[0] != 0:
             for a in range(nx):
@@ -585,9 +575,7 @@ def closed_loop_into(x0, dt, n_steps, t_out, prm, ix, sig, limit, lp, li, hold, 
             x[a] = xn[a]
     if npend:
         torque_into(n_steps * dt, x, 1, sig, limit, lp, li, ix, wl, wd, dsz, xq, fb, tau)
-        for p in range(npend):
-            for j in range(n):
-                TAU[pending[p], j] = tau[j]
+        fill_rows(TAU, pending, npend, tau)
     return jo, n_steps, nfev, True
 
 

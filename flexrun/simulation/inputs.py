@@ -15,6 +15,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from flexrun.errors import InputError
+from flexrun.models._kernels import quintic_terms
 from flexrun.registry import input_registry
 
 __all__ = ["PiecewiseLinear", "InputSignal", "bang_bang", "step", "constant", "table",
@@ -306,7 +307,8 @@ class Quintic:
     """Quintic point-to-point reference of eq 112.
 
     ``theta_d(t) = theta_0 + (6 s^5 - 15 s^4 + 10 s^3)(theta_f - theta_0)``,
-    ``s = clip(t / t_d, 0, 1)``, with exact first and second derivatives.
+    ``s = clip(t / t_d, 0, 1)``, with exact first and second derivatives (the numbers of
+    :func:`flexrun.models._kernels.quintic_terms`, the one quintic every path evaluates).
 
     Attributes
     ----------
@@ -331,8 +333,5 @@ class Quintic:
         t = np.asarray(t, dtype=float)
         s = np.clip(t / self.t_d, 0.0, 1.0)[..., None]
         inside = ((t > 0) & (t < self.t_d))[..., None]
-        d = self.thetaf - self.theta0
-        pos = self.theta0 + (6 * s**5 - 15 * s**4 + 10 * s**3) * d
-        vel = np.where(inside, (30 * s**4 - 60 * s**3 + 30 * s**2) * d / self.t_d, 0.0)
-        acc = np.where(inside, (120 * s**3 - 180 * s**2 + 60 * s) * d / self.t_d**2, 0.0)
-        return pos, vel, acc
+        disp, vel, acc, _ = quintic_terms(s, self.thetaf - self.theta0, self.t_d)
+        return self.theta0 + disp, np.where(inside, vel, 0.0), np.where(inside, acc, 0.0)
