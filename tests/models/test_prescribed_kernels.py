@@ -1,13 +1,15 @@
 """The partitioned equations of prescribed joint motion (flexrun.models.prescribed): the
 driving torque put back into the unconstrained equations gives the prescribed acceleration
 and the same free accelerations, for every kinematics, with gravity, on mixed chains; the
-compiled kernels equal the Python ones."""
+compiled kernels equal the Python ones; with nothing prescribed they are the chain's own
+right-hand side bit for bit (one force kernel, ``forces_into``, serves both)."""
 
 import numpy as np
 import pytest
 from physics_cases import random_state, three_link_mixed
 
 from flexrun.models import prescribed
+from flexrun.models._jit import kernels as chain_kernels
 from flexrun.models.chain import Chain, ChainParams, Joint, Link, Payload
 from flexrun.models.prescribed import kernels, prescription
 
@@ -92,3 +94,18 @@ def test_prescription_lists_the_free_coordinates():
     k_int, free = pi[1:1 + m], pi[1 + 2 * m:]
     nk = chain.n * (1 + chain.n_modes)
     assert sorted([*k_int, *free]) == list(range(nk))    # the kinematic block, once each
+
+
+@pytest.mark.parametrize("kinematics", ["linear", "exact"])
+@pytest.mark.parametrize("case", range(len(CASES)), ids=["mixed-joint2", "joints1and3"])
+def test_nothing_prescribed_is_the_chain_rhs_bit_for_bit(kinematics, case):
+    chain = _chain(CASES[case][0], kinematics, (0.0, -9.81))
+    P = chain.kernel_params
+    pi = prescription(P, ())
+    rng = np.random.default_rng(7)
+    for seed in range(3):
+        x = _state(chain, seed)
+        tau = rng.normal(size=chain.n) * 0.1
+        dx, drive = kernels.prescribed_rhs(x, tau, P, pi, np.empty(0))
+        assert drive.shape == (0,)
+        np.testing.assert_array_equal(dx, chain_kernels.rhs(x, tau, P))
