@@ -5,19 +5,48 @@ from __future__ import annotations
 import hashlib
 import json
 
-from flexrun.config.schema import Config
+from flexrun.config.schema import DEFLECTION_LIMIT, RATE_LIMIT, Config, MetricsConfig
 from flexrun.version import MODEL_VERSION
 
 __all__ = ["config_hash", "run_id", "to_toml"]
 
 
+#: Fields of the physics beyond the paper whose default is "absent": written out with their
+#: default value they mean the paper's model, so they are left out of the hash (a config
+#: that writes ``gravity = [0, 0]`` is the same run as one that leaves it out).
+_NO_OP = {"gravity": [0.0, 0.0], "kinematics": "linear"}
+_NO_OP_METRICS = {"deflection_limit": DEFLECTION_LIMIT, "rate_limit": RATE_LIMIT}
+
+
 def _canonical(data: dict) -> str:
-    data = {k: v for k, v in data.items() if k not in ("name", "sweep")}
+    data = {k: v for k, v in data.items()
+            if k not in ("name", "sweep") and not (k in _NO_OP and v == _NO_OP[k])}
+    metrics = data.get("metrics")
+    if isinstance(metrics, dict):
+        kept = {k: v for k, v in metrics.items()
+                if not (k in _NO_OP_METRICS and v == _NO_OP_METRICS[k])}
+        if kept != metrics:
+            # a [metrics] table written only for the default limits is no table at all
+            data["metrics"] = kept
+            if kept == MetricsConfig().model_dump(mode="json", exclude_none=True):
+                del data["metrics"]
     return json.dumps(data, sort_keys=True, separators=(",", ":"))
 
 
 def config_hash(config: Config) -> str:
-    """SHA-256 of the resolved config (labels and sweep definitions excluded)."""
+    """SHA-256 of the resolved config (labels and sweep definitions excluded).
+
+    Parameters
+    ----------
+    config : Config
+
+    Returns
+    -------
+    str
+        64 hex digits. Fields of sections 11-14 written out with the value that means the
+        paper's model (``gravity = [0, 0]``, ``kinematics = "linear"``, the default validity
+        limits) hash as if they were left out.
+    """
     return hashlib.sha256(_canonical(config.resolved()).encode()).hexdigest()
 
 

@@ -51,6 +51,10 @@ __all__ = ["Config", "LinkConfig", "JointConfig", "PayloadConfig", "InputConfig"
 
 #: Largest config file read [bytes].
 MAX_CONFIG_BYTES = 16 * 2**20
+#: The validity limits of the linear kinematics when ``[metrics]`` sets none: max |w_i| / l_i
+#: and max link rate / first clamped frequency (docs/model.md, validity indicators).
+DEFLECTION_LIMIT = 0.05
+RATE_LIMIT = 0.5
 #: Largest magnitude of ``gravity`` [m/s^2] (about 1000 g): beyond it a config is refused.
 MAX_GRAVITY = 1e4
 #: Most a ``[motion]`` spin-up may turn its joint in one RK4 step [rad] (RK4 integrates a

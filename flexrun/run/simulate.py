@@ -21,6 +21,7 @@ import numpy as np
 
 from flexrun.analysis.frequencies import pinned_modes
 from flexrun.config import Config, config_hash, load_config, run_id
+from flexrun.config.schema import DEFLECTION_LIMIT, RATE_LIMIT
 from flexrun.errors import ConfigError, FlexrunError, RunTimeout
 from flexrun.io.hdf5 import write_result
 from flexrun.models.compilation import structure_label
@@ -302,8 +303,8 @@ def _validity(config: Config, model, X, metrics: dict) -> str | None:
     ind = indicate(X)
     metrics.update(ind)
     lim = config.metrics
-    d_lim = lim.deflection_limit if lim is not None and lim.deflection_limit else 0.05
-    r_lim = lim.rate_limit if lim is not None and lim.rate_limit else 0.5
+    d_lim = lim.deflection_limit if lim is not None and lim.deflection_limit else DEFLECTION_LIMIT
+    r_lim = lim.rate_limit if lim is not None and lim.rate_limit else RATE_LIMIT
     warning = None
     if model.params.kinematics == "linear":
         d, r = ind["max_deflection_ratio"], ind["max_rate_ratio"]
