@@ -8,7 +8,7 @@ import json
 from flexrun.config.schema import DEFLECTION_LIMIT, RATE_LIMIT, Config, MetricsConfig
 from flexrun.version import MODEL_VERSION
 
-__all__ = ["config_hash", "run_id", "to_toml"]
+__all__ = ["config_hash", "legacy_run_id", "run_id", "to_toml"]
 
 
 #: Fields of the physics beyond the paper whose default is "absent": written out with their
@@ -18,11 +18,11 @@ _NO_OP = {"gravity": [0.0, 0.0], "kinematics": "linear"}
 _NO_OP_METRICS = {"deflection_limit": DEFLECTION_LIMIT, "rate_limit": RATE_LIMIT}
 
 
-def _canonical(data: dict) -> str:
+def _canonical(data: dict, *, legacy: bool = False) -> str:
     data = {k: v for k, v in data.items()
-            if k not in ("name", "sweep") and not (k in _NO_OP and v == _NO_OP[k])}
+            if k not in ("name", "sweep") and (legacy or not (k in _NO_OP and v == _NO_OP[k]))}
     metrics = data.get("metrics")
-    if isinstance(metrics, dict):
+    if isinstance(metrics, dict) and not legacy:
         kept = {k: v for k, v in metrics.items()
                 if not (k in _NO_OP_METRICS and v == _NO_OP_METRICS[k])}
         if kept != metrics:
@@ -52,8 +52,31 @@ def config_hash(config: Config) -> str:
 
 def run_id(config: Config) -> str:
     """Content hash of the resolved config plus flexrun's model version (16 hex digits)."""
-    h = hashlib.sha256(f"{MODEL_VERSION}:{config_hash(config)}".encode()).hexdigest()
-    return h[:16]
+    return _run_id(config_hash(config))
+
+
+def legacy_run_id(config: Config) -> str:
+    """The run id this config had before written-out defaults hashed as left out.
+
+    A result stored then under that id is still whole (``flexrun.io.validity``); it is
+    another run for the store, which computes the config anew under :func:`run_id`.
+
+    Parameters
+    ----------
+    config : Config
+
+    Returns
+    -------
+    str
+        16 hex digits; equal to ``run_id(config)`` unless the config writes out such a
+        default.
+    """
+    digest = hashlib.sha256(_canonical(config.resolved(), legacy=True).encode()).hexdigest()
+    return _run_id(digest)
+
+
+def _run_id(digest: str) -> str:
+    return hashlib.sha256(f"{MODEL_VERSION}:{digest}".encode()).hexdigest()[:16]
 
 
 def to_toml(config: Config) -> str:

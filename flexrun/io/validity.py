@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from flexrun.config import parse_config
+from flexrun.config import legacy_run_id, parse_config
 from flexrun.config import run_id as config_run_id
 from flexrun.errors import InvalidResult
 from flexrun.results.layout import MAX_BYTES, REQUIRED, shape_symbols
@@ -219,10 +219,12 @@ def _check_metric_sizes(metrics: dict, found: dict, n: int) -> None:
 def _check_identity(stored: dict, run_id: str) -> None:
     """The run id is the hash of the resolved config: recomputed, it must be ``run_id``."""
     try:
-        rid = config_run_id(parse_config(stored, source="stored config"))
+        config = parse_config(stored, source="stored config")
     except Exception as exc:  # noqa: BLE001 - any failure of a stored config makes it bad
         raise InvalidResult(f"stored config is not valid ({str(exc)[:120]})") from None
-    if rid != run_id:
+    rid = config_run_id(config)
+    # a file stored before written-out defaults hashed as left out keeps its id
+    if rid != run_id and legacy_run_id(config) != run_id:
         raise InvalidResult(f"its stored config hashes to run id {rid}, not {run_id} "
                             "(a forged config or run id, or another flexrun version's file)")
 
