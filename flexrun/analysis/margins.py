@@ -34,6 +34,7 @@ import scipy.linalg
 
 from flexrun.analysis.linearize import linear_model, rest_coordinates
 from flexrun.analysis.transfer import invariant_zeros, minimal_realization, sort_complex
+from flexrun.controllers.linear import controller_gain
 
 __all__ = ["LoopMargins", "ClosedLoop", "controller_gain", "linear_closed_loop", "loop_margins",
            "magnitude_crossings", "real_crossings", "bandwidth", "dc_gain"]
@@ -117,27 +118,6 @@ class ClosedLoop:
     @property
     def stable(self) -> bool:
         return self.max_real < 0
-
-
-def controller_gain(controller, chain, x0: np.ndarray, t: float, h: float = 1e-6
-                    ) -> tuple[np.ndarray, np.ndarray]:
-    """Central differences of ``controller.feedback(t, x)`` about the augmented state ``x0``.
-
-    Returns
-    -------
-    F : ndarray, shape (n, 2 n_dof)
-    tau0 : ndarray, shape (n,)
-    """
-    nd = chain.n_dof
-    x0 = np.asarray(x0, dtype=float)
-    F = np.zeros((chain.n, 2 * nd))
-    for j in range(2 * nd):
-        xp, xm = x0.copy(), x0.copy()
-        xp[j] += h
-        xm[j] -= h
-        F[:, j] = (np.asarray(controller.feedback(t, xp), float)
-                   - np.asarray(controller.feedback(t, xm), float)) / (2 * h)
-    return F, np.asarray(controller.feedback(t, x0.copy()), float)
 
 
 def _response(A: np.ndarray, b: np.ndarray, c: np.ndarray, w: float
@@ -318,7 +298,10 @@ def linear_closed_loop(chain, controller, theta_f, t: float, linear=None) -> Clo
     """
     lm = linear or linear_model(chain, theta_f)
     nd = chain.n_dof
-    x0 = np.concatenate([rest_coordinates(chain, theta_f), np.zeros(nd + 2)])
+    # about the operating point of the linear model: rest, or under gravity the static
+    # equilibrium (the controller is differentiated where the plant is linearised)
+    Q0 = rest_coordinates(chain, theta_f) if lm.Q_star is None else lm.Q_star
+    x0 = np.concatenate([Q0, np.zeros(nd + 2)])
     F, tau0 = controller_gain(controller, chain, x0, t)
     A_cl = lm.A + lm.B @ F
     poles = sort_complex(np.linalg.eigvals(A_cl))

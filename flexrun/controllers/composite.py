@@ -58,6 +58,8 @@ import numpy as np
 from flexrun.controllers._kernels import kernels as ck
 from flexrun.controllers.computed_torque import ComputedTorque, ComputedTorqueOptions
 from flexrun.controllers.linear import (
+    controller_gain,
+    equilibrium_linearization,
     fast_subsystem,
     full_linearization,
     lqr_gain,
@@ -289,8 +291,20 @@ class CompositeSP(ComputedTorque):
     # ----------------------------------------------------------------- diagnostics
     def closed_loop_matrix(self) -> np.ndarray:
         """State matrix of the linearised composite loop about the final configuration,
-        state ``(Q, Q_dot)`` deviations, shape (2 n_dof, 2 n_dof)."""
+        state ``(Q, Q_dot)`` deviations, shape (2 n_dof, 2 n_dof).
+
+        Without gravity the loop in closed form about rest at ``theta_f``. Under gravity
+        about the static equilibrium ``Q*`` with the tangent stiffness there
+        (:func:`equilibrium_linearization`), the law differentiated at ``Q*`` by central
+        differences (:func:`controller_gain`): its gravity torque ``g(theta)`` and the
+        quasi-steady sag move with the link angles, which the closed form leaves out.
+        """
         chain, nd, c = self.model, self.nd, self.coords
+        if self.slow.gravity:
+            A, B, Q0 = equilibrium_linearization(chain, self.ref.theta_final)
+            F, _ = controller_gain(self, chain, np.concatenate([Q0, np.zeros(nd + 2)]),
+                                   float(self.ref.t_d))
+            return A + B @ F
         Q0 = rest_configuration(chain, self.ref.theta_final)
         A, B = full_linearization(chain, Q0)
         Mr, _ = self.slow.inertia(self.ref.theta_final)

@@ -26,7 +26,8 @@ import numpy as np
 from flexrun.errors import ConfigError
 
 __all__ = ["ElasticCoordinates", "elastic_coordinates", "fast_subsystem", "full_linearization",
-           "equilibrium_linearization", "lqr_gain", "rest_configuration", "max_real"]
+           "equilibrium_linearization", "lqr_gain", "rest_configuration", "max_real",
+           "controller_gain"]
 
 
 @dataclass(frozen=True)
@@ -162,6 +163,43 @@ def equilibrium_linearization(chain, theta: np.ndarray
     nd = chain.n_dof
     A[nd:, :nd] = -np.linalg.solve(chain.mass_matrix(Q0), chain.stiffness(Q0))
     return A, B, Q0
+
+
+def controller_gain(controller, chain, x0: np.ndarray, t: float, h: float = 1e-6
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Central differences of ``controller.feedback(t, x)`` about the augmented state ``x0``.
+
+    Parameters
+    ----------
+    controller : Controller
+        A built controller (its ``feedback(t, x)`` is differentiated).
+    chain : Chain
+        The plant model the state belongs to.
+    x0 : ndarray, shape (2 n_dof + 2,)
+        The augmented state to differentiate about (its last two entries, the energy
+        accumulators, are not differentiated).
+    t : float
+        Time [s].
+    h : float
+        Step of the central differences [state units].
+
+    Returns
+    -------
+    F : ndarray, shape (n, 2 n_dof)
+        ``d tau / d x`` [N m per state unit].
+    tau0 : ndarray, shape (n,)
+        The torque at ``x0`` [N m].
+    """
+    nd = chain.n_dof
+    x0 = np.asarray(x0, dtype=float)
+    F = np.zeros((chain.n, 2 * nd))
+    for j in range(2 * nd):
+        xp, xm = x0.copy(), x0.copy()
+        xp[j] += h
+        xm[j] -= h
+        F[:, j] = (np.asarray(controller.feedback(t, xp), float)
+                   - np.asarray(controller.feedback(t, xm), float)) / (2 * h)
+    return F, np.asarray(controller.feedback(t, x0.copy()), float)
 
 
 def max_real(eigs: np.ndarray) -> float:
