@@ -39,6 +39,7 @@ def config_hash(config: Config) -> str:
     Parameters
     ----------
     config : Config
+        A validated config; its resolved form is hashed.
 
     Returns
     -------
@@ -64,6 +65,7 @@ def legacy_run_id(config: Config) -> str:
     Parameters
     ----------
     config : Config
+        The config a stored result holds.
 
     Returns
     -------
