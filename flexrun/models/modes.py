@@ -259,24 +259,71 @@ def _det(lam, mu, sigma, iota):
     return R[0, 0] * R[1, 1] - R[0, 1] * R[1, 0]
 
 
-def _brackets(mu: float, sigma: float, iota: float, n_modes: int) -> list[tuple]:
-    """Sign changes of the determinant on the grid ``1e-3 + 0.01 k`` (summed step by step,
-    as a scan would), at most ``n_modes``: ``(a, b, det(a), det(b))`` each, ascending."""
+def _det_at(lam: float, mu: float, sigma: float, iota: float) -> float:
+    """:func:`_det` at one point, in Python floats: the same operations on the same values
+    in the same order (numpy's ufuncs for the transcendental functions, ``**`` through the
+    C library's ``pow`` as numpy's scalars do), so the same bits, at a quarter of the cost
+    of numpy scalars (``tests/models/test_modes_roots.py``)."""
+    c, s = float(np.cos(lam)), float(np.sin(lam))
+    ch, th = float(np.cosh(lam)), float(np.tanh(lam))
+    cs, ss = c / ch, s / ch
+    u0, u1 = cs - 1.0, ss - th
+    v0, v1 = -ss - th, cs - 1.0
+    w0, w1 = -cs - 1.0, -ss - th
+    x0, x1 = ss - th, -cs - 1.0
+    lm, l2, l3 = lam * mu, lam**2 * sigma, lam**3 * iota
+    r00 = x0 + lm * u0 + l2 * v0
+    r01 = x1 + lm * u1 + l2 * v1
+    r10 = w0 - l2 * u0 - l3 * v0
+    r11 = w1 - l2 * u1 - l3 * v1
+    return r00 * r11 - r01 * r10
+
+
+@functools.lru_cache(maxsize=8)
+def _grid(n_modes: int) -> tuple[np.ndarray, tuple]:
+    """The bracketing grid of :func:`_brackets` and what :func:`_rows` computes on it that
+    does not depend on the tip body: ``(grid, (lam**2, lam**3, U, V, W, X))``."""
     lam_max = np.pi * (n_modes + 2) + 10.0
     count = int(np.ceil((lam_max - 1e-3) / 0.01)) + 2
     grid = np.cumsum(np.concatenate([[1e-3], np.full(count, 0.01)]))  # sequential sums
-    grid = grid[:np.searchsorted(grid, lam_max, side="left") + 1]
-    d = _det(grid, mu, sigma, iota)
+    lam = grid[:np.searchsorted(grid, lam_max, side="left") + 1]
+    c, s = np.cos(lam), np.sin(lam)
+    ch = np.cosh(lam)
+    th = np.tanh(lam)
+    cs, ss = c / ch, s / ch
+    terms = (lam**2, lam**3, (cs - 1.0, ss - th), (-ss - th, cs - 1.0),
+             (-cs - 1.0, -ss - th), (ss - th, -cs - 1.0))
+    for a in (lam, *terms[:2], *(x for pair in terms[2:] for x in pair)):
+        a.flags.writeable = False
+    return lam, terms
+
+
+def _brackets(mu: float, sigma: float, iota: float, n_modes: int) -> list[tuple]:
+    """Sign changes of the determinant on the grid ``1e-3 + 0.01 k`` (summed step by step,
+    as a scan would), at most ``n_modes``: ``(a, b, det(a), det(b))`` each, ascending.
+
+    The determinant is :func:`_det` on the grid, its terms that do not depend on the tip
+    body computed once per mode count (:func:`_grid`)."""
+    lam, (lam2, lam3, U, V, W, X) = _grid(n_modes)
+    R = [[X[k] + lam * mu * U[k] + lam2 * sigma * V[k] for k in range(2)],
+         [W[k] - lam2 * sigma * U[k] - lam3 * iota * V[k] for k in range(2)]]
+    d = R[0][0] * R[1][1] - R[0][1] * R[1][0]
     change = np.nonzero((d[1:] == 0.0) | (np.sign(d[1:]) != np.sign(d[:-1])))[0]
-    return [(grid[k], grid[k + 1], d[k], d[k + 1]) for k in change[:n_modes]]
+    return [(lam[k], lam[k + 1], d[k], d[k + 1]) for k in change[:n_modes]]
+
+
+def _sign(v: float) -> float:
+    """``np.sign`` of a Python float (nan for nan)."""
+    return v if v != v else float((v > 0.0) - (v < 0.0))
 
 
 def _bisect(f, a: float, b: float, fa: float, args: tuple) -> float:
     """Root of f in [a, b] (f(a) = fa and f(b) of opposite signs) to the last bit.
 
-    Plain bisection: 60 halvings of a 0.01-wide bracket reach the spacing of doubles, and
-    it avoids importing scipy.optimize (a third of a cold start).
+    Plain bisection in Python floats: 45-50 halvings of a 0.01-wide bracket reach the
+    spacing of doubles, and it avoids importing scipy.optimize (a third of a cold start).
     """
+    a, b, fa = float(a), float(b), float(fa)
     for _ in range(200):
         m = 0.5 * (a + b)
         if m <= a or m >= b:
@@ -284,7 +331,7 @@ def _bisect(f, a: float, b: float, fa: float, args: tuple) -> float:
         fm = f(m, *args)
         if fm == 0.0:
             return m
-        if np.sign(fm) == np.sign(fa):
+        if _sign(fm) == _sign(fa):
             a, fa = m, fm
         else:
             b = m
@@ -327,8 +374,9 @@ def link_modes(length: float, rho: float, EI: float, n_modes: int, tip: TipBody 
     m = rho * length
     mu, sigma, iota = tip.mass / m, tip.first_moment / (m * length), tip.inertia / (m * length**2)
 
-    # the scan is vectorised over the grid; each root is then refined by scalar bisection
-    roots = [b if db == 0.0 else _bisect(_det, a, b, da, (mu, sigma, iota))
+    # the scan is vectorised over the grid; each root is then refined by bisection in
+    # Python floats (bit for bit what numpy scalars give, faster)
+    roots = [b if db == 0.0 else _bisect(_det_at, a, b, da, (mu, sigma, iota))
              for a, b, da, db in _brackets(mu, sigma, iota, n_modes)]
     if len(roots) < n_modes:
         raise ModelError(f"found only {len(roots)} of {n_modes} mode eigenvalues")
