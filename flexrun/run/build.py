@@ -156,9 +156,47 @@ def build_design(config: Config, model):
     return model if design is None else build_model(design)
 
 
-def build_controller(config: Config, model, reference):
+def _spare_key(config: Config) -> str:
+    """What a controller is built from, besides its model: the config but its solver."""
+    data = config.resolved()
+    return json.dumps({k: v for k, v in data.items() if k not in ("solver", "name", "sweep")},
+                      sort_keys=True)
+
+
+#: Spare controllers a model's memo holds at most (:func:`build_controller`).
+SPARES_MAX = 64
+
+
+def build_controller(config: Config, model, reference, *, spare: bool = False):
     """The controller plugin named by ``config.controller.name``, built on the design model
-    (:func:`build_design`) and run on ``model``."""
+    (:func:`build_design`) and run on ``model``.
+
+    ``spare``: a pre-check builds the controller its run will use (a rest-to-rest plan, an
+    LQR: most of a controlled point's preparation); it is kept, unused, in the memo of the
+    model (:func:`model_memo`) and the next build for an equal config (its solver aside)
+    on that model in this process takes it, once: a run still gets a controller no other
+    run has used, built for it (the Controller contract), and a sweep's worker does not
+    build again what its pre-check built. Open-loop controllers are not kept (they cost
+    nothing to build).
+    """
+    memo = model_memo(model)
+    spares = memo.get("controllers") if memo is not None else None
+    if spares and not spare:
+        hit = spares.pop(_spare_key(config), None)
+        if hit is not None:
+            return hit
+    controller = _build_controller(config, model, reference)
+    if spare and memo is not None and not controller.is_open_loop:
+        spares = memo.setdefault("controllers", {})
+        key = _spare_key(config)
+        spares.pop(key, None)
+        while len(spares) >= SPARES_MAX:
+            spares.pop(next(iter(spares)))
+        spares[key] = controller
+    return controller
+
+
+def _build_controller(config: Config, model, reference):
     c = config.controller
     cls = _controller_class(config)
     if getattr(cls, "requires_flexible_joints", False) and not np.all(model.flexible):

@@ -171,11 +171,14 @@ class _Run:
     motion: Any = None          # the prescribed motion ([motion])
 
 
-def _prepare(config: Config, model, start: float, compiled: bool) -> _Run:
-    """Signal, reference, controller (with its compiled law when asked), initial state."""
+def _prepare(config: Config, model, start: float, compiled: bool, spare: bool = False
+             ) -> _Run:
+    """Signal, reference, controller (with its compiled law when asked), initial state;
+    ``spare``: the controller is kept for the run of the config (a pre-check,
+    :func:`flexrun.run.build.build_controller`)."""
     signal, reference, shaper = apply_shaper(config, model, build_signal(config, model.n),
                                              build_reference(config), pinned_modes)
-    controller = build_controller(config, model, reference)
+    controller = build_controller(config, model, reference, spare=spare)
     ini = config.initial
     x0 = model.pack(ini.theta, ini.alpha, ini.q, ini.theta_dot, ini.alpha_dot, ini.q_dot)
     reads = with_sensor(controller, config, model)   # [sensor]: what the controller reads
@@ -200,6 +203,8 @@ class Preflight:
         The built model.
     controller : Controller
         The built controller (its options checked by building it: gains, plans, LQR).
+        The run of the same config in this process takes this very object (it is built
+        once, :func:`flexrun.run.build.build_controller`): do not run it yourself.
     substeps : SubSteps or None
         The RK4 sub-steps the run will take (None for adaptive methods).
     """
@@ -231,7 +236,8 @@ def preflight(config: Config, *, allow_large: bool = False, model=None) -> Prefl
     check_run(config, allow_large)
     check_controller_options(config)
     model = build_model(config) if model is None else model
-    run = _prepare(config, model, time.perf_counter(), compiled=False)
+    # the controller built here is the one the run of this config in this process takes
+    run = _prepare(config, model, time.perf_counter(), compiled=False, spare=True)
     return Preflight(model=model, controller=run.controller,
                      substeps=_substeps(run, allow_large))
 

@@ -4,6 +4,7 @@ a linearisation's spectrum, and the sub-steps a run takes when its step is above
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -122,14 +123,40 @@ def rk4_substeps(chain: Chain, x0: np.ndarray, dt: float, check_step: str | bool
     policy = step_policy(check_step)
     if policy == "off":
         return SubSteps(1, dt)
-    lam = np.linalg.eigvals(chain.linearize(np.asarray(x0)[:chain.n_dof]))
-    # conjugates have the same RK4 amplification: check one of each pair
-    dt_max, worst = rk4_max_stable_step(lam[lam.imag >= 0])
+    x0 = np.asarray(x0)[:chain.n_dof]
+    key = (id(chain), np.ascontiguousarray(x0, float).tobytes())
+    hit = _LIMITS.get(key)
+    if hit is not None and hit[0]() is chain:
+        dt_max, worst = hit[1]
+    else:
+        lam = np.linalg.eigvals(chain.linearize(x0))
+        # conjugates have the same RK4 amplification: check one of each pair
+        dt_max, worst = rk4_max_stable_step(lam[lam.imag >= 0])
+        _remember(key, chain, (dt_max, worst))
     if dt <= dt_max:
         return SubSteps(1, dt, dt_max, worst)
     if policy == "refuse" or not math.isfinite(dt_max) or dt_max <= 0:
         raise StepTooLarge(dt, dt_max, worst)
     return SubSteps(max(2, math.ceil(dt * (1 + margin) / dt_max)), dt, dt_max, worst)
+
+
+#: The largest stable steps found in this process, by chain (its identity, held weakly: a
+#: model is not changed once built) and linearisation state: ``(ref, (dt_max,
+#: limiting))``. A run's pre-check and its integration ask the same question (and a sweep's
+#: pre-check on its worker, then the run there): the spectrum is computed once (4-9 ms a
+#: Model III point).
+_LIMITS: dict[tuple, tuple] = {}
+_LIMITS_MAX = 4096
+
+
+def _remember(key: tuple, chain, value: tuple) -> None:
+    try:
+        ref = weakref.ref(chain)
+    except TypeError:   # a chain type without weak references: not remembered
+        return
+    while len(_LIMITS) >= _LIMITS_MAX:
+        _LIMITS.pop(next(iter(_LIMITS)))
+    _LIMITS[key] = (ref, value)
 
 
 def check_rk4_step(chain: Chain, x0: np.ndarray, dt: float) -> None:
