@@ -63,9 +63,17 @@ def rk4_max_stable_step(eigenvalues: np.ndarray) -> tuple[float, complex]:
     first = np.argmax(out[exits], axis=1)
     lo = np.where(first > 0, hs[np.maximum(first - 1, 0)], 0.0)
     hi = hs[first]
+    # ``lo`` inside, ``hi`` outside; once every ray's midpoint is one of its ends as set by
+    # the halving itself (their verdicts known), the remaining halvings change nothing
+    moved_lo = np.zeros(lo.shape, bool)
+    moved_hi = np.zeros(hi.shape, bool)
     for _ in range(60):
         mid = 0.5 * (lo + hi)
+        if np.all(((mid == lo) & moved_lo) | ((mid == hi) & moved_hi)):
+            break
         inside = _rk4_amplification(mid * unit) <= 1 + 1e-12
+        moved_lo |= inside
+        moved_hi |= ~inside
         lo, hi = np.where(inside, mid, lo), np.where(inside, hi, mid)
     dt = lo / r
     k = int(np.argmin(dt))
