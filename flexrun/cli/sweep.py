@@ -250,13 +250,10 @@ def _summarise_large(config, params, overrides, allow_large) -> bool:
     return True
 
 
-#: A sweep of at least this many points says so before it builds them (about 1.5 ms each).
-ANNOUNCE_POINTS = 1000
-
-
-def _announce_large(config, params, overrides, sweep_id) -> None:
-    """``[  0.0 s] building the N points of FILE`` for a sweep large enough that building
-    its points takes a second or more (bad input still gives its one line alone)."""
+def _announce(config, params, overrides, sweep_id, t_start: float) -> None:
+    """``[  0.0 s] building the N points of FILE``: the sweep's first line, as soon as the
+    config is read and the sweep's size known, before its points are built (about 1.5 ms
+    each) and the workers start (bad input still gives its one line alone)."""
     # deferred: the sweeps package loads only for sweep commands (cold start)
     from flexrun.io.store import check_sweep_id
     from flexrun.sweeps.build import sweep_size
@@ -265,9 +262,8 @@ def _announce_large(config, params, overrides, sweep_id) -> None:
         check_sweep_id(sweep_id)
     _, _, n_points = sweep_size(read_config_data(config), str(config), list(params),
                                 list(overrides))
-    if n_points >= ANNOUNCE_POINTS:
-        click.echo(f"[{0.0:5.1f} s] building the {n_points} points of {config} "
-                   "(each config validated)")
+    click.echo(f"[{time.monotonic() - t_start:5.1f} s] building the {n_points} point"
+               f"{'s' if n_points != 1 else ''} of {config} (each config validated)")
 
 
 @main.command()
@@ -322,6 +318,7 @@ def sweep(config: Path, params, overrides, jobs, executor, scheduler, security_f
     where it stopped. Exit code 0 when every point is ok, 1 when any failed, 2 for a bad
     config or point (nothing is run then), 130 when interrupted.
     """
+    t_start = time.monotonic()
     # deferred: the sweeps package loads only for sweep commands (cold start)
     from flexrun.sweeps import Action, SweepEvent, load_sweep, parse_points, run_sweep
 
@@ -333,9 +330,8 @@ def sweep(config: Path, params, overrides, jobs, executor, scheduler, security_f
         raise click.UsageError("--scheduler needs --executor dask")
     if dry_run and _summarise_large(config, params, overrides, allow_large):
         sys.exit(0)
-    t_start = time.monotonic()
     if not quiet and not dry_run:
-        _announce_large(config, params, overrides, sweep_id)
+        _announce(config, params, overrides, sweep_id, t_start)
     sw = load_sweep(config, list(params), list(overrides), sweep_id, allow_large=allow_large,
                     store=Store(store))
     selected = parse_points(points_text, len(sw.points)) if points_text else None

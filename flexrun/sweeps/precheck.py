@@ -15,7 +15,6 @@ import time
 from collections.abc import Sequence
 
 from flexrun.errors import ConfigError
-from flexrun.run.simulate import preflight
 from flexrun.sweeps.build import Point
 from flexrun.sweeps.grammar import params_text
 
@@ -40,6 +39,8 @@ def check_points(points: Sequence[Point]) -> float:
         The first point that would be refused: ``point N (param=value, ...): <reason>``,
         with the field of the reason.
     """
+    from flexrun.run.simulate import preflight  # deferred: the sweep's first line first
+
     start = time.perf_counter()
     for p in points:
         try:   # points with equal model data share one model (build_model's cache)

@@ -23,7 +23,6 @@ from enum import StrEnum
 from typing import Any
 
 from flexrun.io.store import Store
-from flexrun.run.build import MODELS_MAX as _MODELS_MAX
 from flexrun.sweeps.executors.base import Backend, BackendEvent
 from flexrun.sweeps.executors.jobs import (
     CheckJob,
@@ -252,8 +251,10 @@ def _precheck(pending: deque, backend: Backend, poll: float, ctrl_c, on_stage
     check_time = time.perf_counter() - t0
     if refused or ctrl_c.hit:
         return refused, deque(), check_time
+    from flexrun.run.build import MODELS_MAX  # deferred: a sweep's first line first
+
     placed = [_placed(j, where) for j in pending]
-    if sum(len(members(j)) for j in placed) > _MODELS_MAX:
+    if sum(len(members(j)) for j in placed) > MODELS_MAX:
         placed.reverse()   # the workers' model caches hold the points checked last
     return refused, deque(placed), check_time
 

@@ -19,14 +19,34 @@ from flexrun.config import parse_config
 from flexrun.errors import FlexrunError, StoreError
 from flexrun.io.store import Store
 from flexrun.results.record import failed_result
-from flexrun.run.batch import simulate_batch
-from flexrun.run.simulate import simulate
 from flexrun.util.blas import single_threaded_blas
 from flexrun.util.jsonsafe import json_safe
 
 __all__ = ["Job", "JobGroup", "CheckJob", "CheckOutcome", "check_job", "Outcome", "batch_key",
            "group_jobs", "members", "run_job", "run_group", "record_failure", "warm_up",
            "single_threaded_blas"]
+
+
+def _runner(name: str):
+    """``simulate`` or ``simulate_batch`` of :mod:`flexrun.run`, imported on first use: they
+    bring numba and scipy, and a sweep's first line comes before that (the driver imports
+    this module at once). Module attributes, as if imported at the top (tests replace
+    them)."""
+    fn = globals().get(name)
+    if fn is None:
+        from flexrun.run.batch import simulate_batch
+        from flexrun.run.simulate import simulate
+
+        globals().setdefault("simulate", simulate)
+        globals().setdefault("simulate_batch", simulate_batch)
+        fn = globals()[name]
+    return fn
+
+
+def __getattr__(name: str):
+    if name in ("simulate", "simulate_batch"):
+        return _runner(name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -159,7 +179,7 @@ def _simulate_safely(config, analyze: bool = False):
     start = time.perf_counter()
     try:
         # the planner checked the limits
-        result = simulate(config, allow_large=True, analyze=analyze)
+        result = _runner("simulate")(config, allow_large=True, analyze=analyze)
     except Exception as exc:  # a job never raises: the failure is the result
         return _failed(config, exc, time.perf_counter() - start)
     return _checked(result)
@@ -380,7 +400,7 @@ def run_group(group: JobGroup) -> list[Outcome]:
             todo.append(k)
     start = time.perf_counter()
     try:
-        out = simulate_batch([jobs[k].config for k in todo], allow_large=True,
+        out = _runner("simulate_batch")([jobs[k].config for k in todo], allow_large=True,
                              analyze=group.jobs[0].analyze)
     except Exception:  # noqa: BLE001 - not one member's fault: each on its own
         out = [None] * len(todo)
@@ -453,6 +473,7 @@ def warm_up(config=None) -> None:
 
     Used as the pool initializer so that the first real job does not pay for it.
     """
+    simulate = _runner("simulate")
     try:
         if config is None:
             config = parse_config({"preset": "IV"})
