@@ -392,8 +392,9 @@ def _ref(dsid):
 # object with a file made the ordinary way).
 #: Structures seen once in this process (the second one of a structure builds its template).
 _SEEN: dict[tuple, int] = {}
-#: Templates of this process by structure (oldest first): ``(image, dataset paths)``.
-_TEMPLATES: dict[tuple, tuple[bytes, tuple[str, ...]]] = {}
+#: Templates of this process by structure (oldest first): ``(image, dataset paths, where
+#: their data lies in the image)``.
+_TEMPLATES: dict[tuple, tuple[bytes, tuple[str, ...], dict]] = {}
 _TEMPLATES_MAX = 8
 #: At most this many bytes of templates in a process (a template is a whole file's image).
 _TEMPLATE_BYTES = 256 * 2**20
@@ -437,10 +438,11 @@ def structure_key(time, items: Mapping[str, Any], n: int, n_modes: int,
             tuple(sorted(options.items())))
 
 
-def template_for(key: tuple, build) -> tuple[bytes, tuple[str, ...]] | None:
+def template_for(key: tuple, build) -> tuple[bytes, tuple[str, ...], dict] | None:
     """The template of structure ``key``: ``None`` the first time a process sees it (the
-    file is written the ordinary way), built by ``build()`` (``-> (image, paths)``) the
-    second time, then kept (at most :data:`_TEMPLATES_MAX` structures)."""
+    file is written the ordinary way), built by ``build()`` (``-> (image, paths)``, the
+    image with the data of the file that builds it) the second time, then kept (at most
+    :data:`_TEMPLATES_MAX` structures) with where each dataset's data lies in it."""
     hit = _TEMPLATES.get(key)
     if hit is not None:
         return hit
@@ -449,8 +451,9 @@ def template_for(key: tuple, build) -> tuple[bytes, tuple[str, ...]] | None:
             _SEEN.pop(next(iter(_SEEN)))
         _SEEN.setdefault(key, 1)
         return None
-    hit = build()
-    if len(hit[0]) > _TEMPLATE_BYTES // 4:   # a long run: not worth the memory
+    image, paths = build()
+    hit = (image, paths, _places(image, paths))
+    if len(image) > _TEMPLATE_BYTES // 4:   # a long run: not worth the memory
         _SEEN[key] = 2
         return hit
     while _TEMPLATES and (len(_TEMPLATES) >= _TEMPLATES_MAX or sum(
@@ -460,10 +463,196 @@ def template_for(key: tuple, build) -> tuple[bytes, tuple[str, ...]] | None:
     return hit
 
 
-def fill_template(template: tuple[bytes, tuple[str, ...]], items: Mapping[str, Any],
+def _fletcher32_loop(chunks, out):
+    """``out[r]`` = HDF5's ``H5_checksum_fletcher32`` of row ``r`` of ``chunks`` (uint8),
+    the C loop as written (compiled by :func:`_checksummer`)."""
+    k, nbytes = chunks.shape
+    for r in range(k):
+        s1 = 0
+        s2 = 0
+        i = 0
+        left = nbytes // 2
+        while left > 0:
+            n = 360 if left > 360 else left
+            left -= n
+            for _ in range(n):
+                s1 = (s1 + ((chunks[r, i] << 8) | chunks[r, i + 1])) & 0xFFFFFFFF
+                s2 = (s2 + s1) & 0xFFFFFFFF
+                i += 2
+            s1 = (s1 & 0xFFFF) + (s1 >> 16)
+            s2 = (s2 & 0xFFFF) + (s2 >> 16)
+        if nbytes % 2:
+            s1 = (s1 + (chunks[r, nbytes - 1] << 8)) & 0xFFFFFFFF
+            s2 = (s2 + s1) & 0xFFFFFFFF
+            s1 = (s1 & 0xFFFF) + (s1 >> 16)
+            s2 = (s2 & 0xFFFF) + (s2 >> 16)
+        s1 = (s1 & 0xFFFF) + (s1 >> 16)
+        s2 = (s2 & 0xFFFF) + (s2 >> 16)
+        out[r] = (s2 << 16) | s1
+
+
+_CHECKSUMMER: list = []
+
+
+def _checksummer():
+    """:func:`_fletcher32_loop` compiled (numba's disk cache, as the model kernels), or
+    None without numba (``FLEXRUN_JIT=0``): files are then filled through HDF5 alone."""
+    if not _CHECKSUMMER:
+        from flexrun.models._compile import numba_or_none
+
+        numba = numba_or_none()
+        _CHECKSUMMER.append(None if numba is None else
+                            numba.njit(cache=True, nogil=True)(_fletcher32_loop))
+    return _CHECKSUMMER[0]
+
+
+def fletcher32(chunks: np.ndarray) -> np.ndarray:
+    """HDF5's fletcher32 checksum (``H5_checksum_fletcher32``) of each row of bytes: the
+    data as big-endian 16-bit words (an odd last byte as the high byte of one), summed in
+    blocks of 360 words with the sums folded to 16 bits after each block, in 32-bit
+    unsigned arithmetic. Compiled when numba is there, else the same loop in Python.
+
+    Parameters
+    ----------
+    chunks : ndarray of uint8, shape (k, nbytes)
+
+    Returns
+    -------
+    ndarray of int64, shape (k,)
+        The checksums (what the filter stores after a chunk, little-endian 32 bits).
+    """
+    rows = np.ascontiguousarray(chunks, dtype=np.uint8)
+    out = np.zeros(len(rows), np.int64)
+    (_checksummer() or _fletcher32_loop)(rows.astype(np.int64) if _checksummer() is None
+                                         else rows, out)
+    return out
+
+
+class _Place:
+    """Where a dataset's data lies in a template's image: ``dtype`` and shape as stored,
+    and either the chunk shape and the byte offset of each chunk (``chunks``, in the C
+    order of the chunk grid; every chunk stored whole, its fletcher32 checksum after it)
+    or the byte ``offset`` of a contiguous dataset's data."""
+
+    __slots__ = ("dtype", "shape", "chunk", "chunks", "offset")
+
+    def __init__(self, dtype, shape, chunk=None, chunks=(), offset=None):
+        self.dtype, self.shape, self.chunk = dtype, shape, chunk
+        self.chunks, self.offset = chunks, offset
+
+
+def _places(image: bytes, paths: tuple[str, ...]) -> dict[str, _Place]:
+    """Where the data of each dataset of ``paths`` lies in ``image`` (those whose bytes can
+    be written straight into a copy of it: contiguous datasets, and chunked ones whose
+    only filter is fletcher32 and whose stored checksums this module computes the same);
+    the others are written through HDF5 (:func:`fill_template`)."""
+    out: dict[str, _Place] = {}
+    if not paths or _checksummer() is None:   # pure Python checksums: HDF5 is faster
+        return out
+    h5py = _T.setup().h5py
+    fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
+    fapl.set_fapl_core(backing_store=False)
+    fapl.set_file_image(image)
+    fid = h5py.h5f.open(b"template.image", h5py.h5f.ACC_RDONLY, fapl=fapl)
+    mem = np.frombuffer(image, np.uint8)
+    try:
+        for path in paths:
+            ds = h5py.h5d.open(fid, path.encode())
+            dtype = ds.dtype
+            shape = ds.shape
+            if dtype.kind not in "fiu" or not shape or 0 in shape:
+                if dtype.kind in "fiu" and shape == () and ds.get_offset() is not None:
+                    out[path] = _Place(dtype, shape, offset=ds.get_offset())
+                continue
+            dcpl = ds.get_create_plist()
+            if dcpl.get_layout() == h5py.h5d.CONTIGUOUS:
+                if ds.get_offset() is not None and ds.get_storage_size() == (
+                        dtype.itemsize * int(np.prod(shape))):
+                    out[path] = _Place(dtype, shape, offset=ds.get_offset())
+                continue
+            if dcpl.get_layout() != h5py.h5d.CHUNKED or dcpl.get_nfilters() != 1 or (
+                    dcpl.get_filter(0)[0] != h5py.h5z.FILTER_FLETCHER32):
+                continue
+            chunk = dcpl.get_chunk()
+            nbytes = dtype.itemsize * int(np.prod(chunk))
+            grid = int(np.prod([-(-s // c) for s, c in zip(shape, chunk, strict=True)]))
+            if ds.get_num_chunks() != grid:
+                continue
+            chunks = []
+            for i in range(grid):
+                info = ds.get_chunk_info(i)
+                if info.filter_mask != 0 or info.size != nbytes + 4:
+                    break
+                chunks.append((info.chunk_offset, info.byte_offset))
+            else:
+                chunks.sort()     # the chunks in the order of their grid (C order)
+                rows = np.stack([mem[a:a + nbytes] for _, a in chunks])
+                stored = np.stack([mem[a + nbytes:a + nbytes + 4] for _, a in chunks])
+                data = np.zeros(shape, dtype)
+                ds.read(h5py.h5s.ALL, h5py.h5s.ALL, data)
+                # the stored checksums are the ones computed here, and the chunks are the
+                # data in chunk order, zero past the edges, as _chunk_rows makes them
+                if np.array_equal(fletcher32(rows), stored.view("<u4").ravel()) and (
+                        np.array_equal(_chunk_rows(data, chunk), rows)):
+                    out[path] = _Place(dtype, shape, chunk, tuple(a for _, a in chunks))
+    finally:
+        fid.close()
+    return out
+
+
+def _chunk_rows(arr: np.ndarray, chunk: tuple[int, ...]) -> np.ndarray:
+    """The chunks of ``arr`` as HDF5 stores them: one row of bytes each, in the C order of
+    the chunk grid, each chunk whole in C order, zero past the array's edges."""
+    grid = [-(-s // c) for s, c in zip(arr.shape, chunk, strict=True)]
+    padded = np.zeros([g * c for g, c in zip(grid, chunk, strict=True)], arr.dtype)
+    padded[tuple(slice(0, s) for s in arr.shape)] = arr
+    split = padded.reshape([x for g, c in zip(grid, chunk, strict=True) for x in (g, c)])
+    nd = arr.ndim
+    order = [*range(0, 2 * nd, 2), *range(1, 2 * nd, 2)]
+    return np.ascontiguousarray(split.transpose(order)).reshape(
+        int(np.prod(grid)), -1).view(np.uint8)
+
+
+def _fill_bytes(mem: np.ndarray, places: Mapping[str, _Place], items: Mapping[str, Any]
+                ) -> list[str]:
+    """Write the data of ``items`` into ``mem`` (a writable copy of a template's image) at
+    their ``places``, with the chunks' checksums; returns the paths left to write through
+    HDF5 (no place, or data of another shape or type than the template's)."""
+    rest = []
+    by_size: dict[int, tuple[list, list]] = {}
+    for path, value in items.items():
+        place = places.get(path)
+        arr = _plain_array(value)
+        if place is None or arr.shape != place.shape or arr.dtype != place.dtype:
+            rest.append(path)
+            continue
+        if place.chunk is None:
+            mem[place.offset:place.offset + arr.nbytes] = arr.reshape(-1).view(np.uint8)
+            continue
+        rows = _chunk_rows(arr, place.chunk)
+        nbytes = rows.shape[1]
+        for at, row in zip(place.chunks, rows, strict=True):
+            mem[at:at + nbytes] = row
+        group = by_size.setdefault(nbytes, ([], []))
+        group[0].append(rows)
+        group[1].extend(place.chunks)
+    for nbytes, (rows, starts) in by_size.items():
+        sums = fletcher32(np.concatenate(rows)).astype("<u4").view(np.uint8).reshape(-1, 4)
+        for at, checksum in zip(starts, sums, strict=True):
+            mem[at + nbytes:at + nbytes + 4] = checksum
+    return rest
+
+
+def fill_template(template: tuple[bytes, tuple[str, ...], dict], items: Mapping[str, Any],
                   attrs: Mapping[str, Any], metric_attrs: Mapping[str, Any]) -> bytes:
     """The image of a file: ``template`` with the data of ``items`` (by dataset path, as
     :func:`structure_key` saw them) and the root and ``/metrics`` attributes written.
+
+    The data goes straight into a copy of the template's image where the template says it
+    lies (each chunk's bytes and its fletcher32 checksum, :func:`fletcher32`): HDF5 spends
+    most of a write on its chunk and filter machinery (about 0.1 ms a chunk). HDF5 then
+    writes the attributes (and any dataset without a place) into that copy. The bytes of
+    every chunk are those HDF5 writes (``tests/io/test_writer_fill.py`` compares them).
 
     Returns
     -------
@@ -472,14 +661,17 @@ def fill_template(template: tuple[bytes, tuple[str, ...]], items: Mapping[str, A
     """
     t = _T.setup()
     h5py = t.h5py
-    image, paths = template
+    image, paths, places = template
+    mem = np.frombuffer(image, np.uint8).copy()
+    data = {key: items[key] for key in paths}
+    rest = _fill_bytes(mem, places, data)
     fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
     fapl.set_fapl_core(backing_store=False)
-    fapl.set_file_image(image)
+    fapl.set_file_image(mem)
     fid = h5py.h5f.open(b"template.image", h5py.h5f.ACC_RDWR, fapl=fapl)
     try:
-        for key in paths:
-            arr = _plain_array(items[key])
+        for key in rest:
+            arr = _plain_array(data[key])
             if not arr.size:
                 continue
             ds = h5py.h5d.open(fid, key.encode())

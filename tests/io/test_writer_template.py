@@ -147,7 +147,7 @@ def test_templates_are_made_the_second_time_and_a_huge_one_never(monkeypatch):
         return make
 
     assert writer.template_for(("small",), build(10)) is None
-    assert writer.template_for(("small",), build(10)) == (b"x" * 10, ())
+    assert writer.template_for(("small",), build(10))[:2] == (b"x" * 10, ())
     assert writer.template_for(("small",), build(10)) is not None and made == [10]
     assert writer.template_for(("huge",), build(2000)) is None
     assert writer.template_for(("huge",), build(2000)) is not None

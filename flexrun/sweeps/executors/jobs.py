@@ -15,9 +15,12 @@ import traceback
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from flexrun.config import parse_config
 from flexrun.errors import FlexrunError, StoreError
 from flexrun.io.store import Store
+from flexrun.io.writer import fletcher32
 from flexrun.results.record import failed_result
 from flexrun.util.blas import single_threaded_blas
 from flexrun.util.jsonsafe import json_safe
@@ -480,6 +483,7 @@ def warm_up(config=None) -> None:
         dt = config.solver.dt
         solver = config.solver.model_copy(update={"t_end": 2 * dt, "output_dt": None})
         simulate(config.model_copy(update={"solver": solver}))
+        fletcher32(np.zeros((1, 2), np.uint8))   # the writer's compiled checksum too
     except Exception as exc:  # a warm-up is only an optimisation...
         cause = exc
         while cause is not None:  # ...but a Ctrl-C that numba wrapped in an error is not
