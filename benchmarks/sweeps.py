@@ -21,12 +21,13 @@ Each figure is printed with its target and the baseline measured in the same run
 
 Every command runs in a fresh process; the CPU time of all its processes is printed
 beside the wall time (on a machine shared with other jobs the wall time moves with the
-load, which is printed too). ``--root DIR`` runs the ``large`` commands with the flexrun of
-another checkout as well (a baseline in the same run: ``git archive REV | tar -x -C DIR``),
-alternating with this one. Usage::
+load, which is printed too). ``--root DIR`` runs the ``small`` and ``large`` commands with
+the flexrun of another checkout as well (a baseline in the same run: ``git archive REV |
+tar -x -C DIR``), alternating with this one. Usage::
 
     python benchmarks/sweeps.py                 # small, then large
     python benchmarks/sweeps.py --only small
+    python benchmarks/sweeps.py --only small --no-dask --root /tmp/base
     python benchmarks/sweeps.py --only large --n 10000
     python benchmarks/sweeps.py --only large --n 2000 --root /tmp/base --no-report
     python benchmarks/sweeps.py --only point --n 32
@@ -124,7 +125,8 @@ def verdict(value: float, goal: float) -> str:
     return "met" if value <= goal else "missed"
 
 
-def small(tmp: Path, dask: bool) -> None:
+def small(tmp: Path, dask: bool, roots: dict[str, Path] | None = None) -> None:
+    roots = roots or {"this": ROOT}
     print(f"\n## Sweeps against the ideal (n x warm single run / 2 cores); {load()}\n")
     open_cfg = tmp / "open.toml"
     open_cfg.write_text(OPEN)
@@ -137,18 +139,22 @@ def small(tmp: Path, dask: bool) -> None:
         t1 = single_run(cfg, f"{key}={(lo + hi) / 2}")
         ideal = n * t1 / 2
         param = f"{key}=linspace({lo},{hi},{n})"
-        run(["sweep", str(cfg), "--param", f"{key}=linspace({lo},{hi},2)", "-j", "2",
-             "--store", str(tmp / f"warm-{n}"), "-q"])           # numba's cache
-        r = run(["sweep", str(cfg), "--param", param, "-j", "2", "--store",
-                 str(tmp / f"s-{n}")], first_line=True)
-        goal = 1.3 * ideal + plus
-        row(f"{name}, -j 2 [s]", f"{r['wall']:.2f} ({r['wall'] / ideal:.1f}x)",
-            f"1.3 x {ideal:.2f} + {plus:g} = {goal:.2f}", verdict(r["wall"], goal))
-        row("  CPU of all its processes / 2 [s]; warm single run [s]",
-            f"{r['cpu'] / 2:.2f}; {t1:.4f}", "", "")
-        row("  first progress line [s]", f"{r['first']:.2f}", "2", verdict(r["first"], 2.0))
-        if local_open is None:
-            local_open = r["wall"]
+        for label, root in roots.items():   # alternating checkouts, side by side
+            tag = f" [{label}]" if len(roots) > 1 else ""
+            run(["sweep", str(cfg), "--param", f"{key}=linspace({lo},{hi},2)", "-j", "2",
+                 "--store", str(tmp / f"warm-{n}-{label}"), "-q"], root=root)   # numba's cache
+            r = run(["sweep", str(cfg), "--param", param, "-j", "2", "--store",
+                     str(tmp / f"s-{n}-{label}")], first_line=True, root=root)
+            goal = 1.3 * ideal + plus
+            row(f"{name}, -j 2 [s]{tag}", f"{r['wall']:.2f} ({r['wall'] / ideal:.1f}x)",
+                f"1.3 x {ideal:.2f} + {plus:g} = {goal:.2f}", verdict(r["wall"], goal))
+            row(f"  CPU of all its processes / 2 [s]; warm single run [s]{tag}",
+                f"{r['cpu'] / 2:.2f}; {t1:.4f}", "", "")
+            row(f"  first progress line [s]{tag}", f"{r['first']:.2f}", "2",
+                verdict(r["first"], 2.0))
+            print(f"  ({load()})", flush=True)
+            if local_open is None:
+                local_open = r["wall"]
     if dask:
         r = run(["sweep", str(open_cfg), "--param", "payload.mass=linspace(0.0,0.5,256)",
                  "-j", "2", "--executor", "dask", "--store", str(tmp / "dask-256"), "-q"])
@@ -288,14 +294,15 @@ def main() -> None:
                     help="points of the large sweep (10,000) or of point (32)")
     ap.add_argument("--no-dask", action="store_true")
     ap.add_argument("--no-report", action="store_true", help="large: no flexrun report")
-    ap.add_argument("--root", type=Path, help="large: also with this checkout's flexrun")
+    ap.add_argument("--root", type=Path,
+                    help="small, large: also with this checkout's flexrun (alternating)")
     args = ap.parse_args()
     roots = {"this": ROOT, **({"baseline": args.root.resolve()} if args.root else {})}
     with tempfile.TemporaryDirectory(prefix="flexrun-sweeps-") as tmp:
         if args.only == "point":
             point(args.n or 32)
         if args.only in (None, "small"):
-            small(Path(tmp), dask=not args.no_dask)
+            small(Path(tmp), dask=not args.no_dask, roots=roots)
         if args.only in (None, "large"):
             large(Path(tmp), args.n or 10_000, roots, report=not args.no_report)
 
