@@ -39,7 +39,7 @@ def check_points(points: Sequence[Point]) -> float:
         The first point that would be refused: ``point N (param=value, ...): <reason>``,
         with the field of the reason.
     """
-    from flexrun.run.simulate import preflight  # deferred: the sweep's first line first
+    from flexrun.run.simulate import preflight  # deferred: a sweep's first line first
 
     start = time.perf_counter()
     for p in points:

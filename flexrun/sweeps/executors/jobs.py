@@ -32,9 +32,9 @@ __all__ = ["Job", "JobGroup", "CheckJob", "CheckOutcome", "check_job", "Outcome"
 
 def _runner(name: str):
     """``simulate`` or ``simulate_batch`` of :mod:`flexrun.run`, imported on first use: they
-    bring numba and scipy, and a sweep's first line comes before that (the driver imports
-    this module at once). Module attributes, as if imported at the top (tests replace
-    them)."""
+    bring the simulation, controller and analysis modules (a second at load 4), and a
+    sweep's first line comes before that (the driver imports this module at once). Module
+    attributes, as if imported at the top (tests replace them)."""
     fn = globals().get(name)
     if fn is None:
         from flexrun.run.batch import simulate_batch
