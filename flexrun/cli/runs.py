@@ -14,7 +14,6 @@ from flexrun.cli.common import store_option as _store_option
 from flexrun.errors import ConfigError, StoreError
 from flexrun.io.atomic import write_bytes
 from flexrun.io.store import Store
-from flexrun.io.validity import inspect_result
 from flexrun.results.catalogue import METRICS
 from flexrun.util.text import shorten
 
@@ -412,6 +411,8 @@ def _show_sweep(st, m) -> None:
 
 
 def _show_run(path: Path, verbose: bool = False) -> None:
+    # deferred: the file check (HDF5, the config schema) loads only where a file is read
+    from flexrun.io.validity import inspect_result
 
     v = inspect_result(path, path.stem)  # the planner's check: what it recomputes is bad
     if not v.whole:

@@ -4,12 +4,15 @@ A file is compared with a file. Directories and sweep manifests are compared run
 each baseline run is matched, in this order, by run id, by config hash and by its
 parameters (the config without ``name``, ``sweep`` and ``solver``); a key that is not
 unique on either side does not match. A baseline run without a match is ``missing``, new
-runs without a baseline are ``extra``.
+runs without a baseline are ``extra``. A run both sets hold as the very same file (two
+sweeps of one store sharing their points) passes without being read (:data:`SAME_FILE`),
+when its store's index knows it whole and unchanged.
 """
 
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -24,7 +27,11 @@ from flexrun.io.manifest import Manifest
 from flexrun.io.store import result_files
 from flexrun.util.tomlvalues import parse_stored_config
 
-__all__ = ["compare_paths", "run_files", "manifest_files"]
+__all__ = ["compare_paths", "run_files", "manifest_files", "SAME_FILE"]
+
+#: The note of a run that both sets hold as the same file (one inode, unchanged since its
+#: store's index found it whole): a pass, no dataset read.
+SAME_FILE = "the same file in both sets (one inode, unchanged): identical, no dataset read"
 
 
 def manifest_files(path: str | Path) -> list[Path]:
@@ -49,19 +56,36 @@ def run_files(target: str | Path) -> list[Path] | None:
     return None
 
 
+class _Identity(dict):
+    """Run id, config hash, label of a result file, and its parameter key (the config
+    without ``name``, ``sweep`` and ``solver``), parsed from the stored config only when a
+    match asks for it (most runs match by run id)."""
+
+    def __init__(self, path: Path, attrs: Mapping[str, Any]):
+        super().__init__(run_id=str(attrs.get("run_id", path.stem)),
+                         config_hash=str(attrs.get("config_hash", "")),
+                         label=str(attrs.get("label", "")))
+        self._path, self._toml = path, attrs.get("config_toml", "")
+
+    def __missing__(self, key: str) -> str:
+        if key != "parameters":
+            raise KeyError(key)
+        value = ""
+        try:
+            cfg = parse_stored_config(self._toml, where=str(self._path))
+            params = {k: v for k, v in cfg.items() if k not in ("name", "sweep", "solver")}
+            value = json.dumps(params, sort_keys=True)
+        except Exception:  # noqa: BLE001 - unreadable config: cannot match by parameters
+            pass
+        self[key] = value
+        return value
+
+
 def _identity(path: Path, entry=None) -> dict[str, str]:
     """Run id, config hash and a parameter key of a result file, from its attributes only
     (from its index ``entry`` when the store's index knows the file unchanged)."""
     a = entry.attrs if entry is not None else read_attrs(path, validate=False)[0]
-    key = ""
-    try:
-        cfg = parse_stored_config(a.get("config_toml", ""), where=str(path))
-        params = {k: v for k, v in cfg.items() if k not in ("name", "sweep", "solver")}
-        key = json.dumps(params, sort_keys=True)
-    except Exception:  # noqa: BLE001 - unreadable config: cannot match by parameters
-        pass
-    return {"run_id": str(a.get("run_id", path.stem)), "config_hash": str(a.get("config_hash",
-            "")), "parameters": key, "label": str(a.get("label", ""))}
+    return _Identity(path, a)
 
 
 def _match(base: list[Path], new: list[Path], indexed: Mapping[Path, Any] | None = None
@@ -72,9 +96,11 @@ def _match(base: list[Path], new: list[Path], indexed: Mapping[Path, Any] | None
     ib = {p: _identity(p, indexed.get(p)) for p in base}
     inew = {p: _identity(p, indexed.get(p)) for p in new}
     pairs: dict[Path, tuple[Path, str]] = {}
-    free_new = list(new)
+    free_new = dict.fromkeys(new)   # ordered; removal in O(1)
     for key in ("run_id", "config_hash", "parameters"):
         todo = [p for p in base if p not in pairs]
+        if not todo or not free_new:
+            break
         by_new: dict[str, list[Path]] = {}
         for p in free_new:
             if inew[p][key]:
@@ -87,10 +113,23 @@ def _match(base: list[Path], new: list[Path], indexed: Mapping[Path, Any] | None
             cands = by_new.get(v, []) if v else []
             if len(cands) == 1 and count_b[v] == 1:
                 pairs[p] = (cands[0], key)
-                free_new.remove(cands[0])
+                del free_new[cands[0]]
     out = [(p, pairs[p][0] if p in pairs else None, pairs[p][1] if p in pairs else "")
            for p in base]
-    return out, free_new
+    return out, list(free_new)
+
+
+def _same_file(a: Path, b: Path, indexed: Mapping[Path, Any]) -> bool:
+    """Whether ``a`` and ``b`` are one file (same device and inode) that its store's index
+    knows whole and unchanged (the entries' identities are those of the file now): its
+    comparison with itself is a pass without reading it."""
+    ea, eb = indexed.get(a), indexed.get(b)
+    if ea is None or eb is None or ea.stamp != eb.stamp or ea.state != "ok":
+        return False
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
 
 
 def _opened(path: Path, indexed: Mapping[Path, Any]):
@@ -149,6 +188,13 @@ def compare_paths(baseline: str | Path, new: str | Path, rtol: float = DEFAULT_R
                                       status="missing",
                                       reasons=[f"no run in {new} matches {pb.name}"],
                                       matched_by=""))
+            continue
+        if _same_file(pb, pn, indexed):   # a sweep of the same runs: nothing to read
+            ident = _identity(pb, indexed[pb])
+            rc = RunComparison(pb, pn, run_id=ident["run_id"], label=ident["label"],
+                               notes=[SAME_FILE])
+            rc.matched_by = how
+            runs.append(rc)
             continue
         try:
             rc = compare_results(_opened(pb, indexed), _opened(pn, indexed),

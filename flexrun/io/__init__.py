@@ -10,20 +10,48 @@
 - :mod:`flexrun.io.manifest`: sweep manifests (``STORE/sweeps/<sweep_id>.json``);
 - :mod:`flexrun.io.query`: the ``--where`` filter language of the run table;
 - :mod:`flexrun.io.baseline`: golden baselines (down-sampled compressed copies);
-- :mod:`flexrun.io.atomic`: atomic file writes.
+- :mod:`flexrun.io.atomic`: atomic file writes;
+- :mod:`flexrun.io.index`: the store's index (what each file holds, by its identity).
+
+The names below are imported from their modules on first use (PEP 562), so what reads
+only the index and the manifests (``runs ls``) loads no HDF5, config or numba code.
 """
 
-from flexrun.io.baseline import write_baseline
-from flexrun.io.hdf5 import (
-    ResultFile,
-    read_attrs,
-    read_result,
-    write_file,
-    write_result,
-)
-from flexrun.io.manifest import Manifest
-from flexrun.io.store import RunState, Store, load_runs, open_result, result_files
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+#: Public name -> the module that defines it.
+_LAZY = {
+    "write_baseline": "flexrun.io.baseline",
+    **dict.fromkeys(["ResultFile", "read_attrs", "read_result", "write_file", "write_result"],
+                    "flexrun.io.hdf5"),
+    "Manifest": "flexrun.io.manifest",
+    **dict.fromkeys(["RunState", "Store", "load_runs", "open_result", "result_files"],
+                    "flexrun.io.store"),
+}
 
 __all__ = ["ResultFile", "read_result", "read_attrs", "write_result", "write_file",
            "write_baseline", "Store", "Manifest", "RunState", "load_runs", "result_files",
            "open_result"]
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'flexrun.io' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
+
+if TYPE_CHECKING:  # for type checkers and IDEs: the same names, eagerly
+    from flexrun.io.baseline import write_baseline
+    from flexrun.io.hdf5 import ResultFile, read_attrs, read_result, write_file, write_result
+    from flexrun.io.manifest import Manifest
+    from flexrun.io.store import RunState, Store, load_runs, open_result, result_files

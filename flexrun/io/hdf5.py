@@ -465,26 +465,37 @@ class ResultFile:
         self.time = self.data.get("time", np.empty(0))
 
     @classmethod
-    def from_entry(cls, path: str | Path, entry: Entry) -> ResultFile:
+    def from_entry(cls, path: str | Path, entry: Entry, lazy: bool = False) -> ResultFile:
         """A result file the store's index found whole, unchanged since (``entry`` is
         fresh: :meth:`flexrun.io.index.Index.fresh` with ``attrs=True``): the root and
         metric attributes from the entry, the datasets read without the whole-file check
-        again (HDF5's checksums still catch flipped bytes on the read).
+        again (HDF5's checksums still catch flipped bytes on the read); with ``lazy``, read
+        when :attr:`data`, :attr:`coords` or :attr:`time` is first used (a report of
+        thousands of runs draws the time series of a few).
 
         Raises
         ------
         StoreError
-            The entry holds no attributes, or a dataset cannot be read.
+            The entry holds no attributes, or a dataset cannot be read (with ``lazy``: on
+            first use).
         """
-        import h5py
-
         if entry.attrs is None or entry.state not in ("ok", "failed"):
             raise StoreError(f"{path}: no whole-file record in the store's index")
-        self = cls.__new__(cls)
+        kind = _LazyResultFile if lazy else cls
+        self = kind.__new__(kind)
         self.path = Path(path)
         self.attrs = {k: _from_json(v) for k, v in entry.attrs.items()}
         self.metrics = {k: _from_json(v) for k, v in entry.metrics.items()}
-        self.data, self.coords = {}, {}
+        if not lazy:
+            self._read_datasets()
+        return self
+
+    def _read_datasets(self) -> None:
+        """Read every dataset into :attr:`data` and :attr:`coords` (:meth:`from_entry`)."""
+        import h5py
+
+        data: dict[str, np.ndarray] = {}
+        coords: dict[str, np.ndarray] = {}
         names: list[bytes] = []
         try:
             with h5py.File(self.path, "r") as f:
@@ -503,16 +514,15 @@ class ResultFile:
                     name = raw.decode()
                     if is_dimension_path(name):
                         if "/" not in name:
-                            self.coords[name] = _plain_array(arr)
+                            coords[name] = _plain_array(arr)
                     elif name.startswith("metrics/"):
                         self.metrics.setdefault(name.split("/", 1)[1],
                                                 _plain(_plain_array(arr)))
                     else:
-                        self.data[name] = arr
+                        data[name] = arr
         except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
             raise StoreError(f"{self.path}: not a readable flexrun result ({exc})") from None
-        self.time = self.data.get("time", np.empty(0))
-        return self
+        self.__dict__.update(data=data, coords=coords, time=data.get("time", np.empty(0)))
 
     @functools.cached_property
     def units(self) -> dict[str, str]:
@@ -572,6 +582,21 @@ class ResultFile:
         return sorted(k for k, v in self.data.items()
                       if k != "time" and not k.startswith("modes/") and v.ndim >= 1
                       and v.shape[0] == n)
+
+
+class _LazyResultFile(ResultFile):
+    """:meth:`ResultFile.from_entry` with ``lazy``: the datasets are read on first use."""
+
+    def __getattr__(self, name: str):   # only for attributes not set yet
+        if name in ("data", "coords", "time"):
+            self._read_datasets()
+            return self.__dict__[name]
+        raise AttributeError(name)
+
+    @property
+    def loaded(self) -> bool:
+        """Whether the datasets have been read."""
+        return "data" in self.__dict__
 
 
 def _plain_array(v):

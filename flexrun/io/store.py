@@ -41,23 +41,16 @@ import time
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from flexrun.errors import ConfigError, StoreError
 from flexrun.io.atomic import atomic_write_text, claim_temporary, fsync_path
-from flexrun.io.hdf5 import (
-    StagedResult,
-    read_result,
-    stage_result,
-    sync_directory,
-    sync_results,
-    write_result,
-)
 from flexrun.io.index import Index, entry_from_verdict
 from flexrun.io.locks import LOCK_DIR, StoreLock, Timeout, is_held, lock_dir, read_only, real_dir
 from flexrun.io.manifest import Manifest
-from flexrun.io.validity import inspect_result
-from flexrun.results.record import failed_result
+
+if TYPE_CHECKING:
+    from flexrun.io.hdf5 import StagedResult
 
 __all__ = ["Store", "RunState", "Problem", "Removal", "load_runs", "open_result",
            "result_files", "RUN_LOCK_PREFIX", "check_sweep_id"]
@@ -81,6 +74,23 @@ _META = ("run_id", "status", "error", "label", "created_utc", "wall_time_s", "fi
 _WRITERS = "writers"
 #: Rewritten (under the writers' lock) by every removal; a sweep planned before one refuses.
 _REMOVALS = "removals"
+
+
+def _hdf5():
+    """:mod:`flexrun.io.hdf5`, imported on first use: what reads only the index and the
+    manifests (``runs ls``, the planner of a stored sweep) loads no HDF5, config or numba
+    code (``tests/cli/test_runs_ls_imports.py``)."""
+    from flexrun.io import hdf5
+
+    return hdf5
+
+
+def inspect_result(path, run_id=None):
+    """:func:`flexrun.io.validity.inspect_result` (imported on first use, as :func:`_hdf5`):
+    the planner's whole-file check of a file the index does not know unchanged."""
+    from flexrun.io.validity import inspect_result as inspect
+
+    return inspect(path, run_id)
 
 
 def _kind(path: Path) -> str | None:
@@ -350,24 +360,26 @@ class Store:
 
         With ``with_entry``: ``(path, entry)``, the file's index entry made from what was
         written (for the caller to add to :attr:`index`, in batches)."""
-        return write_result(result, self.path(result.run_id), with_entry=with_entry)
+        return _hdf5().write_result(result, self.path(result.run_id), with_entry=with_entry)
 
     def stage(self, result) -> StagedResult:
         """:meth:`write` up to the rename (:func:`flexrun.io.hdf5.stage_result`): for a
         group of files made durable together (:meth:`sync`), each committed under its run
         lock (:meth:`StagedResult.commit`), then :meth:`sync_renames` once."""
-        return stage_result(result, self.path(result.run_id))
+        return _hdf5().stage_result(result, self.path(result.run_id))
 
     def sync(self, staged: list[StagedResult]) -> None:
         """Make staged files durable before they are committed (one flush for all)."""
-        sync_results(staged)
+        _hdf5().sync_results(staged)
 
     def sync_renames(self) -> None:
         """Make the renames of committed files durable (the store directory's fsync)."""
-        sync_directory(self.root)
+        _hdf5().sync_directory(self.root)
 
     def write_failed(self, config, error: str, wall_time_s: float = 0.0) -> Path:
         """Record ``config`` as failed with ``error`` and no data (e.g. after a timeout)."""
+        from flexrun.results.record import failed_result   # deferred, as _hdf5
+
         return self.write(failed_result(config, error, wall_time_s))
 
     def verify(self) -> list[tuple[Path, Any]]:
@@ -900,5 +912,5 @@ def open_result(path_or_run_id: str | Path, store: str | Path = "results"):
     if _exists(p) or p.suffix == ".h5":
         if not _exists(p):
             raise StoreError(f"{_shown(p)}: no such file")
-        return read_result(p)
-    return read_result(Store(store).find(str(path_or_run_id)))
+        return _hdf5().read_result(p)
+    return _hdf5().read_result(Store(store).find(str(path_or_run_id)))

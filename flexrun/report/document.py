@@ -14,6 +14,7 @@ footer names only their count and digest; the PDF metadata hold the ids too).
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
@@ -25,7 +26,7 @@ from flexrun.report.energy import energy_figures
 from flexrun.report.kinematics import kinematics_figures
 from flexrun.report.response import response_figures
 from flexrun.report.robustness import robustness_figures
-from flexrun.report.runs import assign_labels, group_runs, read_runs
+from flexrun.report.runs import assign_labels, group_runs, read_runs, sample_runs
 from flexrun.report.snapshots import snapshot_figures
 from flexrun.report.style import ReportFigure, list_named_runs, run_digest, runs_pages
 from flexrun.report.sweep import sweep_figures
@@ -71,16 +72,26 @@ def build_figures(inputs: Iterable, separate: bool = False, sweep: bool | None =
                 assign_labels(group)
             else:
                 group[0].label = group[0].base_label
-        for drawn in group_runs(group, separate):
-            pages += response_figures(drawn)
-            pages += control_figures(drawn)
-            pages += energy_figures(drawn)
-            pages += snapshot_figures(drawn)
-        pages += kinematics_figures(group)     # runs that differ only in kinematics
+        # the time series of at most SAMPLE_RUNS runs of the group, said on each page;
+        # the metric pages use every run
+        sample = sample_runs(group)
+        series: list[ReportFigure] = []
+        for drawn in group_runs(sample, separate):
+            series += response_figures(drawn)
+            series += control_figures(drawn)
+            series += energy_figures(drawn)
+            series += snapshot_figures(drawn)
+        series += kinematics_figures(sample)     # runs that differ only in kinematics
+        metric: list[ReportFigure] = []
+        analysis: list[ReportFigure] = []
         if sweep is None or sweep:
-            pages += sweep_figures(group)
-            pages += robustness_figures(group)
-            pages += analysis_figures(group)
+            metric = sweep_figures(group) + robustness_figures(group)
+            analysis = analysis_figures(sample)
+        if len(sample) < len(group):
+            position = {id(r): i for i, r in enumerate(runs)}
+            for page in series + analysis:
+                _note_sample(page, len(sample), len(group), position)
+        pages += series + metric + analysis
     for page in pages:
         list_named_runs(page.figure)
     # the paper's figures first, in its order (a stable sort keeps the rest in place)
@@ -88,6 +99,28 @@ def build_figures(inputs: Iterable, separate: bool = False, sweep: bool | None =
     if len(runs) > 1:
         pages += runs_pages(runs)
     return pages
+
+
+def _note_sample(page: ReportFigure, drawn: int, of: int, position: dict[int, int]) -> None:
+    """Say on a page of time series that it draws ``drawn`` of the group's ``of`` runs
+    (:func:`~flexrun.report.runs.sample_runs`), and number the runs it names (``max: run
+    #k``) by their row on the runs page, not by their place in the sample."""
+    fig = page.figure
+
+    def row(k: int) -> int:
+        return position[id(page.runs[k - 1])] + 1
+
+    named = fig.__dict__.get("flexrun_named")
+    if named:
+        fig.flexrun_named = {row(k): label for k, label in named.items()}
+        for ax in fig.axes:   # the panel legends' "max: run #k" entries
+            legend = ax.get_legend()
+            for text in legend.get_texts() if legend is not None else ():
+                text.set_text(re.sub(r"run #(\d+)", lambda m: f"run #{row(int(m[1]))}",
+                                     text.get_text()))
+    fig.text(0.5, 0.897, f"time series of {drawn} of the {of} runs, evenly spaced in "
+             "parameter order (first and last included); the metric pages use every run",
+             ha="center", va="center", fontsize=8, color="0.3", style="italic")
 
 
 def write_pdf(pages: Sequence[ReportFigure], path: str | Path) -> Path:

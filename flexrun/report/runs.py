@@ -3,11 +3,18 @@
 A :class:`Run` wraps a :class:`~flexrun.io.hdf5.ResultFile` with what the figure builders
 need (time, number of links and modes, which joints are flexible, the config as data) and
 a label that is unique within the report.
+
+A set of more than :data:`SAMPLE_RUNS` runs (a sweep or a directory) that the store's index
+knows unchanged is read from the index: each run's attributes, config and metrics, its
+datasets only when a page draws them (:func:`sample_runs`: the pages of time series draw
+a bounded sample; the metric pages use every run), so a report of 10,000 runs does not
+read 10,000 files.
 """
 
 from __future__ import annotations
 
 import re
+from collections import Counter
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,7 +31,11 @@ from flexrun.util.dotted import flatten
 
 __all__ = ["Run", "column", "Factor", "Source", "read_runs", "resolve_input", "varied_factors",
            "assign_labels", "common_label", "common_words", "sweep_method", "parameter_unit",
-           "group_key", "group_runs"]
+           "group_key", "group_runs", "sample_runs", "SAMPLE_RUNS"]
+
+#: A set of more runs than this is read from the store's index (datasets on demand), and
+#: the pages of time series draw this many of them (:func:`sample_runs`).
+SAMPLE_RUNS = 200
 
 
 #: Units of config fields, by the last name of the dotted path.
@@ -272,13 +283,14 @@ def read_runs(inputs: Iterable[str | Path | ResultFile | Run], store: str | Path
         notes += src.notes
         found = []
         indexed = whole_entries(src.files) if src.is_set else {}
+        lazy = len(src.files) > SAMPLE_RUNS   # datasets read when a page draws them
         for path in src.files:
             if path.resolve() in seen:
                 continue
             seen.add(path.resolve())
             try:
                 entry = indexed.get(path)
-                result = (ResultFile.from_entry(path, entry) if entry is not None
+                result = (ResultFile.from_entry(path, entry, lazy=lazy) if entry is not None
                           else read_result(path))
                 found.append(Run(result, swept=src.swept, sweep_id=src.sweep_id,
                                  sweep_method=src.method))
@@ -287,13 +299,35 @@ def read_runs(inputs: Iterable[str | Path | ResultFile | Run], store: str | Path
                     raise
                 notes.append(f"skipped {exc}")
         runs += _sorted_by_parameters(found) if src.is_set else found
-    empty = [r for r in runs if len(r.t) == 0]
+    # an ok run has its samples (no need to read an unread one to know it)
+    empty = [r for r in runs if not (_unread(r) and r.result.status == "ok")
+             and len(r.t) == 0]
     notes += [f"skipped {r.result.path}: no data ({r.result.status})" for r in empty]
     runs = [r for r in runs if len(r.t) > 0]
     if not runs:
         raise StoreError("no result with data to report")
     assign_labels(runs)
     return runs
+
+
+def _unread(run: Run) -> bool:
+    """Whether the run's datasets have not been read yet (an index-only run)."""
+    return getattr(run.result, "loaded", True) is False
+
+
+def sample_runs(runs: Sequence[Run], limit: int = SAMPLE_RUNS) -> list[Run]:
+    """At most ``limit`` of ``runs``, evenly spaced in their order (a sweep's runs are in
+    the order of their parameters), the first and the last included: the runs whose time
+    series the response, control, energy, snapshot, kinematics and analysis pages draw
+    when a report has more (the metric pages use every run). All of them when there are
+    no more than ``limit``."""
+    n = len(runs)
+    if n <= limit:
+        return list(runs)
+    if limit < 2:
+        return list(runs[:limit])
+    picks = sorted({round(i * (n - 1) / (limit - 1)) for i in range(limit)})
+    return [runs[i] for i in picks]
 
 
 def _sorted_by_parameters(runs: list[Run]) -> list[Run]:
@@ -328,9 +362,28 @@ def group_runs(runs: Sequence[Run], separate: bool = False) -> list[list[Run]]:
     if separate:
         return [[r] for r in runs]
     groups: dict[tuple, list[Run]] = {}
+    by_signature: dict[tuple, tuple] = {}
     for r in runs:
-        groups.setdefault(group_key(r), []).append(r)
+        if _unread(r):   # one run read per distinct structure, not every run
+            sig = _structure_signature(r)
+            if sig not in by_signature:
+                by_signature[sig] = group_key(r)
+            key = by_signature[sig]
+        else:
+            key = group_key(r)
+        groups.setdefault(key, []).append(r)
     return list(groups.values())
+
+
+def _structure_signature(run: Run) -> tuple:
+    """The run's config without its real numbers and its name: runs whose configs differ
+    only in real numbers (masses, lengths, stiffnesses, times) have the same
+    :func:`group_key` (preset, number of links and modes, joint types, input type and a
+    reference are text, integers or the shape of the config), so only one of them needs
+    its datasets read to know it."""
+    flat = flatten({k: v for k, v in run.config.items() if k not in ("name", "sweep")})
+    return tuple(sorted((k, repr(v)) for k, v in flat.items()
+                        if not isinstance(v, float)))
 
 
 # ---------------------------------------------------------------------------- parameters
@@ -454,9 +507,9 @@ def assign_labels(runs: Sequence[Run]) -> None:
         parts = [short[base[i]]] if len(distinct) > 1 else []
         parts += [_described(f.key, f.values[i], parameter_unit(f.key)) for f in factors[:3]]
         r.label = ", ".join(parts) if parts else base[i]
-    labels = [r.label for r in runs]
+    counts = Counter(r.label for r in runs)
     for r in runs:
-        if labels.count(r.label) > 1:
+        if counts[r.label] > 1:
             r.label = f"{r.label} [{r.run_id[:8]}]"
 
 
