@@ -60,11 +60,29 @@ _HEADLINE = {"controlled": ("rms_tracking_error", "residual_tip_vibration",
              "open-loop": ("max_tip_deflection", "energy_residual")}
 
 
+def _varies(column) -> bool:
+    """Whether a column holds more than one value as text (``astype(str).nunique() > 1``),
+    without making the text of a column whose values are all the same (most config
+    columns of a sweep: the comparison of 10,000 equal values is quick)."""
+    values = column.tolist()
+    if not values:
+        return False
+    first = values[0]
+    kind = type(first)
+    if kind is float:   # 0.0 and -0.0 are equal but not the same text
+        text = repr(first)
+        if all(type(v) is float and repr(v) == text for v in values):
+            return False
+    elif kind in (str, int, bool) and all(type(v) is kind and v == first for v in values):
+        return False
+    return column.astype(str).nunique() > 1
+
+
 def _factor_columns(df, cols: list[str]) -> list[str]:
     """The config columns that vary, one per set of columns that split the runs the same
     way (``joints.0.G`` with ``preset``) or follow from a finer one (the joint type from
     the preset): the parameters that tell the runs apart, not their consequences."""
-    varying = [c for c in cols if df[c].astype(str).nunique() > 1]
+    varying = [c for c in cols if _varies(df[c])]
     parts = {}
     for c in varying:
         codes: dict[str, int] = {}
@@ -195,9 +213,9 @@ def _table(df, cols: list[str], width: int | None = None, fit: bool = True) -> s
     if any(warned) and "warn" not in cols:
         at = cols.index("status") + 1 if "status" in cols else len(cols)
         cols = [*cols[:at], "warn", *cols[at:]]
-    records = df.to_dict("records")
+    values = _columns(df, cols)
     cells = {c: warned if c == "warn"
-             else [_cell(r.get(c), None if c == "label" else _CELL) for r in records]
+             else [_cell(v, None if c == "label" else _CELL) for v in values[c]]
              for c in cols}
     heads = {c: _header(c) for c in cols}
     widths = {c: max([len(heads[c]), *map(len, cells[c])]) for c in cols}
@@ -227,7 +245,7 @@ def _table(df, cols: list[str], width: int | None = None, fit: bool = True) -> s
     out = [line(heads)]
     errors = df["error"].tolist() if "error" in df.columns else [None] * len(df)
     wrap = max(width - 6, 40) if width > 0 else 10**6
-    for i in range(len(records)):
+    for i in range(len(df)):
         out.append(line({c: cells[c][i] for c in keep}))
         err = errors[i]
         if isinstance(err, str) and err.strip():
@@ -241,6 +259,13 @@ def _table(df, cols: list[str], width: int | None = None, fit: bool = True) -> s
                 "for no width limit")
         out += textwrap.wrap(note, width) if width > 0 else [note]
     return "\n".join(out)
+
+
+def _columns(df, cols: list[str]) -> dict[str, list]:
+    """The values of these columns of ``df`` as lists (None for a column it lacks): a
+    table of 10,000 runs prints a few columns of its 60, never every cell."""
+    n = len(df)
+    return {c: df[c].tolist() if c in df.columns else [None] * n for c in cols}
 
 
 def _is_number(text: str) -> bool:
@@ -305,7 +330,8 @@ def _exported(df, cols: list[str], fmt: str) -> str:
     with units and 1-based metric elements, nothing cut."""
     cols = [c for c in cols if c != "error"]
     heads = [_header(c) for c in cols]
-    records = df.to_dict("records")
+    values = _columns(df, cols)
+    records = [[values[c][i] for c in cols] for i in range(len(df))]
     if fmt == "csv":
         import csv
         import io
@@ -314,9 +340,9 @@ def _exported(df, cols: list[str], fmt: str) -> str:
         w = csv.writer(buf, lineterminator="\n")
         w.writerow(heads)
         for r in records:
-            w.writerow([_plain(r.get(c), exact=True) for c in cols])
+            w.writerow([_plain(v, exact=True) for v in r])
         return buf.getvalue().rstrip("\n")
-    rows = [[_plain(r.get(c)) for c in cols] for r in records]
+    rows = [[_plain(v) for v in r] for r in records]
     numeric = [all(v == "" or _is_number(v) for v in (row[i] for row in rows))
                for i in range(len(cols))]
     if fmt == "markdown":
@@ -369,10 +395,7 @@ def ls(store: Path, sweep_id, where, columns, sort, fmt, width) -> None:
         if missing:
             raise ConfigError(f"unknown column {missing[0]!r}", source="--columns")
     else:
-        keys = []
-        if sweep_id:
-            m = st.load_manifest(sweep_id)
-            keys = list(m.identity.get("definition", {}).get("params", {})) if m else []
+        keys = list(df.attrs.get("sweep_keys", [])) if sweep_id else []
         cols = _default_columns(df, keys)
     if sort:
         df = _sorted(df, sort)

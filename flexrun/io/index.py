@@ -4,7 +4,9 @@
 inode: a file is only ever replaced by an atomic rename, which makes a new inode) with
 what :func:`~flexrun.io.validity.inspect_result` found in it (``ok``, ``failed`` or
 ``invalid``, the reason, the metrics) and the file's row of the run table
-(:meth:`flexrun.io.store.Store.runs`). The index is a cache, never trusted over a file:
+(:meth:`flexrun.io.store.Store.runs`); and per sweep, what the run table needs of its
+manifest (the points' run ids, swept values and statuses as columns), by the manifest
+file's identity. The index is a cache, never trusted over a file:
 an entry counts only while the file on disk has the identity it was made for; anything
 else (a new, replaced, touched or removed file, an index that is missing, damaged or of
 another version) is read from the file again and the entry rewritten. ``runs verify``
@@ -48,7 +50,35 @@ CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT);
 CREATE TABLE IF NOT EXISTS files (
     name TEXT PRIMARY KEY, size INTEGER, mtime_ns INTEGER, inode INTEGER,
     state TEXT, reason TEXT, metrics TEXT, row TEXT, attrs TEXT);
+CREATE TABLE IF NOT EXISTS sweeps (
+    sweep_id TEXT PRIMARY KEY, size INTEGER, mtime_ns INTEGER, inode INTEGER, points TEXT);
 """
+
+
+#: An entry's JSON text that does not parse (:func:`_decode_column`).
+_BAD = object()
+
+
+def _decode_column(texts: list[str | None]) -> list[Any]:
+    """The JSON texts of one column of entries decoded, in one ``json.loads`` of an array
+    when they all parse (``None`` for a missing text; :data:`_BAD` for a damaged one)."""
+    present = [t for t in texts if t]
+    if not present:
+        return [None] * len(texts)
+    try:
+        values = json.loads("[" + ",".join(present) + "]")
+        if len(values) == len(present):   # else a damaged text held a comma
+            it = iter(values)
+            return [next(it) if t else None for t in texts]
+    except (ValueError, RecursionError):
+        pass
+    out = []
+    for t in texts:   # one at a time: only the damaged ones are left out
+        try:
+            out.append(json.loads(t) if t else None)
+        except (ValueError, RecursionError):
+            out.append(_BAD)
+    return out
 
 
 def _regular_or_absent(path: Path) -> bool:
@@ -256,18 +286,23 @@ class Index:
 
     # ------------------------------------------------------------------ reading, writing
     def get(self, names: Iterable[str], rows: bool = True, metrics: bool = True,
-            attrs: bool = False) -> dict[str, Entry]:
-        """The entries of these file names that the index holds (not checked against the
-        files: :meth:`fresh` does that); ``rows`` / ``metrics`` False leave those out
-        (``None`` / empty: decoding them is most of the cost for a whole store), and the
-        root attributes only with ``attrs``."""
+            attrs: bool = False, stamps: Mapping[str, tuple] | None = None
+            ) -> dict[str, Entry]:
+        """The entries of these file names that the index holds; ``rows`` / ``metrics``
+        False leave those out (``None`` / empty: decoding them is most of the cost for a
+        whole store), and the root attributes only with ``attrs``. With ``stamps`` (name ->
+        the file's identity now) only the entries made for those identities (else: not
+        checked against the files, :meth:`fresh` does that).
+
+        The JSON of all entries is decoded in one call (a 10,000-run store: one parse of
+        one array, not 10,000); an entry whose text is damaged is left out (its file is
+        read again)."""
         names = list(names)
         if not names:
             return {}
         db = self._connect(create=False)
         if db is None:
             return {}
-        out: dict[str, Entry] = {}
         # only the columns asked for: a row and the attributes are kilobytes of text each
         cols = ", ".join(["name, size, mtime_ns, inode, state, reason",
                           "metrics" if metrics else "NULL", "row" if rows else "NULL",
@@ -275,21 +310,26 @@ class Index:
         try:
             if len(names) > 500:   # a whole store: one scan is cheaper than many lookups
                 wanted = set(names)
-                cur = db.execute(f"SELECT {cols} FROM files")
-                found = (r for r in cur if r[0] in wanted)
+                found = [r for r in db.execute(f"SELECT {cols} FROM files") if r[0] in wanted]
             else:
                 marks = ",".join("?" * len(names))
-                found = db.execute(f"SELECT {cols} FROM files WHERE name IN ({marks})", names)
-            for name, size, mtime, inode, state, reason, m, row, a in found:
-                out[name] = Entry(name, (size, mtime, inode), state, reason,
-                                  json.loads(m) if m and metrics else {},
-                                  json.loads(row) if row and rows else None,
-                                  json.loads(a) if a and attrs else None)
-        except (sqlite3.Error, ValueError):
+                found = db.execute(f"SELECT {cols} FROM files WHERE name IN ({marks})",
+                                   names).fetchall()
+        except sqlite3.Error:
             return {}
+        if stamps is not None:
+            found = [r for r in found if stamps.get(r[0]) == (r[1], r[2], r[3])]
+        decoded = [_decode_column([r[k] for r in found]) for k in (6, 7, 8)]
+        out: dict[str, Entry] = {}
+        for (name, size, mtime, inode, state, reason, *_), m, row, a in zip(
+                found, *decoded, strict=True):
+            if m is _BAD or row is _BAD or a is _BAD:
+                continue
+            out[name] = Entry(name, (size, mtime, inode), state, reason, m or {},
+                              row if rows else None, a if attrs else None)
         return out
 
-    def fresh(self, paths: Iterable[Path], rows: bool = True, metrics: bool = True,
+    def fresh(self, paths: Iterable[str | Path], rows: bool = True, metrics: bool = True,
               attrs: bool = False) -> tuple[dict[str, Entry], dict[str, tuple]]:
         """The entries that still describe the files on disk, and the stamps of the files
         that are there (by name); a file without a fresh entry must be read. ``rows``,
@@ -298,9 +338,9 @@ class Index:
         for p in paths:
             s = stamp_of(p)
             if s is not None:
-                stamps[Path(p).name] = s
-        held = self.get(stamps, rows=rows, metrics=metrics, attrs=attrs)
-        return {n: e for n, e in held.items() if e.stamp == stamps[n]}, stamps
+                stamps[os.path.basename(p)] = s
+        held = self.get(stamps, rows=rows, metrics=metrics, attrs=attrs, stamps=stamps)
+        return held, stamps
 
     def put(self, entries: Iterable[Entry]) -> None:
         """Add or replace entries (one transaction). A store that cannot be written keeps
@@ -322,6 +362,38 @@ class Index:
         except sqlite3.Error:
             with contextlib.suppress(sqlite3.Error):
                 db.execute("ROLLBACK")
+
+    def put_sweep(self, sweep_id: str, stamp: tuple[int, int, int] | None,
+                  points: Mapping[str, Any]) -> None:
+        """Keep what a run table needs of a sweep's manifest (``points``: its swept keys
+        and, per point, the index, run id, swept values, status and error, as columns)
+        for the manifest file of identity ``stamp`` (:meth:`sweep_points`)."""
+        if stamp is None:
+            return
+        db = self._connect(create=True)
+        if db is None:
+            return
+        with contextlib.suppress(sqlite3.Error, ValueError, TypeError):
+            db.execute("INSERT OR REPLACE INTO sweeps VALUES (?,?,?,?,?)",
+                       (sweep_id, *stamp, json.dumps(json_safe(points), allow_nan=True)))
+
+    def sweep_points(self, sweep_id: str, stamp: tuple[int, int, int] | None
+                     ) -> dict[str, Any] | None:
+        """What :meth:`put_sweep` kept for the manifest of ``sweep_id``, if it was kept for
+        the manifest file of identity ``stamp`` (the file now); else None (the manifest
+        must be read)."""
+        db = self._connect(create=False)
+        if db is None or stamp is None:
+            return None
+        try:
+            got = db.execute("SELECT size, mtime_ns, inode, points FROM sweeps WHERE "
+                             "sweep_id = ?", (sweep_id,)).fetchone()
+            if got is None or tuple(got[:3]) != tuple(stamp):
+                return None
+            points = json.loads(got[3])
+        except (sqlite3.Error, ValueError, RecursionError):
+            return None
+        return points if isinstance(points, dict) else None
 
     def forget(self, names: Iterable[str]) -> None:
         """Drop the entries of these file names (removed files)."""

@@ -165,10 +165,15 @@ class Manifest:
         return path
 
 
+#: One strict encoder for every point (``json.dumps(..., allow_nan=False)`` makes a new
+#: encoder at each call: most of the cost of a 10,000-point manifest).
+_STRICT = json.JSONEncoder(allow_nan=False)
+
+
 def _dumps(value: Any) -> str:
     """``value`` as strict JSON on one line (through :func:`json_safe` when the C encoder
     refuses it as it is: numpy numbers, NaN)."""
     try:
-        return json.dumps(value, allow_nan=False)
+        return _STRICT.encode(value)
     except (TypeError, ValueError):
-        return json.dumps(json_safe(value), allow_nan=False)
+        return _STRICT.encode(json_safe(value))

@@ -45,7 +45,7 @@ from typing import TYPE_CHECKING, Any
 
 from flexrun.errors import ConfigError, StoreError
 from flexrun.io.atomic import atomic_write_text, claim_temporary, fsync_path
-from flexrun.io.index import Index, entry_from_verdict
+from flexrun.io.index import Index, entry_from_verdict, stamp_of
 from flexrun.io.locks import LOCK_DIR, StoreLock, Timeout, is_held, lock_dir, read_only, real_dir
 from flexrun.io.manifest import Manifest
 
@@ -451,16 +451,33 @@ class Store:
                 removed.append(p)
         return removed
 
+    def _scan(self) -> tuple[list[str], list[str]]:
+        """The names of the non-hidden ``*.h5`` entries at the top of the store, sorted:
+        ``(regular files, anything else)``; one directory read, no ``stat`` of a regular
+        file (the directory entry says its type; links are followed)."""
+        files, odd = [], []
+        try:
+            with os.scandir(self.root) as it:
+                for e in it:
+                    if e.name.endswith(".h5") and not e.name.startswith("."):
+                        try:
+                            regular = e.is_file()
+                        except OSError:
+                            regular = False
+                        (files if regular else odd).append(e.name)
+        except OSError:   # no store yet, or not a directory
+            return [], []
+        return sorted(files), sorted(odd)
+
     def _h5_entries(self) -> list[Path]:
         """Every non-hidden ``*.h5`` entry at the top of the store, of any kind."""
-        if not self.root.is_dir():
-            return []
-        return sorted(p for p in self.root.glob("*.h5") if not p.name.startswith("."))
+        files, odd = self._scan()
+        return [self.root / n for n in sorted(files + odd)]
 
     def result_files(self) -> list[Path]:
         """The ``*.h5`` regular files at the top of the store (hidden temporaries, FIFOs,
         directories excluded: only regular files are ever opened)."""
-        return [p for p in self._h5_entries() if _kind(p) == "file"]
+        return [self.root / n for n in self._scan()[0]]
 
     def records(self) -> list[dict[str, Any]]:
         """One row (dict) per readable result file; unreadable ones go to :attr:`problems`.
@@ -468,25 +485,30 @@ class Store:
         Rows come from the index for files it knows unchanged (:mod:`flexrun.io.index`);
         the others are read and added to it (not in a read-only store).
         """
-        self.problems = [Problem(p, f"not a regular file (a {_kind(p)})")
-                         for p in self._h5_entries() if _kind(p) not in ("file", None)]
-        files = self.result_files()
-        held, stamps = self.index.fresh(files, metrics=False)   # the rows hold the metrics
-        real_root = self.root.resolve()
+        names, odd = self._scan()
+        self.problems = [Problem(self.root / n, f"not a regular file (a {_kind(self.root / n)})")
+                         for n in odd if _kind(self.root / n) is not None]
+        root = os.fspath(self.root)
+        held, stamps = self.index.fresh([os.path.join(root, n) for n in names],
+                                        metrics=False)   # the rows hold the metrics
+        real_root = os.fspath(self.root.resolve())
         rows, new = [], []
-        for path in files:
-            entry = held.get(path.name)
+        for name in names:
+            entry = held.get(name)
             if entry is None:
-                stamp = stamps.get(path.name)
+                stamp = stamps.get(name)
                 if stamp is None:
                     continue
+                path = self.root / name
                 entry = entry_from_verdict(path, stamp, inspect_result(path))
                 new.append(entry)
             if entry.row is None:   # the planner's check: a file it would recompute is no row
-                self.problems.append(Problem(path, str(entry.reason)))
+                self.problems.append(Problem(self.root / name, str(entry.reason)))
                 continue
             # the index keeps the name (a store may move); a row gives a path that opens
-            rows.append({**entry.row, "file": str(real_root / path.name)})
+            row = entry.row if name in held else dict(entry.row)   # a new entry is put
+            row["file"] = os.path.join(real_root, name)
+            rows.append(row)
         if not read_only(self.root):
             self.index.put(new)
             self.index.prune(stamps)
@@ -763,7 +785,11 @@ class Store:
         path = self.manifest_path(manifest.sweep_id)
         try:
             with self._lock(f"manifest-{manifest.sweep_id}", timeout=60):
-                return manifest.write(path)
+                manifest.write(path)
+                if manifest.state != "running":   # the last save of a sweep: for runs ls
+                    self.index.put_sweep(manifest.sweep_id, stamp_of(path),
+                                         _sweep_columns(manifest))
+                return path
         except StoreError:
             raise
         except OSError as exc:
@@ -797,13 +823,12 @@ class Store:
 
         records = self.records()
         if sweep is None:
-            df = pd.DataFrame(records)
+            df = _frame(records)
             if df.empty:
                 df = pd.DataFrame(columns=list(_META))
             df = df.sort_values("created_utc", kind="stable").reset_index(drop=True)
         else:
             df = self._sweep_frame(sweep, {r["run_id"]: r for r in records})
-        df = df[[c for c in _ordered(df.columns)]]
         if where:
             # deferred: the query parser loads only when runs are filtered (cold start)
             from flexrun.io.query import where as _where
@@ -812,12 +837,25 @@ class Store:
         return df
 
     def _sweep_frame(self, sweep_id: str, by_id: dict[str, dict]):
-        import pandas as pd
-
+        path = self.manifest_path(sweep_id)
+        stamp = stamp_of(path) if _kind(path) == "file" else None
+        kept = self.index.sweep_points(sweep_id, stamp)
+        if kept is not None and all(r in by_id for r in kept["run_id"]):
+            # every point has its file: the manifest's columns kept in the index suffice
+            keys = list(kept["keys"])
+            values = [kept["params"][k] for k in keys]
+            rows = [{"point": i, **dict(zip(keys, vs, strict=True)), **by_id[r]}
+                    for i, r, *vs in zip(kept["index"], kept["run_id"], *values,
+                                         strict=True)]
+            df = _frame(rows, ["point", *keys])
+            df.attrs["sweep_keys"] = keys
+            return df
         m = self.load_manifest(sweep_id)
         if m is None:
             known = ", ".join(self.sweep_ids()) or "none"
             raise StoreError(f"no sweep {sweep_id!r} in {self.root} (sweeps: {known})")
+        if stamp is not None and not read_only(self.root):
+            self.index.put_sweep(sweep_id, stamp, _sweep_columns(m))
         rows = []
         keys = list(m.identity.get("definition", {}).get("params", {}))
         for p in m.points:
@@ -828,9 +866,33 @@ class Store:
                     row.update(status="missing", error=p.get("error"))
             row = {"point": p["index"], **{k: p["params"].get(k) for k in keys}, **row}
             rows.append(row)
-        df = pd.DataFrame(rows)
-        first = ["point", *keys]
-        return df[first + [c for c in df.columns if c not in first]]
+        df = _frame(rows, ["point", *keys])
+        df.attrs["sweep_keys"] = keys   # the swept keys, for who lists the sweep
+        return df
+
+
+def _sweep_columns(m: Manifest) -> dict[str, Any]:
+    """What the run table of a sweep takes from its manifest, as columns: the swept keys,
+    and per point its index, run id and swept values (:meth:`Index.put_sweep`)."""
+    keys = list(m.identity.get("definition", {}).get("params", {}))
+    return {"keys": keys, "index": [p["index"] for p in m.points],
+            "run_id": [p["run_id"] for p in m.points],
+            "params": {k: [p["params"].get(k) for p in m.points] for k in keys}}
+
+
+def _frame(rows: list[dict[str, Any]], first: list[str] = ()):
+    """The run table of ``rows`` (dicts) as a DataFrame, built column by column (a
+    10,000-run table: far faster than from the dicts), the columns in the order of
+    :func:`_ordered` (``first``, then the others as they first appear); a key a row lacks
+    is NaN there (as ``pandas.DataFrame(rows)`` makes it)."""
+    import pandas as pd
+
+    seen: dict[str, None] = {}
+    for r in rows:
+        seen.update(dict.fromkeys(r))
+    cols = _ordered(dict.fromkeys([*(c for c in first if c in seen), *seen]))
+    nan = float("nan")
+    return pd.DataFrame({c: [r.get(c, nan) for r in rows] for c in cols}, columns=cols)
 
 
 def _ordered(columns) -> list[str]:
