@@ -39,7 +39,7 @@ from flexrun.util.jsonsafe import json_safe
 from flexrun.util.tomlvalues import parse_stored_config
 
 __all__ = ["Entry", "Index", "INDEX_NAME", "stamp_of", "row_from_attrs", "entry_for_result",
-           "entry_from_verdict", "stored_metric", "whole_entries"]
+           "entry_from_verdict", "stored_metric", "whole_entries", "keep_configs"]
 
 #: The index file in a store.
 INDEX_NAME = ".index.sqlite"
@@ -49,7 +49,7 @@ _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT);
 CREATE TABLE IF NOT EXISTS files (
     name TEXT PRIMARY KEY, size INTEGER, mtime_ns INTEGER, inode INTEGER,
-    state TEXT, reason TEXT, metrics TEXT, row TEXT, attrs TEXT);
+    state TEXT, reason TEXT, metrics TEXT, row TEXT, attrs TEXT, config TEXT);
 CREATE TABLE IF NOT EXISTS sweeps (
     sweep_id TEXT PRIMARY KEY, size INTEGER, mtime_ns INTEGER, inode INTEGER, points TEXT);
 """
@@ -126,6 +126,10 @@ class Entry:
     attrs : dict or None
         The file's root attributes (JSON-safe; ``None`` for an invalid file, or when not
         asked for, :meth:`Index.get`): what a report needs of a run without opening it.
+    config : dict or None
+        The stored config parsed (``config_toml``; ``None`` for an invalid
+        file, an entry made before the index kept it, or when not asked for): a report
+        of 10,000 runs parses no TOML.
     """
 
     name: str
@@ -135,6 +139,7 @@ class Entry:
     metrics: dict = field(default_factory=dict)
     row: dict | None = None
     attrs: dict | None = None
+    config: dict | None = None
 
 
 def _decoded(v: Any) -> Any:
@@ -162,21 +167,44 @@ def entry_from_verdict(path: Path, stamp: tuple[int, int, int], verdict) -> Entr
     """The entry of a file that :func:`~flexrun.io.validity.inspect_result` read (its
     ``stamp`` taken before the read)."""
     if verdict.whole:
+        cfg = _stored_config(verdict.attrs, path.name)
         return Entry(path.name, stamp, verdict.state, verdict.reason,
                      json_safe(verdict.metrics),
-                     row_from_attrs(verdict.attrs, verdict.metrics, path.name),
-                     json_safe(verdict.attrs))
+                     row_from_attrs(verdict.attrs, verdict.metrics, path.name, cfg),
+                     json_safe(verdict.attrs), _config_of(cfg))
     return Entry(path.name, stamp, "invalid", verdict.reason)
 
 
-def row_from_attrs(attrs: Mapping[str, Any], metrics: Mapping[str, Any], name: str
-                   ) -> dict[str, Any]:
+def _stored_config(attrs: Mapping[str, Any], name: str) -> dict | None:
+    """The stored config of a file's root attributes parsed (None when it is not TOML)."""
+    try:
+        return parse_stored_config(attrs.get("config_toml", ""), where=name)
+    except OSError:   # StoreError: a stored config that is not TOML
+        return None
+
+
+def _config_of(cfg: dict | None) -> dict | None:
+    """The parsed config as an entry keeps it: as it is when JSON holds it exactly
+    (non-finite numbers as JSON's NaN and Infinity); None otherwise (a TOML date: the
+    reader parses the file's config)."""
+    if cfg is None:
+        return None
+    try:
+        json.dumps(cfg, allow_nan=True)
+    except (TypeError, ValueError, RecursionError):
+        return None
+    return cfg
+
+
+def row_from_attrs(attrs: Mapping[str, Any], metrics: Mapping[str, Any], name: str,
+                   config: dict | None = ...) -> dict[str, Any]:
     """The run-table row of a whole result file from its root and ``/metrics`` attributes.
 
     Columns: ``run_id``, ``status``, ``error`` (first line), ``label``, ``created_utc``,
     ``wall_time_s``, ``file``, every stored config field flattened (``payload.mass``), every
     metric (per-link arrays as ``name.0``, ``name.1``; a metric whose name is a config
-    field as ``metrics.<name>``).
+    field as ``metrics.<name>``). ``config``: the stored config already parsed (None when
+    it is not TOML; parsed here when not given).
     """
     error = str(attrs.get("error") or "")
     row: dict[str, Any] = {
@@ -185,12 +213,8 @@ def row_from_attrs(attrs: Mapping[str, Any], metrics: Mapping[str, Any], name: s
         "label": attrs.get("label"), "created_utc": attrs.get("created_utc"),
         "wall_time_s": attrs.get("wall_time_s"), "file": name,
     }
-    try:
-        cfg = parse_stored_config(attrs.get("config_toml", ""), where=name)
-    except OSError:   # StoreError: a stored config that is not TOML
-        cfg = {}
-    cfg.pop("sweep", None)
-    cfg.pop("name", None)
+    cfg = _stored_config(attrs, name) if config is ... else config
+    cfg = {k: v for k, v in (cfg or {}).items() if k not in ("sweep", "name")}
     for k, v in flatten(cfg).items():
         row.setdefault(k, v)
     for k, v in metrics.items():
@@ -216,8 +240,10 @@ def entry_for_result(path: str | Path, attrs: Mapping[str, Any], metrics: Mappin
     stored = {k: _decoded(stored_metric(v)) for k, v in metrics.items()}
     status = plain.get("status") or "ok"
     reason = (plain.get("error") or "failed") if status == "failed" else None
+    cfg = _stored_config(plain, path.name)
     return Entry(path.name, stamp, status, reason, json_safe(stored),
-                 row_from_attrs(plain, stored, path.name), json_safe(plain))
+                 row_from_attrs(plain, stored, path.name, cfg), json_safe(plain),
+                 _config_of(cfg))
 
 
 class Index:
@@ -251,6 +277,9 @@ class Index:
             db.execute("PRAGMA journal_mode=WAL")
             db.execute("PRAGMA synchronous=OFF")
             db.executescript(_SCHEMA)
+            columns = [r[1] for r in db.execute("PRAGMA table_info(files)")]
+            if "config" not in columns:   # an index of before the configs were kept
+                db.execute("ALTER TABLE files ADD COLUMN config TEXT")
             got = db.execute("SELECT value FROM meta WHERE key='version'").fetchone()
             if got is None or got[0] != str(INDEX_VERSION):
                 db.execute("BEGIN IMMEDIATE")
@@ -286,11 +315,12 @@ class Index:
 
     # ------------------------------------------------------------------ reading, writing
     def get(self, names: Iterable[str], rows: bool = True, metrics: bool = True,
-            attrs: bool = False, stamps: Mapping[str, tuple] | None = None
-            ) -> dict[str, Entry]:
+            attrs: bool = False, stamps: Mapping[str, tuple] | None = None,
+            config: bool = False) -> dict[str, Entry]:
         """The entries of these file names that the index holds; ``rows`` / ``metrics``
         False leave those out (``None`` / empty: decoding them is most of the cost for a
-        whole store), and the root attributes only with ``attrs``. With ``stamps`` (name ->
+        whole store), and the root attributes and the parsed config only with ``attrs``
+        and ``config``. With ``stamps`` (name ->
         the file's identity now) only the entries made for those identities (else: not
         checked against the files, :meth:`fresh` does that).
 
@@ -306,7 +336,7 @@ class Index:
         # only the columns asked for: a row and the attributes are kilobytes of text each
         cols = ", ".join(["name, size, mtime_ns, inode, state, reason",
                           "metrics" if metrics else "NULL", "row" if rows else "NULL",
-                          "attrs" if attrs else "NULL"])
+                          "attrs" if attrs else "NULL", "config" if config else "NULL"])
         try:
             if len(names) > 500:   # a whole store: one scan is cheaper than many lookups
                 wanted = set(names)
@@ -319,18 +349,20 @@ class Index:
             return {}
         if stamps is not None:
             found = [r for r in found if stamps.get(r[0]) == (r[1], r[2], r[3])]
-        decoded = [_decode_column([r[k] for r in found]) for k in (6, 7, 8)]
+        decoded = [_decode_column([r[k] for r in found]) for k in (6, 7, 8, 9)]
         out: dict[str, Entry] = {}
-        for (name, size, mtime, inode, state, reason, *_), m, row, a in zip(
+        for (name, size, mtime, inode, state, reason, *_), m, row, a, c in zip(
                 found, *decoded, strict=True):
             if m is _BAD or row is _BAD or a is _BAD:
                 continue
             out[name] = Entry(name, (size, mtime, inode), state, reason, m or {},
-                              row if rows else None, a if attrs else None)
+                              row if rows else None, a if attrs else None,
+                              c if isinstance(c, dict) else None)
         return out
 
     def fresh(self, paths: Iterable[str | Path], rows: bool = True, metrics: bool = True,
-              attrs: bool = False) -> tuple[dict[str, Entry], dict[str, tuple]]:
+              attrs: bool = False, config: bool = False
+              ) -> tuple[dict[str, Entry], dict[str, tuple]]:
         """The entries that still describe the files on disk, and the stamps of the files
         that are there (by name); a file without a fresh entry must be read. ``rows``,
         ``metrics`` and ``attrs`` as :meth:`get`."""
@@ -339,7 +371,8 @@ class Index:
             s = stamp_of(p)
             if s is not None:
                 stamps[os.path.basename(p)] = s
-        held = self.get(stamps, rows=rows, metrics=metrics, attrs=attrs, stamps=stamps)
+        held = self.get(stamps, rows=rows, metrics=metrics, attrs=attrs, stamps=stamps,
+                        config=config)
         return held, stamps
 
     def put(self, entries: Iterable[Entry]) -> None:
@@ -348,7 +381,8 @@ class Index:
         rows = [(e.name, *e.stamp, e.state, e.reason,
                  json.dumps(json_safe(e.metrics), allow_nan=True),
                  None if e.row is None else json.dumps(e.row, allow_nan=True),
-                 None if e.attrs is None else json.dumps(e.attrs, allow_nan=True))
+                 None if e.attrs is None else json.dumps(e.attrs, allow_nan=True),
+                 None if e.config is None else json.dumps(e.config, allow_nan=True))
                 for e in entries if e is not None]
         if not rows:
             return
@@ -357,11 +391,24 @@ class Index:
             return
         try:
             db.execute("BEGIN IMMEDIATE")
-            db.executemany("INSERT OR REPLACE INTO files VALUES (?,?,?,?,?,?,?,?,?)", rows)
+            db.executemany("INSERT OR REPLACE INTO files (name, size, mtime_ns, inode, state, "
+                           "reason, metrics, row, attrs, config) VALUES (?,?,?,?,?,?,?,?,?,?)",
+                           rows)
             db.execute("COMMIT")
         except sqlite3.Error:
             with contextlib.suppress(sqlite3.Error):
                 db.execute("ROLLBACK")
+
+    def put_configs(self, configs: Iterable[tuple[str, tuple[int, int, int], dict]]) -> None:
+        """Keep the parsed configs ``(name, stamp, config)`` of entries made before the
+        index kept them, for the files of those identities only."""
+        rows = [(json.dumps(json_safe(c), allow_nan=True), n, *st) for n, st, c in configs]
+        db = self._connect(create=False) if rows else None
+        if db is None:
+            return
+        with contextlib.suppress(sqlite3.Error, ValueError, TypeError):
+            db.executemany("UPDATE files SET config = ? WHERE name = ? AND size = ? AND "
+                           "mtime_ns = ? AND inode = ?", rows)
 
     def put_sweep(self, sweep_id: str, stamp: tuple[int, int, int] | None,
                   points: Mapping[str, Any]) -> None:
@@ -418,6 +465,18 @@ class Index:
             self.forget(gone)
 
 
+def keep_configs(runs: Iterable[tuple[Path, Entry, dict]]) -> None:
+    """Add the configs parsed from the files of ``(path, entry, config)`` to their stores'
+    indexes (:meth:`Index.put_configs`; entries made before the index kept configs)."""
+    by_dir: dict[Path, list] = {}
+    for path, entry, cfg in runs:
+        by_dir.setdefault(Path(path).parent, []).append((entry.name, entry.stamp, cfg))
+    for folder, items in by_dir.items():
+        index = Index(folder)
+        index.put_configs(items)
+        index.close()
+
+
 def whole_entries(files: Iterable[Path]) -> dict[Path, Entry]:
     """The result files among ``files`` that their store's index (the index of the folder
     each is in) found whole (``ok`` or ``failed``) and that are unchanged since, with their
@@ -432,7 +491,7 @@ def whole_entries(files: Iterable[Path]) -> dict[Path, Entry]:
     out: dict[Path, Entry] = {}
     for folder, paths in by_dir.items():
         index = Index(folder)
-        held, _ = index.fresh(paths, rows=False, attrs=True)
+        held, _ = index.fresh(paths, rows=False, attrs=True, config=True)
         index.close()
         for p in paths:
             entry = held.get(p.name)

@@ -170,17 +170,21 @@ class SweepResults:
                     if k not in names and _numeric(v):
                         names[k] = v
         out: dict[str, Any] = {}
+        cells = tuple(np.array(pos, dtype=np.intp).reshape(len(pos), len(shape)).T)
         for name, example in names.items():
             info = metric_variable(name, np.asarray(example, float))
             extra = info.dims[:1] if np.ndim(example) == 1 else ()
             width = (len(example),) if extra else ()
             if extra and width[0] != n_links:
                 extra = (f"{name}_index",)
+            # one array per metric (a 10,000-point sweep: no per-point numpy call)
+            values = [st.metrics.get(name) if st.ok else None for st in states]
+            good = [i for i, v in enumerate(values) if _fits(v, width)]
+            flat = np.full((len(states),) + width, np.nan)
+            if good:
+                flat[good] = np.asarray([values[i] for i in good], dtype=float)
             arr = np.full(shape + width, np.nan)
-            for at, st in zip(pos, states, strict=True):
-                v = st.metrics.get(name) if st.ok else None
-                if v is not None and _numeric(v) and np.shape(v) == width:
-                    arr[at] = np.asarray(v, float)
+            arr[cells] = flat
             out[name] = (tuple(dims) + tuple(extra), arr,
                          {"units": info.units, "long_name": info.long_name})
         return out
@@ -274,6 +278,15 @@ def _read_signal(path: str, key: str, shape: tuple, time: np.ndarray) -> np.ndar
         return out
     out[:min(n, arr.shape[0])] = arr[:n]
     return out
+
+
+def _fits(v: Any, width: tuple[int, ...]) -> bool:
+    """Whether ``v`` is a metric value of this shape: a number for ``()``, a list of
+    ``width[0]`` numbers (booleans are numbers; in a list, not)."""
+    if not width:
+        return isinstance(v, int | float)
+    return (isinstance(v, list) and len(v) == width[0]
+            and all(isinstance(x, int | float) and not isinstance(x, bool) for x in v))
 
 
 def _numeric(v: Any) -> bool:

@@ -13,6 +13,7 @@ read 10,000 files.
 
 from __future__ import annotations
 
+import os
 import re
 from collections import Counter
 from collections.abc import Iterable, Sequence
@@ -24,7 +25,7 @@ import numpy as np
 
 from flexrun.errors import StoreError
 from flexrun.io.hdf5 import ResultFile, read_result
-from flexrun.io.index import whole_entries
+from flexrun.io.index import keep_configs, whole_entries
 from flexrun.io.manifest import Manifest
 from flexrun.io.store import Store, result_files
 from flexrun.util.dotted import flatten
@@ -271,7 +272,8 @@ def read_runs(inputs: Iterable[str | Path | ResultFile | Run], store: str | Path
     """
     notes = [] if notes is None else notes
     runs: list[Run] = []
-    seen: set[Path] = set()
+    seen: set[str] = set()
+    folders: dict[Path, str] = {}
     for item in inputs:
         if isinstance(item, Run):
             runs.append(item)
@@ -281,33 +283,56 @@ def read_runs(inputs: Iterable[str | Path | ResultFile | Run], store: str | Path
             continue
         src = resolve_input(item, store)
         notes += src.notes
-        found = []
+        found, parsed = [], []
         indexed = whole_entries(src.files) if src.is_set else {}
         lazy = len(src.files) > SAMPLE_RUNS   # datasets read when a page draws them
         for path in src.files:
-            if path.resolve() in seen:
+            real = _real(path, folders)
+            if real in seen:
                 continue
-            seen.add(path.resolve())
+            seen.add(real)
             try:
                 entry = indexed.get(path)
                 result = (ResultFile.from_entry(path, entry, lazy=lazy) if entry is not None
                           else read_result(path))
-                found.append(Run(result, swept=src.swept, sweep_id=src.sweep_id,
-                                 sweep_method=src.method))
+                run = Run(result, config=_json_config(entry), swept=src.swept,
+                          sweep_id=src.sweep_id, sweep_method=src.method)
+                if entry is not None and entry.config is None and run.config:
+                    parsed.append((path, entry, run.config))
+                found.append(run)
             except StoreError as exc:
                 if not src.is_set:
                     raise
                 notes.append(f"skipped {exc}")
+        keep_configs(parsed)   # entries of before the index kept configs: parsed once
         runs += _sorted_by_parameters(found) if src.is_set else found
     # an ok run has its samples (no need to read an unread one to know it)
-    empty = [r for r in runs if not (_unread(r) and r.result.status == "ok")
-             and len(r.t) == 0]
-    notes += [f"skipped {r.result.path}: no data ({r.result.status})" for r in empty]
-    runs = [r for r in runs if len(r.t) > 0]
+    empty = {id(r) for r in runs if not (_unread(r) and r.result.status == "ok")
+             and len(r.t) == 0}
+    notes += [f"skipped {r.result.path}: no data ({r.result.status})" for r in runs
+              if id(r) in empty]
+    runs = [r for r in runs if id(r) not in empty]
     if not runs:
         raise StoreError("no result with data to report")
     assign_labels(runs)
     return runs
+
+
+def _json_config(entry) -> dict[str, Any]:
+    """The parsed config an index entry keeps (``{}``: none, the run parses its file's)."""
+    cfg = None if entry is None else entry.config
+    return dict(cfg) if isinstance(cfg, dict) else {}
+
+
+def _real(path: Path, folders: dict[Path, str]) -> str:
+    """``path`` with its folder resolved (each folder once: a sweep's 10,000 files are in
+    one) and its name, or the resolved file itself when it is a link."""
+    if path.is_symlink():
+        return str(path.resolve())
+    folder = folders.get(path.parent)
+    if folder is None:
+        folder = folders[path.parent] = str(path.parent.resolve())
+    return os.path.join(folder, path.name)
 
 
 def _unread(run: Run) -> bool:
@@ -315,12 +340,13 @@ def _unread(run: Run) -> bool:
     return getattr(run.result, "loaded", True) is False
 
 
-def sample_runs(runs: Sequence[Run], limit: int = SAMPLE_RUNS) -> list[Run]:
+def sample_runs(runs: Sequence[Run], limit: int | None = None) -> list[Run]:
     """At most ``limit`` of ``runs``, evenly spaced in their order (a sweep's runs are in
     the order of their parameters), the first and the last included: the runs whose time
     series the response, control, energy, snapshot, kinematics and analysis pages draw
     when a report has more (the metric pages use every run). All of them when there are
-    no more than ``limit``."""
+    no more than ``limit`` (default :data:`SAMPLE_RUNS`)."""
+    limit = SAMPLE_RUNS if limit is None else limit
     n = len(runs)
     if n <= limit:
         return list(runs)
@@ -381,9 +407,18 @@ def _structure_signature(run: Run) -> tuple:
     :func:`group_key` (preset, number of links and modes, joint types, input type and a
     reference are text, integers or the shape of the config), so only one of them needs
     its datasets read to know it."""
-    flat = flatten({k: v for k, v in run.config.items() if k not in ("name", "sweep")})
-    return tuple(sorted((k, repr(v)) for k, v in flat.items()
-                        if not isinstance(v, float)))
+    return tuple(sorted((k, repr(v)) for k, v in _flat_config(run).items()
+                        if not isinstance(v, float) and k != "name"))
+
+
+def _flat_config(run: Run) -> dict[str, Any]:
+    """The run's config without ``sweep``, flattened (``links.0.EI``), made once per run
+    and config (the pages of a report ask for it several times)."""
+    cached = run.__dict__.get("_flat")
+    if cached is None or cached[0] is not run.config:
+        cached = (run.config, flatten({k: v for k, v in run.config.items() if k != "sweep"}))
+        run.__dict__["_flat"] = cached
+    return cached[1]
 
 
 # ---------------------------------------------------------------------------- parameters
@@ -407,7 +442,13 @@ class Factor:
 
     @property
     def numeric(self) -> bool:
-        return all(isinstance(v, int | float) and not isinstance(v, bool) for v in self.values)
+        # computed once per list of values (sorting 10,000 runs asks for it per run)
+        cached = self.__dict__.get("_numeric")
+        if cached is None or cached[0] is not self.values:
+            cached = (self.values, all(isinstance(v, int | float) and not isinstance(v, bool)
+                                       for v in self.values))
+            self.__dict__["_numeric"] = cached
+        return cached[1]
 
     def levels(self) -> list[Any]:
         """Distinct values, sorted when they can be."""
@@ -437,7 +478,7 @@ def varied_factors(runs: Sequence[Run]) -> list[Factor]:
     """
     if len(runs) < 2:
         return []
-    flat = [flatten({k: v for k, v in r.config.items() if k != "sweep"}) for r in runs]
+    flat = [_flat_config(r) for r in runs]
     keys = list(dict.fromkeys(k for f in flat for k in f))
     varying = []
     for k in keys:
