@@ -10,9 +10,9 @@ Each figure is printed with its target and the baseline measured in the same run
   Also the time to the sweep's first progress line (target 2 s).
 - ``large``: 10,000 open-loop Model III points of 0.05 s, ``-j 2``: wall time (40 s),
   the driver's peak memory (1 GB) and that every point is a whole file; then on that
-  store ``runs ls --sweep`` in a fresh process, first and second time (3 s), the re-run
-  with every point stored (5 s), ``open_sweep(...).to_xarray()`` (10 s) and ``flexrun
-  report`` of the sweep (60 s).
+  store ``runs ls --sweep`` in a fresh process (3 s), the re-run with every point stored
+  (5 s), ``open_sweep(...).to_xarray()`` (10 s), ``flexrun report`` of the sweep (60 s)
+  and ``flexrun compare`` of it with a second sweep of the same points (seconds).
 
 - ``point``: one point end to end in one process (no pool), CPU time per stage, median
   over ``--n`` points of 5 s: building the sweep, the pre-check, ``simulate``, writing the
@@ -29,6 +29,7 @@ alternating with this one. Usage::
     python benchmarks/sweeps.py --only small
     python benchmarks/sweeps.py --only large --n 10000
     python benchmarks/sweeps.py --only large --n 2000 --root /tmp/base --no-report
+    python benchmarks/sweeps.py --only large --stores /work/stores --root /tmp/base --repeat 3
     python benchmarks/sweeps.py --only point --n 32
 """
 
@@ -159,26 +160,70 @@ def small(tmp: Path, dask: bool) -> None:
     print(f"\n({load()})")
 
 
-def large(tmp: Path, n: int, roots: dict[str, Path], report: bool = True) -> None:
+def _linked_copy(src: Path, dst: Path) -> None:
+    """A store at ``dst`` with the result files of ``src`` (hard links: the same files,
+    inodes and stamps) and copies of its manifests and index (each checkout keeps its
+    own: an index of another version would be rebuilt)."""
+    import shutil
+
+    (dst / "sweeps").mkdir(parents=True)
+    for p in src.glob("*.h5"):
+        os.link(p, dst / p.name)
+    for p in (src / "sweeps").glob("*.json"):
+        shutil.copy2(p, dst / "sweeps" / p.name)
+    shutil.copy2(src / ".index.sqlite", dst / ".index.sqlite")
+
+
+def large(tmp: Path, n: int, roots: dict[str, Path], report: bool = True,
+          stores: Path | None = None, repeat: int = 1) -> None:
+    """The 10,000-point sweep and the figures on its store (see the module docstring).
+    With ``stores``: the stores live there (``big-<checkout>``), made by the first run (the
+    sweep figure is measured then) and reused after; a baseline's store is a hard-linked
+    copy of this one's. Each store figure is the median of ``repeat`` runs per checkout,
+    alternating."""
     import h5py
 
     print(f"\n## {n} open-loop Model III points of 0.05 s, -j 2; {load()}\n")
     cfg = tmp / "open.toml"
     cfg.write_text(OPEN)
+    home = stores if stores is not None else tmp
 
     def each(label, fn):   # alternating checkouts, each figure side by side
         for name, root in roots.items():
             fn(f"{label} [{name}]" if len(roots) > 1 else label, name, root)
 
-    def args(name):
+    def store_of(name):
+        return home / f"big-{name}"
+
+    def args(name, sweep_id="big"):
         return ["sweep", str(cfg), "--param", f"payload.mass=linspace(0,0.5,{n})", "--set",
-                "solver.t_end=0.05", "-j", "2", "--store", str(tmp / f"big-{name}"),
-                "--sweep-id", "big"]
+                "solver.t_end=0.05", "-j", "2", "--store", str(store_of(name)),
+                "--sweep-id", sweep_id]
+
+    def timed(label, fn, goal):   # median of `repeat` fresh processes, CPU beside wall
+        rs = []
+        for _ in range(repeat):
+            try:
+                rs.append(fn())
+            except SystemExit as exc:   # a timeout: not run again
+                row(f"{label} [s]", f"not finished: {str(exc)[-40:]}", f"{goal:g}", "missed")
+                return
+        wall = statistics.median(r["wall"] for r in rs)
+        cpu = statistics.median(r["cpu"] for r in rs)
+        row(f"{label} [s]", f"{wall:.2f} (CPU {cpu:.2f})", f"{goal:g}", verdict(wall, goal))
 
     def sweep(label, name, root):
+        if store_of(name).exists():
+            row(f"{label}, -j 2 [s]", f"(store reused: {store_of(name)})", "40", "")
+            return
+        first = next(iter(roots))
+        if name != first and store_of(first).exists():
+            _linked_copy(store_of(first), store_of(name))
+            row(f"{label}, -j 2 [s]", f"(linked copy of {store_of(first)})", "40", "")
+            return
         r = run(args(name), first_line=True, root=root)
         whole = 0
-        for p in sorted((tmp / f"big-{name}").glob("*.h5")):
+        for p in sorted(store_of(name).glob("*.h5")):
             with h5py.File(p, "r") as f:
                 whole += f.attrs["status"] == "ok" and f["states/theta"].shape[0] == 51
         row(f"{label}, -j 2 [s]", f"{r['wall']:.1f} (CPU/2 {r['cpu'] / 2:.1f})", "40",
@@ -189,35 +234,26 @@ def large(tmp: Path, n: int, roots: dict[str, Path], report: bool = True) -> Non
         row("  first progress line [s]", f"{r['first']:.2f}", "2", verdict(r["first"], 2.0))
 
     def ls(label, name, root):
-        for when in ("first", "second"):
-            r = run(["runs", "ls", "--sweep", "big", "--store", str(tmp / f"big-{name}")],
-                    root=root)
-            row(f"{label}, {when} time [s]", f"{r['wall']:.2f}", "3", verdict(r["wall"], 3))
+        timed(label, lambda: run(["runs", "ls", "--sweep", "big", "--store",
+                                  str(store_of(name))], root=root), 3)
 
     def rerun(label, name, root):
-        r = run([*args(name), "-q"], root=root)
-        row(f"{label} [s]", f"{r['wall']:.2f}", "5", verdict(r["wall"], 5))
+        timed(label, lambda: run([*args(name), "-q"], root=root), 5)
 
     def cube(label, name, root):
-        code = ("import time, sys; t0 = time.perf_counter(); import flexrun; "
-                f"ds = flexrun.open_sweep('big', store={str(tmp / f'big-{name}')!r})"
-                ".to_xarray(); print(time.perf_counter() - t0)")
-        t0 = time.perf_counter()
-        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                             check=True, cwd=root,
-                             env={**os.environ, "PYTHONPATH": str(root)}).stdout
-        inside = float(out.split()[-1])
-        row(f"{label}, imports included [s]",
-            f"{inside:.2f} (process {time.perf_counter() - t0:.2f})", "10",
-            verdict(inside, 10))
+        code = ("import flexrun, sys; "
+                f"ds = flexrun.open_sweep('big', store={str(store_of(name))!r}).to_xarray()")
+        timed(f"{label}, imports included", lambda: _python(code, root), 10)
 
     def pdf(label, name, root):
-        try:
-            r = run(["report", "big", "--store", str(tmp / f"big-{name}"), "-o",
-                     str(tmp / f"big-{name}.pdf")], timeout=300, root=root)
-            row(f"{label} [s]", f"{r['wall']:.1f}", "60", verdict(r["wall"], 60))
-        except SystemExit as exc:
-            row(label, f"failed: {exc}", "60", "missed")
+        timed(label, lambda: run(["report", "big", "--store", str(store_of(name)), "-o",
+                                  str(tmp / f"big-{name}.pdf")], timeout=180, root=root), 60)
+
+    def compare(label, name, root):
+        if not (store_of(name) / "sweeps" / "big2.json").exists():   # the same points
+            run([*args(name, "big2"), "-q"], root=root)
+        timed(label, lambda: run(["compare", "big", "big2", "--store", str(store_of(name)),
+                                  "-q"], timeout=120, root=root), 10)
 
     each(f"{n} points", sweep)
     each("runs ls --sweep, fresh process", ls)
@@ -225,7 +261,19 @@ def large(tmp: Path, n: int, roots: dict[str, Path], report: bool = True) -> Non
     each("open_sweep(...).to_xarray()", cube)
     if report:
         each("flexrun report of the sweep", pdf)
+    each("compare of two sweeps of the same points", compare)
     print(f"\n({load()})")
+
+
+def _python(code: str, root: Path) -> dict:
+    """``python -c CODE`` with the flexrun of checkout ``root``: wall and CPU time."""
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                   cwd=root, env={**os.environ, "PYTHONPATH": str(root)})
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return {"wall": time.perf_counter() - t0,
+            "cpu": (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)}
 
 
 def point(n: int) -> None:
@@ -289,6 +337,10 @@ def main() -> None:
     ap.add_argument("--no-dask", action="store_true")
     ap.add_argument("--no-report", action="store_true", help="large: no flexrun report")
     ap.add_argument("--root", type=Path, help="large: also with this checkout's flexrun")
+    ap.add_argument("--stores", type=Path,
+                    help="large: keep the stores in this directory and reuse them")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="large: runs of each store figure per checkout (median)")
     args = ap.parse_args()
     roots = {"this": ROOT, **({"baseline": args.root.resolve()} if args.root else {})}
     with tempfile.TemporaryDirectory(prefix="flexrun-sweeps-") as tmp:
@@ -297,7 +349,8 @@ def main() -> None:
         if args.only in (None, "small"):
             small(Path(tmp), dask=not args.no_dask)
         if args.only in (None, "large"):
-            large(Path(tmp), args.n or 10_000, roots, report=not args.no_report)
+            large(Path(tmp), args.n or 10_000, roots, report=not args.no_report,
+                  stores=args.stores, repeat=args.repeat)
 
 
 if __name__ == "__main__":

@@ -548,7 +548,8 @@ class ResultFile:
 
     @property
     def run_id(self) -> str:
-        return self.attrs.get("run_id", self.path.stem)
+        rid = self.attrs.get("run_id")
+        return self.path.stem if rid is None else rid
 
     @property
     def label(self) -> str:

@@ -378,7 +378,7 @@ class Store:
 
     def write_failed(self, config, error: str, wall_time_s: float = 0.0) -> Path:
         """Record ``config`` as failed with ``error`` and no data (e.g. after a timeout)."""
-        from flexrun.results.record import failed_result   # deferred, as _hdf5
+        from flexrun.results.record import failed_result  # deferred, as _hdf5
 
         return self.write(failed_result(config, error, wall_time_s))
 

@@ -36,6 +36,11 @@ __all__ = ["build_figures", "write_pdf", "write_pngs", "write_report", "DEFAULT_
 
 #: Resolution of PNG output [dots per inch].
 DEFAULT_DPI = 150
+#: A report of more runs than this lists on its runs pages only the runs its pages of time
+#: series draw (by their numbers); every run id is in the PDF's keywords.
+LIST_RUNS = 1000
+#: The kinds of page that draw time series (of a sample of the runs, in a large report).
+SERIES_KINDS = ("response", "control", "energy", "snapshots", "kinematics", "analysis")
 
 
 def build_figures(inputs: Iterable, separate: bool = False, sweep: bool | None = None,
@@ -64,6 +69,7 @@ def build_figures(inputs: Iterable, separate: bool = False, sweep: bool | None =
         In page order; each ``.figure`` is a matplotlib Figure.
     """
     runs = read_runs(inputs, store=store, notes=notes)
+    position_of = {id(r): i for i, r in enumerate(runs)}
     pages: list[ReportFigure] = []
     groups = group_runs(runs)
     for group in groups:
@@ -88,15 +94,18 @@ def build_figures(inputs: Iterable, separate: bool = False, sweep: bool | None =
             metric = sweep_figures(group) + robustness_figures(group)
             analysis = analysis_figures(sample)
         if len(sample) < len(group):
-            position = {id(r): i for i, r in enumerate(runs)}
             for page in series + analysis:
-                _note_sample(page, len(sample), len(group), position)
+                _note_sample(page, len(sample), len(group), position_of)
         pages += series + metric + analysis
     for page in pages:
         list_named_runs(page.figure)
     # the paper's figures first, in its order (a stable sort keeps the rest in place)
     pages.sort(key=lambda p: (0, p.paper) if p.paper else (1, 0))
-    if len(runs) > 1:
+    if len(runs) > LIST_RUNS:   # the runs drawn, by their numbers; every id in the keywords
+        drawn_rows = {position_of[id(r)] for page in pages if page.kind in SERIES_KINDS
+                      for r in page.runs}
+        pages += runs_pages(runs, listed=sorted(drawn_rows))
+    elif len(runs) > 1:
         pages += runs_pages(runs)
     return pages
 
@@ -118,9 +127,15 @@ def _note_sample(page: ReportFigure, drawn: int, of: int, position: dict[int, in
             for text in legend.get_texts() if legend is not None else ():
                 text.set_text(re.sub(r"run #(\d+)", lambda m: f"run #{row(int(m[1]))}",
                                      text.get_text()))
+    footer = fig.texts[-1] if fig.texts else None   # the footer stays the last text
+    text = footer.get_text() if footer is not None else None
+    if footer is not None:
+        footer.remove()
     fig.text(0.5, 0.897, f"time series of {drawn} of the {of} runs, evenly spaced in "
              "parameter order (first and last included); the metric pages use every run",
              ha="center", va="center", fontsize=8, color="0.3", style="italic")
+    if text is not None:
+        fig.text(0.01, 0.008, text, ha="left", va="bottom", fontsize=6, color="0.35")
 
 
 def write_pdf(pages: Sequence[ReportFigure], path: str | Path) -> Path:

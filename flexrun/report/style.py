@@ -301,8 +301,15 @@ def list_named_runs(fig) -> None:
 
 def run_digest(runs: Sequence[Run]) -> str:
     """12 hex digits identifying the set of run ids (order-free)."""
-    ids = "\n".join(sorted(r.run_id for r in runs))
-    return hashlib.sha256(ids.encode()).hexdigest()[:12]
+    key = tuple(map(id, runs))   # every page's footer asks: a 10,000-run set sorted once
+    if _DIGEST.get("key") != key:
+        ids = "\n".join(sorted(r.run_id for r in runs))
+        _DIGEST.update(key=key, runs=list(runs),
+                       digest=hashlib.sha256(ids.encode()).hexdigest()[:12])
+    return _DIGEST["digest"]
+
+
+_DIGEST: dict[str, Any] = {}
 
 
 def footer_text(runs: Sequence[Run], width: int = 200) -> str:
@@ -500,13 +507,21 @@ def compact_ticks(ax, size: float = 8) -> None:
     ax.yaxis.get_offset_text().set_fontsize(size - 1)
 
 
-def runs_pages(runs: Sequence[Run], per_column: int = 48) -> list[ReportFigure]:
+def runs_pages(runs: Sequence[Run], per_column: int = 48,
+               listed: Sequence[int] | None = None) -> list[ReportFigure]:
     """The last page(s): every run of the report. Up to 96 runs: number, run id, config
     hash and label in two columns; more: the run ids alone in six columns of 60 (labels and
-    hashes are one ``flexrun runs show`` away), so that 1000 runs take three pages."""
+    hashes are one ``flexrun runs show`` away), so that 1000 runs take three pages.
+    ``listed`` (0-based rows): only those runs, by their numbers, with a line saying that
+    every id is in the PDF's keywords (a report of thousands of runs lists the runs its
+    pages of time series draw: 17 pages of ids cost 40 s to write)."""
     from matplotlib.figure import Figure
 
-    if len(runs) <= 2 * per_column:
+    if listed is not None:
+        columns, per_column, head = 3, 60, "     #  run id            parameters"
+        rows = [f"{i + 1:>6}  {runs[i].run_id}  {shorten(runs[i].label, 32)}"
+                for i in listed]
+    elif len(runs) <= 2 * per_column:
         columns, head = 2, "   #  run id            config hash   label"
         rows = []
         for i, r in enumerate(runs):
@@ -525,6 +540,11 @@ def runs_pages(runs: Sequence[Run], per_column: int = 48) -> list[ReportFigure]:
         suffix = f" ({p + 1}/{len(chunks)})" if len(chunks) > 1 else ""
         fig.suptitle(f"Runs of this report: {len(runs)}, run-set digest "
                      f"{run_digest(runs)}{suffix}", fontsize=13, y=0.975)
+        if listed is not None:
+            fig.text(0.5, 0.945, f"{len(rows)} of them listed, by number: the runs the "
+                     "pages of time series draw; every run id is in this PDF's keywords "
+                     "(pdfinfo -meta) and in `flexrun runs ls`", ha="center", fontsize=8,
+                     color="0.3")
         for c in range(columns):
             part = chunk[c * per_column:(c + 1) * per_column]
             if not part:
