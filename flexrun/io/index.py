@@ -477,21 +477,23 @@ def keep_configs(runs: Iterable[tuple[Path, Entry, dict]]) -> None:
         index.close()
 
 
-def whole_entries(files: Iterable[Path]) -> dict[Path, Entry]:
+def whole_entries(files: Iterable[Path], config: bool = False) -> dict[Path, Entry]:
     """The result files among ``files`` that their store's index (the index of the folder
     each is in) found whole (``ok`` or ``failed``) and that are unchanged since, with their
     entries and root attributes: a reader may take their attributes and metrics from the
     entry and read their datasets without the whole-file check again
-    (:meth:`flexrun.io.hdf5.ResultFile.from_entry`). Files of a folder without an index
-    are not among them (nothing is created)."""
-    by_dir: dict[Path, list[Path]] = {}
+    (:meth:`flexrun.io.hdf5.ResultFile.from_entry`); with ``config``, their parsed
+    configs too. Files of a folder without an index are not among them (nothing is
+    created)."""
+    by_dir: dict[Path, dict[Path, None]] = {}
     for p in files:
         p = Path(p)
-        by_dir.setdefault(p.parent, []).append(p)
+        by_dir.setdefault(p.parent, {})[p] = None   # each file once (two sweeps share them)
     out: dict[Path, Entry] = {}
-    for folder, paths in by_dir.items():
+    for folder, unique in by_dir.items():
+        paths = list(unique)
         index = Index(folder)
-        held, _ = index.fresh(paths, rows=False, attrs=True, config=True)
+        held, _ = index.fresh(paths, rows=False, attrs=True, config=config)
         index.close()
         for p in paths:
             entry = held.get(p.name)

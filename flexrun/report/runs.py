@@ -284,7 +284,7 @@ def read_runs(inputs: Iterable[str | Path | ResultFile | Run], store: str | Path
         src = resolve_input(item, store)
         notes += src.notes
         found, parsed = [], []
-        indexed = whole_entries(src.files) if src.is_set else {}
+        indexed = whole_entries(src.files, config=True) if src.is_set else {}
         lazy = len(src.files) > SAMPLE_RUNS   # datasets read when a page draws them
         for path in src.files:
             real = _real(path, folders)
