@@ -180,7 +180,7 @@ def large(tmp: Path, n: int, roots: dict[str, Path], report: bool = True,
     With ``stores``: the stores live there (``big-<checkout>``), made by the first run (the
     sweep figure is measured then) and reused after; a baseline's store is a hard-linked
     copy of this one's. Each store figure is the median of ``repeat`` runs per checkout,
-    alternating."""
+    the checkouts one after the other."""
     import h5py
 
     print(f"\n## {n} open-loop Model III points of 0.05 s, -j 2; {load()}\n")
@@ -217,7 +217,7 @@ def large(tmp: Path, n: int, roots: dict[str, Path], report: bool = True,
             row(f"{label}, -j 2 [s]", f"(store reused: {store_of(name)})", "40", "")
             return
         first = next(iter(roots))
-        if name != first and store_of(first).exists():
+        if stores is not None and name != first and store_of(first).exists():
             _linked_copy(store_of(first), store_of(name))
             row(f"{label}, -j 2 [s]", f"(linked copy of {store_of(first)})", "40", "")
             return
