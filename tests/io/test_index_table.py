@@ -90,3 +90,20 @@ def test_a_damaged_index_row_is_read_from_its_file_again(store):
     with sqlite3.connect(store / INDEX_NAME) as db:     # and its entry was made anew
         (row,) = db.execute("SELECT row FROM files WHERE name = ?", (f"{victim}.h5",)).fetchone()
     assert row.startswith('{"run_id"') and victim in row
+
+
+def test_a_lazy_result_reads_the_same_datasets_on_first_use(store):
+    import numpy as np
+
+    from flexrun.io.hdf5 import ResultFile
+    from flexrun.io.index import whole_entries
+
+    path = sorted(store.glob("*.h5"))[0]
+    entry = whole_entries([path], config=True)[path]
+    assert entry.config is not None and entry.config["preset"] == "III"
+    lazy = ResultFile.from_entry(path, entry, lazy=True)
+    assert lazy.loaded is False and lazy.run_id == path.stem and lazy.status == "ok"
+    eager = ResultFile.from_entry(path, entry)
+    assert lazy.data.keys() == eager.data.keys() and lazy.loaded
+    assert all(np.array_equal(lazy.data[k], eager.data[k]) for k in eager.data)
+    assert np.array_equal(lazy.time, eager.time) and lazy.coords.keys() == eager.coords.keys()
