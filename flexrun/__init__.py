@@ -18,10 +18,10 @@ they need them. The layers, bottom up: :mod:`flexrun.models` (the physics, no I/
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from flexrun.errors import ConfigError, FlexrunError, ModelError, SimulationError, StoreError
+from flexrun.util.lazy import lazy_attributes
 from flexrun.version import MODEL_VERSION, __version__
 
 #: Public name -> the module that defines it.
@@ -65,17 +65,7 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str) -> Any:
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module 'flexrun' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_attributes(__name__, _LAZY, __all__)
 
 
 if TYPE_CHECKING:  # for type checkers and IDEs: the same names, eagerly

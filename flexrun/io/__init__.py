@@ -19,8 +19,9 @@ only the index and the manifests (``runs ls``) loads no HDF5, config or numba co
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from flexrun.util.lazy import lazy_attributes
 
 #: Public name -> the module that defines it.
 _LAZY = {
@@ -37,17 +38,7 @@ __all__ = ["ResultFile", "read_result", "read_attrs", "write_result", "write_fil
            "open_result"]
 
 
-def __getattr__(name: str) -> Any:
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module 'flexrun.io' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_attributes(__name__, _LAZY, __all__)
 
 
 if TYPE_CHECKING:  # for type checkers and IDEs: the same names, eagerly
