@@ -38,7 +38,7 @@ from flexrun.config.control import (
     merge_design,
 )
 from flexrun.registry import input_registry
-from flexrun.simulation.integrate import METHODS
+from flexrun.simulation.methods import METHODS
 from flexrun.util.suggest import did_you_mean
 from flexrun.util.text import CONTROL
 from flexrun.util.tomlvalues import MAX_DEPTH

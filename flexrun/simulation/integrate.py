@@ -28,12 +28,11 @@ from flexrun.errors import ModelError
 from flexrun.models._jit import kernels
 from flexrun.models.chain import Chain
 from flexrun.simulation.inputs import InputSignal, constant
+from flexrun.simulation.methods import ADAPTIVE_METHODS, METHODS
 from flexrun.simulation.stability import rk4_substeps
 
 __all__ = ["IntegrationResult", "integrate", "ADAPTIVE_METHODS", "METHODS"]
 
-ADAPTIVE_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
-METHODS = ("rk4",) + ADAPTIVE_METHODS
 
 Feedback = Callable[[float, np.ndarray], np.ndarray]
 
