@@ -14,6 +14,7 @@ footer names only their count and digest; the PDF metadata hold the ids too).
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
@@ -25,7 +26,7 @@ from flexrun.report.energy import energy_figures
 from flexrun.report.kinematics import kinematics_figures
 from flexrun.report.response import response_figures
 from flexrun.report.robustness import robustness_figures
-from flexrun.report.runs import assign_labels, group_runs, read_runs
+from flexrun.report.runs import assign_labels, group_runs, read_runs, sample_runs
 from flexrun.report.snapshots import snapshot_figures
 from flexrun.report.style import ReportFigure, list_named_runs, run_digest, runs_pages
 from flexrun.report.sweep import sweep_figures
@@ -35,6 +36,11 @@ __all__ = ["build_figures", "write_pdf", "write_pngs", "write_report", "DEFAULT_
 
 #: Resolution of PNG output [dots per inch].
 DEFAULT_DPI = 150
+#: A report of more runs than this lists on its runs pages only the runs its pages of time
+#: series draw (by their numbers); every run id is in the PDF's keywords.
+LIST_RUNS = 1000
+#: The kinds of page that draw time series (of a sample of the runs, in a large report).
+SERIES_KINDS = ("response", "control", "energy", "snapshots", "kinematics", "analysis")
 
 
 def build_figures(inputs: Iterable, separate: bool = False, sweep: bool | None = None,
@@ -63,6 +69,7 @@ def build_figures(inputs: Iterable, separate: bool = False, sweep: bool | None =
         In page order; each ``.figure`` is a matplotlib Figure.
     """
     runs = read_runs(inputs, store=store, notes=notes)
+    position_of = {id(r): i for i, r in enumerate(runs)}
     pages: list[ReportFigure] = []
     groups = group_runs(runs)
     for group in groups:
@@ -71,23 +78,64 @@ def build_figures(inputs: Iterable, separate: bool = False, sweep: bool | None =
                 assign_labels(group)
             else:
                 group[0].label = group[0].base_label
-        for drawn in group_runs(group, separate):
-            pages += response_figures(drawn)
-            pages += control_figures(drawn)
-            pages += energy_figures(drawn)
-            pages += snapshot_figures(drawn)
-        pages += kinematics_figures(group)     # runs that differ only in kinematics
+        # the time series of at most SAMPLE_RUNS runs of the group, said on each page;
+        # the metric pages use every run
+        sample = sample_runs(group)
+        series: list[ReportFigure] = []
+        for drawn in group_runs(sample, separate):
+            series += response_figures(drawn)
+            series += control_figures(drawn)
+            series += energy_figures(drawn)
+            series += snapshot_figures(drawn)
+        series += kinematics_figures(sample)     # runs that differ only in kinematics
+        metric: list[ReportFigure] = []
+        analysis: list[ReportFigure] = []
         if sweep is None or sweep:
-            pages += sweep_figures(group)
-            pages += robustness_figures(group)
-            pages += analysis_figures(group)
+            metric = sweep_figures(group) + robustness_figures(group)
+            analysis = analysis_figures(sample)
+        if len(sample) < len(group):
+            for page in series + analysis:
+                _note_sample(page, len(sample), len(group), position_of)
+        pages += series + metric + analysis
     for page in pages:
         list_named_runs(page.figure)
     # the paper's figures first, in its order (a stable sort keeps the rest in place)
     pages.sort(key=lambda p: (0, p.paper) if p.paper else (1, 0))
-    if len(runs) > 1:
+    if len(runs) > LIST_RUNS:   # the runs drawn, by their numbers; every id in the keywords
+        drawn_rows = {position_of[id(r)] for page in pages if page.kind in SERIES_KINDS
+                      for r in page.runs}
+        pages += runs_pages(runs, listed=sorted(drawn_rows))
+    elif len(runs) > 1:
         pages += runs_pages(runs)
     return pages
+
+
+def _note_sample(page: ReportFigure, drawn: int, of: int, position: dict[int, int]) -> None:
+    """Say on a page of time series that it draws ``drawn`` of the group's ``of`` runs
+    (:func:`~flexrun.report.runs.sample_runs`), and number the runs it names (``max: run
+    #k``) by their row on the runs page, not by their place in the sample."""
+    fig = page.figure
+
+    def row(k: int) -> int:
+        return position[id(page.runs[k - 1])] + 1
+
+    named = fig.__dict__.get("flexrun_named")
+    if named:
+        fig.flexrun_named = {row(k): label for k, label in named.items()}
+        for ax in fig.axes:   # the panel legends' "max: run #k" entries
+            legend = ax.get_legend()
+            for text in legend.get_texts() if legend is not None else ():
+                text.set_text(re.sub(r"run #(\d+)", lambda m: f"run #{row(int(m[1]))}",
+                                     text.get_text()))
+    footer = fig.texts[-1] if fig.texts else None   # the footer stays the last text
+    text = footer.get_text() if footer is not None else None
+    if footer is not None:
+        footer.remove()
+    fig.text(0.5, 0.897, f"time series of {drawn} of the {of} runs, evenly spaced in "
+             "parameter order (first and last included); the metric pages use every run",
+             ha="center", va="center", fontsize=8, color="0.3", style="italic")
+    if text is not None:
+        fig.text(0.01, 0.008, text, ha="left", va="bottom", fontsize=6, color="0.35")
 
 
 def write_pdf(pages: Sequence[ReportFigure], path: str | Path) -> Path:

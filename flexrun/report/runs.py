@@ -3,11 +3,19 @@
 A :class:`Run` wraps a :class:`~flexrun.io.hdf5.ResultFile` with what the figure builders
 need (time, number of links and modes, which joints are flexible, the config as data) and
 a label that is unique within the report.
+
+A set of more than :data:`SAMPLE_RUNS` runs (a sweep or a directory) that the store's index
+knows unchanged is read from the index: each run's attributes, config and metrics, its
+datasets only when a page draws them (:func:`sample_runs`: the pages of time series draw
+a bounded sample; the metric pages use every run), so a report of 10,000 runs does not
+read 10,000 files.
 """
 
 from __future__ import annotations
 
+import os
 import re
+from collections import Counter
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,14 +25,18 @@ import numpy as np
 
 from flexrun.errors import StoreError
 from flexrun.io.hdf5 import ResultFile, read_result
-from flexrun.io.index import whole_entries
+from flexrun.io.index import keep_configs, whole_entries
 from flexrun.io.manifest import Manifest
 from flexrun.io.store import Store, result_files
 from flexrun.util.dotted import flatten
 
 __all__ = ["Run", "column", "Factor", "Source", "read_runs", "resolve_input", "varied_factors",
            "assign_labels", "common_label", "common_words", "sweep_method", "parameter_unit",
-           "group_key", "group_runs"]
+           "group_key", "group_runs", "sample_runs", "SAMPLE_RUNS"]
+
+#: A set of more runs than this is read from the store's index (datasets on demand), and
+#: the pages of time series draw this many of them (:func:`sample_runs`).
+SAMPLE_RUNS = 200
 
 
 #: Units of config fields, by the last name of the dotted path.
@@ -260,7 +272,8 @@ def read_runs(inputs: Iterable[str | Path | ResultFile | Run], store: str | Path
     """
     notes = [] if notes is None else notes
     runs: list[Run] = []
-    seen: set[Path] = set()
+    seen: set[str] = set()
+    folders: dict[Path, str] = {}
     for item in inputs:
         if isinstance(item, Run):
             runs.append(item)
@@ -270,30 +283,77 @@ def read_runs(inputs: Iterable[str | Path | ResultFile | Run], store: str | Path
             continue
         src = resolve_input(item, store)
         notes += src.notes
-        found = []
-        indexed = whole_entries(src.files) if src.is_set else {}
+        found, parsed = [], []
+        indexed = whole_entries(src.files, config=True) if src.is_set else {}
+        lazy = len(src.files) > SAMPLE_RUNS   # datasets read when a page draws them
         for path in src.files:
-            if path.resolve() in seen:
+            real = _real(path, folders)
+            if real in seen:
                 continue
-            seen.add(path.resolve())
+            seen.add(real)
             try:
                 entry = indexed.get(path)
-                result = (ResultFile.from_entry(path, entry) if entry is not None
+                result = (ResultFile.from_entry(path, entry, lazy=lazy) if entry is not None
                           else read_result(path))
-                found.append(Run(result, swept=src.swept, sweep_id=src.sweep_id,
-                                 sweep_method=src.method))
+                run = Run(result, config=_json_config(entry), swept=src.swept,
+                          sweep_id=src.sweep_id, sweep_method=src.method)
+                if entry is not None and entry.config is None and run.config:
+                    parsed.append((path, entry, run.config))
+                found.append(run)
             except StoreError as exc:
                 if not src.is_set:
                     raise
                 notes.append(f"skipped {exc}")
+        keep_configs(parsed)   # entries of before the index kept configs: parsed once
         runs += _sorted_by_parameters(found) if src.is_set else found
-    empty = [r for r in runs if len(r.t) == 0]
-    notes += [f"skipped {r.result.path}: no data ({r.result.status})" for r in empty]
-    runs = [r for r in runs if len(r.t) > 0]
+    # an ok run has its samples (no need to read an unread one to know it)
+    empty = {id(r) for r in runs if not (_unread(r) and r.result.status == "ok")
+             and len(r.t) == 0}
+    notes += [f"skipped {r.result.path}: no data ({r.result.status})" for r in runs
+              if id(r) in empty]
+    runs = [r for r in runs if id(r) not in empty]
     if not runs:
         raise StoreError("no result with data to report")
     assign_labels(runs)
     return runs
+
+
+def _json_config(entry) -> dict[str, Any]:
+    """The parsed config an index entry keeps (``{}``: none, the run parses its file's)."""
+    cfg = None if entry is None else entry.config
+    return dict(cfg) if isinstance(cfg, dict) else {}
+
+
+def _real(path: Path, folders: dict[Path, str]) -> str:
+    """``path`` with its folder resolved (each folder once: a sweep's 10,000 files are in
+    one) and its name, or the resolved file itself when it is a link."""
+    if path.is_symlink():
+        return str(path.resolve())
+    folder = folders.get(path.parent)
+    if folder is None:
+        folder = folders[path.parent] = str(path.parent.resolve())
+    return os.path.join(folder, path.name)
+
+
+def _unread(run: Run) -> bool:
+    """Whether the run's datasets have not been read yet (an index-only run)."""
+    return getattr(run.result, "loaded", True) is False
+
+
+def sample_runs(runs: Sequence[Run], limit: int | None = None) -> list[Run]:
+    """At most ``limit`` of ``runs``, evenly spaced in their order (a sweep's runs are in
+    the order of their parameters), the first and the last included: the runs whose time
+    series the response, control, energy, snapshot, kinematics and analysis pages draw
+    when a report has more (the metric pages use every run). All of them when there are
+    no more than ``limit`` (default :data:`SAMPLE_RUNS`)."""
+    limit = SAMPLE_RUNS if limit is None else limit
+    n = len(runs)
+    if n <= limit:
+        return list(runs)
+    if limit < 2:
+        return list(runs[:limit])
+    picks = sorted({round(i * (n - 1) / (limit - 1)) for i in range(limit)})
+    return [runs[i] for i in picks]
 
 
 def _sorted_by_parameters(runs: list[Run]) -> list[Run]:
@@ -328,9 +388,37 @@ def group_runs(runs: Sequence[Run], separate: bool = False) -> list[list[Run]]:
     if separate:
         return [[r] for r in runs]
     groups: dict[tuple, list[Run]] = {}
+    by_signature: dict[tuple, tuple] = {}
     for r in runs:
-        groups.setdefault(group_key(r), []).append(r)
+        if _unread(r):   # one run read per distinct structure, not every run
+            sig = _structure_signature(r)
+            if sig not in by_signature:
+                by_signature[sig] = group_key(r)
+            key = by_signature[sig]
+        else:
+            key = group_key(r)
+        groups.setdefault(key, []).append(r)
     return list(groups.values())
+
+
+def _structure_signature(run: Run) -> tuple:
+    """The run's config without its real numbers and its name: runs whose configs differ
+    only in real numbers (masses, lengths, stiffnesses, times) have the same
+    :func:`group_key` (preset, number of links and modes, joint types, input type and a
+    reference are text, integers or the shape of the config), so only one of them needs
+    its datasets read to know it."""
+    return tuple(sorted((k, repr(v)) for k, v in _flat_config(run).items()
+                        if not isinstance(v, float) and k != "name"))
+
+
+def _flat_config(run: Run) -> dict[str, Any]:
+    """The run's config without ``sweep``, flattened (``links.0.EI``), made once per run
+    and config (the pages of a report ask for it several times)."""
+    cached = run.__dict__.get("_flat")
+    if cached is None or cached[0] is not run.config:
+        cached = (run.config, flatten({k: v for k, v in run.config.items() if k != "sweep"}))
+        run.__dict__["_flat"] = cached
+    return cached[1]
 
 
 # ---------------------------------------------------------------------------- parameters
@@ -354,7 +442,13 @@ class Factor:
 
     @property
     def numeric(self) -> bool:
-        return all(isinstance(v, int | float) and not isinstance(v, bool) for v in self.values)
+        # computed once per list of values (sorting 10,000 runs asks for it per run)
+        cached = self.__dict__.get("_numeric")
+        if cached is None or cached[0] is not self.values:
+            cached = (self.values, all(isinstance(v, int | float) and not isinstance(v, bool)
+                                       for v in self.values))
+            self.__dict__["_numeric"] = cached
+        return cached[1]
 
     def levels(self) -> list[Any]:
         """Distinct values, sorted when they can be."""
@@ -384,7 +478,7 @@ def varied_factors(runs: Sequence[Run]) -> list[Factor]:
     """
     if len(runs) < 2:
         return []
-    flat = [flatten({k: v for k, v in r.config.items() if k != "sweep"}) for r in runs]
+    flat = [_flat_config(r) for r in runs]
     keys = list(dict.fromkeys(k for f in flat for k in f))
     varying = []
     for k in keys:
@@ -454,9 +548,9 @@ def assign_labels(runs: Sequence[Run]) -> None:
         parts = [short[base[i]]] if len(distinct) > 1 else []
         parts += [_described(f.key, f.values[i], parameter_unit(f.key)) for f in factors[:3]]
         r.label = ", ".join(parts) if parts else base[i]
-    labels = [r.label for r in runs]
+    counts = Counter(r.label for r in runs)
     for r in runs:
-        if labels.count(r.label) > 1:
+        if counts[r.label] > 1:
             r.label = f"{r.label} [{r.run_id[:8]}]"
 
 
