@@ -9,12 +9,12 @@ import sys
 
 from config_cases import message_lines
 
-HEAVY = ("flexrun.run.simulate", "flexrun.run.batch", "flexrun.run.build",
-         "flexrun.controllers.composite", "flexrun.analysis.frequencies")
+HEAVY = ("numba", "scipy", "h5py", "flexrun.run.simulate", "flexrun.run.batch",
+         "flexrun.run.build", "flexrun.controllers.composite", "flexrun.analysis.frequencies")
 
 
 def test_the_sweeps_package_loads_no_simulation_module():
-    code = ("import sys\nimport flexrun.sweeps\nfrom flexrun.sweeps import run_sweep, "
+    code = ("import sys\nimport flexrun.cli.sweep\nfrom flexrun.sweeps import run_sweep, "
             f"LocalPool\nprint(' '.join(m for m in {HEAVY!r} if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
