@@ -5,9 +5,11 @@ Each figure is printed with its target and the baseline measured in the same run
 - ``small``: 256 open-loop Model III points (5 s each) and 32 composite-sp Model IV points
   (the plan, payload 0.05-0.2 kg), ``flexrun sweep -j 2`` into a fresh store, against the
   ideal n x the warm single run (``simulate`` in one process, median of 5) / 2 cores;
-  targets 1.3 x ideal + 1 s and 1.3 x ideal + 2 s. The same 256 points on a Dask
-  LocalCluster of 2 workers (``--executor dask -j 2``): within 1.5 x the local figure.
-  Also the time to the sweep's first progress line (target 2 s).
+  targets 1.3 x ideal + 1 s and 1.3 x ideal + 2 s. The warm single run repeats one point,
+  whose model and controller design come from the caches; each point of a sweep builds its
+  own, so the ratio against n x a warm run of a point never run before is printed too. The
+  same 256 points on a Dask LocalCluster of 2 workers (``--executor dask -j 2``): within
+  1.5 x the local figure. Also the time to the sweep's first progress line (target 2 s).
 - ``large``: 10,000 open-loop Model III points of 0.05 s, ``-j 2``: wall time (40 s),
   the driver's peak memory (1 GB) and that every point is a whole file; then on that
   store ``runs ls --sweep`` in a fresh process (3 s), the re-run with every point stored
@@ -108,7 +110,8 @@ def run(args: list[str], first_line: bool = False, timeout: float | None = None,
 
 
 def single_run(config: Path, override: str, repeats: int = 5) -> float:
-    """Median wall time of ``simulate`` of one point, warm, in this process [s]."""
+    """Median wall time of ``simulate`` of one point, warm, in this process [s] (the same
+    point again: its model and controller design come from the caches)."""
     from flexrun.config import load_config
     from flexrun.run.simulate import simulate
 
@@ -116,6 +119,23 @@ def single_run(config: Path, override: str, repeats: int = 5) -> float:
     simulate(cfg)
     times = []
     for _ in range(repeats):
+        t0 = time.perf_counter()
+        simulate(cfg)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def distinct_run(config: Path, key: str, lo: float, hi: float, repeats: int = 5) -> float:
+    """Median wall time of ``simulate`` of points never run before in this (warm) process
+    [s]: each builds its own model and controller design (a rest-to-rest plan for the
+    composite case), as every point of a sweep over ``key`` must."""
+    from flexrun.config import load_config
+    from flexrun.run.simulate import simulate
+
+    simulate(load_config(config, [f"{key}={lo + 0.123 * (hi - lo)!r}"]))
+    times = []
+    for k in range(repeats):
+        cfg = load_config(config, [f"{key}={lo + (k + 0.37) / (repeats + 1) * (hi - lo)!r}"])
         t0 = time.perf_counter()
         simulate(cfg)
         times.append(time.perf_counter() - t0)
@@ -139,6 +159,8 @@ def small(tmp: Path, dask: bool, roots: dict[str, Path] | None = None) -> None:
     for name, cfg, key, (lo, hi), n, plus in cases:
         t1 = single_run(cfg, f"{key}={(lo + hi) / 2}")
         ideal = n * t1 / 2
+        t_new = distinct_run(cfg, key, lo, hi)
+        ideal_new = n * t_new / 2
         param = f"{key}=linspace({lo},{hi},{n})"
         for label, root in roots.items():   # alternating checkouts, side by side
             tag = f" [{label}]" if len(roots) > 1 else ""
@@ -151,6 +173,10 @@ def small(tmp: Path, dask: bool, roots: dict[str, Path] | None = None) -> None:
                 f"1.3 x {ideal:.2f} + {plus:g} = {goal:.2f}", verdict(r["wall"], goal))
             row(f"  CPU of all its processes / 2 [s]; warm single run [s]{tag}",
                 f"{r['cpu'] / 2:.2f}; {t1:.4f}", "", "")
+            row(f"  against n x a warm run of a new point / 2 = {ideal_new:.2f} s "
+                f"({t_new:.4f} s a point){tag}", f"{r['wall'] / ideal_new:.1f}x",
+                f"1.3 x {ideal_new:.2f} + {plus:g} = {1.3 * ideal_new + plus:.2f}",
+                verdict(r["wall"], 1.3 * ideal_new + plus))
             row(f"  first progress line [s]{tag}", f"{r['first']:.2f}", "2",
                 verdict(r["first"], 2.0))
             print(f"  ({load()})", flush=True)
