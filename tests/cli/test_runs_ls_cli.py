@@ -11,20 +11,16 @@ from click.testing import CliRunner
 from flexrun.cli import main
 from flexrun.cli.runs import _column_of, _default_columns, _display, _factor_columns
 from flexrun.io.store import Store
-from flexrun.sweeps import LocalPool, build_sweep, run_sweep
+from tests.sweep_cases import run_tiny, tiny_sweep
 
 LONG = "a study label long enough that twenty-eight characters would cut it before the end"
-DATA = {"name": LONG, "preset": "III", "input": {"type": "bang-bang", "amplitude": 0.2,
-                                                 "duration": 0.1},
-        "solver": {"t_end": 0.02, "output_dt": 0.01},
-        "sweep": {"params": {"payload.mass": "0.0, 0.2, 0.1"}}}
+DATA = tiny_sweep(LONG, {"payload.mass": "0.0, 0.2, 0.1"}, duration=0.1)
 
 
 @pytest.fixture(scope="module")
 def store(tmp_path_factory):
     root = tmp_path_factory.mktemp("ls") / "st"
-    run_sweep(build_sweep(DATA, "ls.toml", sweep_id="ls"), root,
-              LocalPool(1, start_method="fork"))
+    run_tiny(root, DATA, "ls.toml", "ls")
     return root
 
 

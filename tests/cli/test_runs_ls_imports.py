@@ -11,20 +11,16 @@ import sys
 
 import pytest
 
-from flexrun.sweeps import LocalPool, build_sweep, run_sweep
+from tests.sweep_cases import run_tiny, tiny_sweep
 
 HEAVY = ("pydantic", "numba", "scipy", "h5py")
-DATA = {"name": "imports", "preset": "III",
-        "input": {"type": "bang-bang", "amplitude": 0.2, "duration": 0.01},
-        "solver": {"t_end": 0.02, "output_dt": 0.01},
-        "sweep": {"params": {"payload.mass": "0.0, 0.2, 0.1"}}}
+DATA = tiny_sweep("imports", {"payload.mass": "0.0, 0.2, 0.1"})
 
 
 @pytest.fixture(scope="module")
 def store(tmp_path_factory):
     root = tmp_path_factory.mktemp("ls-imports") / "st"
-    run_sweep(build_sweep(DATA, "imports.toml", sweep_id="imp"), root,
-              LocalPool(1, start_method="fork"))
+    run_tiny(root, DATA, "imports.toml", "imp")
     return root
 
 

@@ -22,11 +22,9 @@ from flexrun.io.store import Store, open_result
 from flexrun.sweeps import LocalPool, build_sweep, run_sweep
 from flexrun.util.tomlvalues import parse_stored_config
 from tests.config_cases import run as invoke
+from tests.sweep_cases import tiny_sweep
 
-DATA = {"name": "harden", "preset": "III",
-        "input": {"type": "bang-bang", "amplitude": 0.2, "duration": 0.1},
-        "solver": {"t_end": 0.02, "output_dt": 0.01},
-        "sweep": {"params": {"payload.mass": "0.0, 0.2, 0.4"}}}
+DATA = tiny_sweep("harden", {"payload.mass": "0.0, 0.2, 0.4"}, duration=0.1)
 
 
 @pytest.fixture(scope="module")

@@ -10,20 +10,16 @@ import pytest
 
 import flexrun.compare.matching as matching
 from flexrun.compare.matching import SAME_FILE, compare_paths
-from flexrun.sweeps import LocalPool, build_sweep, run_sweep
+from tests.sweep_cases import run_tiny, tiny_sweep
 
-DATA = {"name": "same", "preset": "III",
-        "input": {"type": "bang-bang", "amplitude": 0.2, "duration": 0.01},
-        "solver": {"t_end": 0.02, "output_dt": 0.01},
-        "sweep": {"params": {"payload.mass": "0.0, 0.2, 0.1"}}}
+DATA = tiny_sweep("same", {"payload.mass": "0.0, 0.2, 0.1"})
 
 
 @pytest.fixture(scope="module")
 def store(tmp_path_factory):
     root = tmp_path_factory.mktemp("same") / "st"
     for sid in ("one", "two"):            # the second finds every point in the store
-        run_sweep(build_sweep(DATA, "same.toml", sweep_id=sid), root,
-                  LocalPool(1, start_method="fork"))
+        run_tiny(root, DATA, "same.toml", sid)
     return root
 
 

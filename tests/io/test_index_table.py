@@ -13,19 +13,15 @@ import pytest
 
 from flexrun.io.index import INDEX_NAME, _decode_column
 from flexrun.io.store import Store
-from flexrun.sweeps import LocalPool, build_sweep, run_sweep
+from tests.sweep_cases import run_tiny, tiny_sweep
 
-DATA = {"name": "table", "preset": "III",
-        "input": {"type": "bang-bang", "amplitude": 0.2, "duration": 0.01},
-        "solver": {"t_end": 0.02, "output_dt": 0.01},
-        "sweep": {"params": {"payload.mass": "0.0, 0.2, 0.1", "links.0.EI": "1.0, 1.5"}}}
+DATA = tiny_sweep("table", {"payload.mass": "0.0, 0.2, 0.1", "links.0.EI": "1.0, 1.5"})
 
 
 @pytest.fixture(scope="module")
 def store(tmp_path_factory):
     root = tmp_path_factory.mktemp("table") / "st"
-    run_sweep(build_sweep(DATA, "table.toml", sweep_id="tab"), root,
-              LocalPool(1, start_method="fork"))
+    run_tiny(root, DATA, "table.toml", "tab")
     return root
 
 

@@ -10,11 +10,9 @@ from click.testing import CliRunner
 
 from flexrun.cli import main
 from flexrun.sweeps import LocalPool, build_sweep, run_sweep
+from tests.sweep_cases import tiny_sweep
 
-DATA = {"name": "runs test", "preset": "III",
-        "input": {"type": "bang-bang", "amplitude": 0.2, "duration": 0.1},
-        "solver": {"t_end": 0.05, "output_dt": 0.01},
-        "sweep": {"params": {"payload.mass": "0.0, 0.2, 0.4"}}}
+DATA = tiny_sweep("runs test", {"payload.mass": "0.0, 0.2, 0.4"}, duration=0.1, t_end=0.05)
 
 
 @pytest.fixture(scope="module")
