@@ -26,9 +26,15 @@ from flexrun.report.energy import energy_figures
 from flexrun.report.kinematics import kinematics_figures
 from flexrun.report.response import response_figures
 from flexrun.report.robustness import robustness_figures
-from flexrun.report.runs import assign_labels, group_runs, read_runs, sample_runs
+from flexrun.report.runs import Run, assign_labels, group_runs, read_runs, sample_runs
 from flexrun.report.snapshots import snapshot_figures
-from flexrun.report.style import ReportFigure, list_named_runs, run_digest, runs_pages
+from flexrun.report.style import (
+    ReportFigure,
+    footer_text,
+    list_named_runs,
+    run_digest,
+    runs_pages,
+)
 from flexrun.report.sweep import sweep_figures
 from flexrun.version import __version__
 
@@ -95,7 +101,7 @@ def build_figures(inputs: Iterable, separate: bool = False, sweep: bool | None =
             analysis = analysis_figures(sample)
         if len(sample) < len(group):
             for page in series + analysis:
-                _note_sample(page, len(sample), len(group), position_of)
+                _note_sample(page, len(sample), group, position_of)
         pages += series + metric + analysis
     for page in pages:
         list_named_runs(page.figure)
@@ -110,11 +116,15 @@ def build_figures(inputs: Iterable, separate: bool = False, sweep: bool | None =
     return pages
 
 
-def _note_sample(page: ReportFigure, drawn: int, of: int, position: dict[int, int]) -> None:
-    """Say on a page of time series that it draws ``drawn`` of the group's ``of`` runs
-    (:func:`~flexrun.report.runs.sample_runs`), and number the runs it names (``max: run
-    #k``) by their row on the runs page, not by their place in the sample."""
+def _note_sample(page: ReportFigure, drawn: int, group: Sequence[Run],
+                 position: dict[int, int]) -> None:
+    """Say on a page of time series that it draws ``drawn`` of the group's runs
+    (:func:`~flexrun.report.runs.sample_runs`): in its title (``(200 of 300 runs)``) and its
+    footer, which describes the whole group (its count and digest).
+    Number the runs it names (``max: run #k``) by their row on the runs page, not by their
+    place in the sample."""
     fig = page.figure
+    of = len(group)
 
     def row(k: int) -> int:
         return position[id(page.runs[k - 1])] + 1
@@ -127,15 +137,16 @@ def _note_sample(page: ReportFigure, drawn: int, of: int, position: dict[int, in
             for text in legend.get_texts() if legend is not None else ():
                 text.set_text(re.sub(r"run #(\d+)", lambda m: f"run #{row(int(m[1]))}",
                                      text.get_text()))
+    title = fig._suptitle
+    if title is not None:
+        title.set_text(re.sub(rf"\({drawn} runs\)", f"({drawn} of {of} runs)",
+                              title.get_text()))
     footer = fig.texts[-1] if fig.texts else None   # the footer stays the last text
-    text = footer.get_text() if footer is not None else None
     if footer is not None:
         footer.remove()
-    fig.text(0.5, 0.897, f"time series of {drawn} of the {of} runs, evenly spaced in "
-             "parameter order (first and last included); the metric pages use every run",
-             ha="center", va="center", fontsize=8, color="0.3", style="italic")
-    if text is not None:
-        fig.text(0.01, 0.008, text, ha="left", va="bottom", fontsize=6, color="0.35")
+        fig.text(0.01, 0.008, f"{footer_text(group)} | time series of {drawn} of the {of} "
+                 "runs, evenly spaced in parameter order; the metric pages use every run",
+                 ha="left", va="bottom", fontsize=6, color="0.35")
 
 
 def write_pdf(pages: Sequence[ReportFigure], path: str | Path) -> Path:
