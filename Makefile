@@ -43,9 +43,11 @@ demo: install
 	$(PY) -m flexrun report results/physics -o results/physics_report.pdf
 
 # worksteal: a worker that runs out of tests takes queued ones from the other (the suite's
-# tests range from milliseconds to a minute); tests/conftest.py puts the longest modules first
+# tests range from milliseconds to a minute); tests/conftest.py puts the longest modules first.
+# PYTHONDONTWRITEBYTECODE emptied: the suite's many flexrun subprocesses (and the second
+# pytest worker) reuse the bytecode the first compiled instead of compiling flexrun again
 test: $(TEST_DEPS)
-	MPLBACKEND=Agg $(PY) -m pytest -q -n $(JOBS) $(if $(filter 0,$(JOBS)),,--dist worksteal)
+	PYTHONDONTWRITEBYTECODE= MPLBACKEND=Agg $(PY) -m pytest -q -n $(JOBS) $(if $(filter 0,$(JOBS)),,--dist worksteal)
 
 bench:
 	$(PY) benchmarks/run.py
