@@ -46,16 +46,19 @@ def run(*args) -> Result:
     return CliRunner().invoke(main, [str(a) for a in args])
 
 
-#: numba's announcement of a kernel it compiles (flexrun/models/compilation.py): progress a
-#: cold kernel cache prints before the work, not part of any message under test.
-_COMPILING = re.compile(r"^compiling .+; once per structure$")
+#: Progress, not part of any message under test: numba's announcement of a kernel it
+#: compiles (flexrun/models/compilation.py, printed before the work on a cold kernel cache)
+#: and a sweep's timed progress lines (``[  0.0 s] building the N points of FILE ...``,
+#: flexrun/cli/sweep.py, printed as soon as the sweep's size is known).
+_PROGRESS = re.compile(r"^(compiling .+; once per structure|\[\s*\d+\.\d s\] .+)$")
 
 
 def message_lines(text: str) -> list[str]:
-    """The non-empty lines of a command's output, stripped, without compile announcements
-    (so that "one line" holds whether or not the kernel cache was warm)."""
+    """The non-empty lines of a command's output, stripped, without progress lines (so that
+    "one line" holds whether or not the kernel cache was warm, and for a sweep after its
+    first progress line)."""
     return [ln.strip() for ln in text.splitlines()
-            if ln.strip() and not _COMPILING.match(ln.strip())]
+            if ln.strip() and not _PROGRESS.match(ln.strip())]
 
 
 def assert_refused(config, settings, store, field: str) -> None:
