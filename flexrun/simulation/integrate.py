@@ -37,6 +37,34 @@ __all__ = ["IntegrationResult", "integrate", "ADAPTIVE_METHODS", "METHODS"]
 Feedback = Callable[[float, np.ndarray], np.ndarray]
 
 
+def signal_and_grid(n: int, signal: InputSignal | None, t_end: float, dt: float,
+                    t_out: np.ndarray | None) -> tuple[InputSignal, np.ndarray]:
+    """The torque signal (zero torques when none is given) and the output times of a run.
+
+    Parameters
+    ----------
+    n : int
+        Number of joint torques.
+    signal : InputSignal or None
+    t_end, dt : float
+        End time and step [s].
+    t_out : ndarray or None
+        Output times [s]; default every ``dt`` from 0 to ``t_end`` (the last one clipped).
+
+    Returns
+    -------
+    signal : InputSignal
+    t_out : ndarray, shape (N,)
+    """
+    signal = signal or InputSignal(tuple())
+    if signal.n == 0:
+        signal = constant(n, 0.0)
+    if t_out is None:
+        t_out = np.arange(int(round(t_end / dt)) + 1) * dt
+        t_out[-1] = min(t_out[-1], t_end)
+    return signal, np.asarray(t_out, dtype=float)
+
+
 @dataclass
 class IntegrationResult:
     """States on the output grid, with diagnostics (in the manner of scipy's OdeResult).
@@ -132,14 +160,7 @@ def integrate(chain: Chain, x0: np.ndarray, t_end: float, *, method: str = "rk4"
     if method not in METHODS:
         raise ModelError(f"unknown solver method {method!r}; expected one of {METHODS}")
     n = chain.n
-    signal = signal or InputSignal(tuple())
-    if signal.n == 0:
-        signal = constant(n, 0.0)
-    if t_out is None:
-        n_out = int(round(t_end / dt))
-        t_out = np.arange(n_out + 1) * dt
-        t_out[-1] = min(t_out[-1], t_end)
-    t_out = np.asarray(t_out, dtype=float)
+    signal, t_out = signal_and_grid(n, signal, t_end, dt, t_out)
     x0 = np.ascontiguousarray(x0, dtype=float)
     start = time.perf_counter()
     flat = None if applied is None else applied.flat(chain)

@@ -23,13 +23,14 @@ from flexrun.models._jit import kernels as _mk
 from flexrun.models.chain import Chain
 from flexrun.models.prescribed import kernels as _pk
 from flexrun.models.prescribed import prescription
-from flexrun.simulation.inputs import InputSignal, Quintic, constant
+from flexrun.simulation.inputs import InputSignal, Quintic
 from flexrun.simulation.integrate import (
     ADAPTIVE_METHODS,
     IntegrationResult,
     _adaptive,
     _failure_message,
     _whole_steps,
+    signal_and_grid,
 )
 from flexrun.simulation.stability import rk4_substeps
 
@@ -276,13 +277,7 @@ def integrate_prescribed(chain: Chain, x0: np.ndarray, t_end: float, motion: Mot
     if method != "rk4" and method not in ADAPTIVE_METHODS:
         raise ModelError(f"unknown solver method {method!r}")
     n = chain.n
-    signal = signal or InputSignal(tuple())
-    if signal.n == 0:
-        signal = constant(n, 0.0)
-    if t_out is None:
-        t_out = np.arange(int(round(t_end / dt)) + 1) * dt
-        t_out[-1] = min(t_out[-1], t_end)
-    t_out = np.asarray(t_out, dtype=float)
+    signal, t_out = signal_and_grid(n, signal, t_end, dt, t_out)
     P = chain.kernel_params
     pi = prescription(P, motion.joints)
     x0 = motion.start(chain, x0)
