@@ -7,8 +7,12 @@ appends one tab-separated line per test phase to ``path``::
     nodeid  phase  wall_s  cpu_self_s  cpu_children_s  worker
 
 ``cpu_self_s`` is the process's user+system time (``resource.RUSAGE_SELF``) over the phase,
-``cpu_children_s`` that of the subprocesses it waited for in the phase
-(``RUSAGE_CHILDREN``). Fixtures of a wider scope are charged to the phase of the test that
+``cpu_children_s`` that of its subprocesses in the phase: those it waited for
+(``RUSAGE_CHILDREN``) plus the change in the CPU of the live descendants, each with the
+children it reaped (psutil). The second part counts what a wait of this process never
+sees: a multiprocessing forkserver (the sweep runner's start method under xdist, whose
+worker threads make ``fork`` unsafe) forks and reaps the sweep's workers itself and is
+never waited for. Fixtures of a wider scope are charged to the phase of the test that
 built them. A line ``<collection>`` gives the process's CPU up to the first test.
 ``python tests/cpu_table.py path [N]`` sums the phases per test and per module and prints
 the N largest.
@@ -22,12 +26,25 @@ import sys
 import time
 from collections import defaultdict
 
+import psutil
 import pytest
 
 
 def _cpu(who: int) -> float:
     usage = resource.getrusage(who)
     return usage.ru_utime + usage.ru_stime
+
+
+def _tree() -> float:
+    """CPU of the live descendants of this process, with what each has reaped."""
+    total = 0.0
+    for child in psutil.Process().children(recursive=True):
+        try:
+            t = child.cpu_times()
+        except psutil.Error:  # gone meanwhile (its CPU is then its parent's)
+            continue
+        total += t.user + t.system + t.children_user + t.children_system
+    return total
 
 
 def _write(line: str) -> None:
@@ -42,12 +59,12 @@ _STARTED = [False]
 
 
 def _phase(item: pytest.Item, phase: str):
-    wall, own, kids = time.perf_counter(), _cpu(resource.RUSAGE_SELF), _cpu(
-        resource.RUSAGE_CHILDREN)
+    wall, own = time.perf_counter(), _cpu(resource.RUSAGE_SELF)
+    kids = _cpu(resource.RUSAGE_CHILDREN) + _tree()
     yield
+    kids = _cpu(resource.RUSAGE_CHILDREN) + _tree() - kids
     _write("\t".join((item.nodeid, phase, f"{time.perf_counter() - wall:.3f}",
-                      f"{_cpu(resource.RUSAGE_SELF) - own:.3f}",
-                      f"{_cpu(resource.RUSAGE_CHILDREN) - kids:.3f}", _WORKER)))
+                      f"{_cpu(resource.RUSAGE_SELF) - own:.3f}", f"{kids:.3f}", _WORKER)))
 
 
 @pytest.hookimpl(wrapper=True)

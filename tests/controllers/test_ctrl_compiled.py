@@ -24,6 +24,12 @@ SHIPPED = sorted(str(p.relative_to(REPO)) for p in (REPO / "experiments" / "pape
 
 TOL = 1e-10
 
+#: Shipped cases compared over a shorter horizon than they ship with: the three-link chain
+#: needs RK4 at 0.1 ms, so its Python loop costs 13 s of CPU over the shipped 4 s. Its plan
+#: ends at 2.0 s (t_d 1.5 s + path_extend 0.5 s); 2.5 s runs every phase of the law (the
+#: plan, its end, the hold after it), and after that the same steps repeat.
+HORIZON = {"experiments/examples/three_link_composite.toml": ["solver.t_end=2.5"]}
+
 
 def _worst(a, b) -> tuple[float, str]:
     """Largest difference of two runs, relative to each series' range."""
@@ -51,7 +57,7 @@ def _both(path, overrides=()):
 
 @pytest.mark.parametrize("path", SHIPPED)
 def test_shipped_case_compiled_equals_python(path):
-    fast, slow = _both(path)
+    fast, slow = _both(path, HORIZON.get(path, ()))
     assert fast.ok and slow.ok
     np.testing.assert_array_equal(fast.time, slow.time)
     worst, where = _worst(fast, slow)
@@ -62,10 +68,13 @@ def test_shipped_case_compiled_equals_python(path):
 
 
 VARIANTS = {
+    # both torques saturate until 1.84 s, the reference ends at 2 s: 3 s of the shipped 5 s
+    # run in and out of saturation and hold after the end (the law at every RK4 stage in
+    # Python costs 7 s of CPU over 5 s)
     "composite quintic, continuous, saturated": (
         "experiments/paper/model4_composite.toml",
         ['controller.path="reference"', 'controller.sampling="continuous"',
-         "controller.saturation=[3.0, 1.0]"]),
+         "controller.saturation=[3.0, 1.0]", "solver.t_end=3.0"]),
     "composite plan, saturated": (
         "experiments/paper/model4_composite.toml", ["controller.saturation=[4.0, 3.0]"]),
     "composite plan, trajectory schedule, continuous": (

@@ -94,6 +94,25 @@ def _overlap(a, b, tol=0.5) -> bool:
                                                           > tol)
 
 
+def _figure_tightbbox(fig, renderer, panels):
+    """``fig.get_tightbbox(renderer)`` (inches) from the panels' extents already taken.
+
+    matplotlib's own takes every panel's extent again (their tick placement is most of the
+    cost of a page check); this is its union with those extents given, artist for artist
+    the same: the figure's other visible children in the layout, then the visible panels,
+    the empty and non-finite boxes left out."""
+    from matplotlib.transforms import Bbox, TransformedBbox
+
+    boxes = [a.get_tightbbox(renderer) for a in fig.get_children()
+             if a not in fig.axes and a.get_visible() and a.get_in_layout()]
+    boxes += [box for ax, box in zip(fig.axes, panels, strict=True) if ax.get_visible()]
+    boxes = [b for b in boxes if b is not None and np.isfinite(b.width)
+             and np.isfinite(b.height) and (b.width != 0 or b.height != 0)]
+    if not boxes:
+        return fig.bbox_inches
+    return TransformedBbox(Bbox.union(boxes), fig.dpi_scale_trans.inverted())
+
+
 def check_page(page) -> None:
     fig = page.figure
     r = _renderer(fig)
@@ -105,7 +124,8 @@ def check_page(page) -> None:
     # every text: figure texts, titles, axis labels, legend entries, tick labels drawn
     for t in _texts(fig):
         assert _inside(t.get_window_extent(r), frame), (page.name, t.get_text()[:60])
-    tight = fig.get_tightbbox(r)            # inches; includes the tick labels drawn
+    panels = [ax.get_tightbbox(r) for ax in fig.axes]   # each panel's extent, once a page
+    tight = _figure_tightbbox(fig, r, panels)  # inches; includes the tick labels drawn
     assert _inside(tight, fig.bbox_inches, tol=0.02), (page.name, tight, fig.bbox_inches)
     legends = list(fig.legends) + [ax.get_legend() for ax in fig.axes if ax.get_legend()]
     for leg in legends:
@@ -123,8 +143,7 @@ def check_page(page) -> None:
                 assert not _overlap(box, other.get_window_extent(r)), (page.name,
                                                                       "legends overlap")
     # the page's own texts (title, subtitle, notes, footer) stay clear of every panel,
-    # its tick labels and axis labels included (each panel's extent computed once)
-    panels = [ax.get_tightbbox(r) for ax in fig.axes]
+    # its tick labels and axis labels included
     for t in fig.texts + ([fig._suptitle] if fig._suptitle else []):
         if not t.get_text().strip():
             continue
