@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from flexrun.analysis._lapack import lu_factor, lu_solve
 from flexrun.analysis.linearize import linear_model, rest_coordinates
 from flexrun.analysis.transfer import invariant_zeros, minimal_realization, sort_complex
 from flexrun.controllers.linear import controller_gain
@@ -123,9 +124,9 @@ class ClosedLoop:
 def _response(A: np.ndarray, b: np.ndarray, c: np.ndarray, w: float
               ) -> tuple[complex, complex]:
     """``G(j w) = c (j w I - A)^-1 b`` and its derivative ``dG/dw = -j c (j w I - A)^-2 b``."""
-    lu = scipy.linalg.lu_factor(1j * w * np.eye(A.shape[0]) - A, check_finite=False)
-    x = scipy.linalg.lu_solve(lu, b.astype(complex), check_finite=False)
-    y = scipy.linalg.lu_solve(lu, x, check_finite=False)
+    lu = lu_factor(1j * w * np.eye(A.shape[0]) - A)
+    x = lu_solve(lu, b.astype(complex))
+    y = lu_solve(lu, x)
     return complex(c @ x), complex(-1j * (c @ y))
 
 

@@ -21,6 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from flexrun.analysis._lapack import norm2, orth_columns
+
 __all__ = ["TransferAnalysis", "minimal_realization", "invariant_zeros", "analyze_pair",
            "mechanical_pair", "relative_degree", "transfer",
            "sort_complex", "RANK_TOL", "NMP_TOL"]
@@ -66,23 +68,22 @@ def sort_complex(z: np.ndarray) -> np.ndarray:
 def _orth(W: np.ndarray, tol: float) -> np.ndarray:
     if W.size == 0:
         return W
-    U, sv, _ = np.linalg.svd(W, full_matrices=False)
-    return U[:, sv > tol]
+    return orth_columns(W, tol)
 
 
 def _controllable(A: np.ndarray, B: np.ndarray, C: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Restriction of ``(A, B, C)`` to the controllable subspace (orthonormal basis)."""
     n = A.shape[0]
-    scale = max(np.linalg.norm(A, 2), 1e-300)
-    U = _orth(B, RANK_TOL * max(np.linalg.norm(B, 2), 1e-300))
+    scale = max(norm2(A), 1e-300)
+    U = _orth(B, RANK_TOL * max(norm2(B), 1e-300))
     last = U
     while U.shape[1] < n and last.shape[1]:
         W = A @ last
         for _ in range(2):                       # re-orthogonalise once for accuracy
             W = W - U @ (U.T @ W)
         last = _orth(W, RANK_TOL * scale)
-        U = np.hstack([U, last])
+        U = np.concatenate([U, last], axis=1)
     return U.T @ A @ U, U.T @ B, C @ U
 
 
