@@ -50,6 +50,7 @@ import numpy as np
 from numpy.polynomial import Polynomial
 from numpy.polynomial.legendre import Legendre
 
+from flexrun.controllers._plan_kernels import kernels as plan_kernels
 from flexrun.models._jit import kernels
 
 __all__ = ["PlannedPath", "plan_rest_to_rest", "path_basis", "elastic_motion"]
@@ -232,18 +233,22 @@ def _clamped_modes(chain, lay: _Layout, theta_f: np.ndarray):
 
 
 def _final_sensitivity(chain, lay: _Layout, theta_f: np.ndarray, t_half: np.ndarray,
-                       inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                       phi2: np.ndarray, clamped=None
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The modal rows linearised with the hubs clamped at ``theta_f``: final states for
     given link-acceleration histories, and the map to normal-mode energy coordinates.
 
     Parameters
     ----------
-    inputs : ndarray, shape (2 N + 1, n, k)
-        k histories of the link accelerations on ``t_half`` [rad/s^2].
+    phi2 : ndarray, shape (2 N + 1, m)
+        The m correction functions' accelerations on ``t_half`` [rad/s^2]; history
+        ``i m + k`` moves link i along function k, the other links not at all.
+    clamped : tuple, optional
+        :func:`_clamped_modes` at ``theta_f``, when the caller has it.
 
     Returns
     -------
-    X : ndarray, shape (2 n_q, k)
+    X : ndarray, shape (2 n_q, n m)
         ``(q, q_dot)`` at the end of ``t_half`` for each history, from rest.
     L : ndarray, shape (2 n_q, 2 n_q)
         Rows ``(omega_k eta_k, eta_dot_k)`` of the normal modes, slowest first, so that
@@ -251,7 +256,7 @@ def _final_sensitivity(chain, lay: _Layout, theta_f: np.ndarray, t_half: np.ndar
     omega : ndarray, shape (n_q,)
         Their frequencies [rad/s], ascending.
     """
-    M0, A, om, Phi = _clamped_modes(chain, lay, theta_f)
+    M0, A, om, Phi = clamped if clamped is not None else _clamped_modes(chain, lay, theta_f)
     iq = lay.i_q
     Mqq = M0[np.ix_(iq, iq)]
     nq = len(iq)
@@ -261,12 +266,29 @@ def _final_sensitivity(chain, lay: _Layout, theta_f: np.ndarray, t_half: np.ndar
     lam, V = np.linalg.eig(A)
     Vi_B = np.linalg.solve(V, Bu.astype(complex))
     kern = np.exp(np.outer(t_half[-1] - t_half, lam)) * _simpson_weights(t_half)[:, None]
-    X = np.real(V @ np.einsum("sm,mn,snk->mk", kern, Vi_B, inputs))
+    X = np.real(V @ _quadrature(kern, Vi_B, phi2))
     to_eta = Phi.T @ Mqq                             # eta = Phi^T M_qq q
     L = np.zeros((2 * nq, 2 * nq))
     L[0::2, :nq] = om[:, None] * to_eta
     L[1::2, nq:] = to_eta
     return X, L, om
+
+
+def _quadrature(kern: np.ndarray, Vi_B: np.ndarray, phi2: np.ndarray) -> np.ndarray:
+    """``einsum("sm,mn,snk->mk", kern, Vi_B, inputs)`` for the block inputs of
+    :func:`_final_sensitivity` (link n's histories on its own m columns), shape
+    (2 n_q, n m): compiled without the zero blocks, the same sums in the same order
+    (:mod:`flexrun.controllers._plan_kernels`); through einsum when a term is not finite."""
+    n, m = Vi_B.shape[1], phi2.shape[1]
+    if np.isfinite(kern).all() and np.isfinite(Vi_B).all():
+        out = np.empty((kern.shape[1], n * m), complex)
+        plan_kernels.final_sums(np.ascontiguousarray(kern), np.ascontiguousarray(Vi_B),
+                                np.ascontiguousarray(phi2, dtype=float), out)
+        return out
+    inputs = np.zeros((len(phi2), n, n * m))         # column i m + k: a[i, k]
+    for i in range(n):
+        inputs[:, i, i * m:(i + 1) * m] = phi2
+    return np.einsum("sm,mn,snk->mk", kern, Vi_B, inputs)
 
 
 def plan_rest_to_rest(chain, reference, *, extend: float = 0.5, n_basis: int = 8,
@@ -330,7 +352,8 @@ def plan_rest_to_rest(chain, reference, *, extend: float = 0.5, n_basis: int = 8
     # RK4 substeps: the clamped modal rows are stiffer than the free chain (and modal
     # damping of light modes gives large real eigenvalues); |lambda| h <= 2 keeps them in
     # RK4's stability region (2.78 on the real axis, 2.83 on the imaginary) with a margin
-    lam_max = float(np.max(np.abs(np.linalg.eigvals(_clamped_modes(chain, lay, theta_f)[1]))))
+    clamped = _clamped_modes(chain, lay, theta_f)
+    lam_max = float(np.max(np.abs(np.linalg.eigvals(clamped[1]))))
     sub = max(1, int(np.ceil(T / N * lam_max / 2.0 - 1e-9)))
     t_half = np.linspace(0.0, T, 2 * N * sub + 1)    # RK4 midpoints included
     s = t_half / T
@@ -347,10 +370,8 @@ def plan_rest_to_rest(chain, reference, *, extend: float = 0.5, n_basis: int = 8
     c0 = base[0] - theta_d                           # the base path's deviation
     c0_dd = base[2] - acc_d
 
-    inputs = np.zeros((len(t_half), n, n * n_basis))  # column i m + k: a[i, k]
-    for i in range(n):
-        inputs[:, i, i * n_basis:(i + 1) * n_basis] = phi[2]
-    X, L, om = _final_sensitivity(chain, lay, theta_d[-1], t_half, inputs)
+    X, L, om = _final_sensitivity(chain, lay, theta_d[-1], t_half, phi[2],
+                                  clamped if np.array_equal(theta_d[-1], theta_f) else None)
     L = L[:2 * n_rest]
     G = L @ X                                        # Jacobian of the residual g in a
     w = _simpson_weights(t_half)
