@@ -170,6 +170,14 @@ class CompositeSP(ComputedTorque):
             (fast_subsystem(model, self._design_configuration(t), c) for t in times),
             self.gains, strict=True)])                    # (k, 2 n_e)
 
+    def _tracked_reference(self, reference):
+        """None with a planned path (``__init__`` puts the plan's
+        :class:`~flexrun.controllers.reference.PlannedReference` in its place: the table
+        along the reference would be made for nothing); the reference's table otherwise."""
+        if self.opts.get("path") == "rest-to-rest":
+            return None
+        return super()._tracked_reference(reference)
+
     # ----------------------------------------------------------------- design
     @property
     def k_c(self) -> float:

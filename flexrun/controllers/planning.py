@@ -152,6 +152,28 @@ def path_basis(m: int, s: np.ndarray, order: int = 3) -> np.ndarray:
     return out.copy()
 
 
+#: The base path's S(s) and its derivatives, by the points.
+_NONICS: dict[bytes, tuple[np.ndarray, ...]] = {}
+
+
+def _nonic(s: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``S(s) = 126 s^5 - 420 s^6 + 540 s^7 - 315 s^8 + 70 s^9`` and its first three
+    derivatives in s at the points s (the base path's shape; kept for the last 8 grids, which
+    the plans of a sweep share). Read-only arrays."""
+    key = s.tobytes()
+    hit = _NONICS.get(key)
+    if hit is not None:
+        return hit
+    nonic = Polynomial([0, 0, 0, 0, 0, 126, -420, 540, -315, 70])
+    out = tuple(nonic.deriv(d)(s) for d in range(4))
+    for a in out:
+        a.flags.writeable = False
+    if len(_NONICS) >= 8:
+        _NONICS.pop(next(iter(_NONICS)))
+    _NONICS[key] = out
+    return out
+
+
 class _Layout:
     """Index arrays of the chain's coordinates used by the planner."""
 
@@ -365,8 +387,7 @@ def plan_rest_to_rest(chain, reference, *, extend: float = 0.5, n_basis: int = 8
         return hit
     start, span = theta_d[0], theta_d[-1] - theta_d[0]
     phi = [b / T**d for d, b in enumerate(path_basis(n_basis, s))]   # d-th derivative in t
-    nonic = Polynomial([0, 0, 0, 0, 0, 126, -420, 540, -315, 70])
-    base = [start * (d == 0) + np.outer(nonic.deriv(d)(s), span) / T**d for d in range(4)]
+    base = [start * (d == 0) + np.outer(S_d, span) / T**d for d, S_d in enumerate(_nonic(s))]
     c0 = base[0] - theta_d                           # the base path's deviation
     c0_dd = base[2] - acc_d
 

@@ -57,11 +57,16 @@ class TrackingController(Controller):
         self.flex = np.nonzero(chain.flexible)[0]
         self.coords: ElasticCoordinates = elastic_coordinates(chain)
         self.slow = SlowModel(chain)
-        self.ref = Reference(reference, self.slow)
+        self.ref = self._tracked_reference(reference)
         c = self.coords
         self._S_z = np.zeros((2 * c.n_e, chain.n_state))     # z = S_z x
         self._S_z[:c.n_e, :nd] = c.S
         self._S_z[c.n_e:, nd:2 * nd] = c.S
+
+    def _tracked_reference(self, reference):
+        """The precomputed reference the controller tracks (:class:`Reference`); called once
+        by ``__init__`` with ``self.opts`` and ``self.slow`` set."""
+        return Reference(reference, self.slow)
 
     @classmethod
     def from_options(cls, model, options: dict[str, Any], reference=None) -> Controller:
