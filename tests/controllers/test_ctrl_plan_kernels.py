@@ -73,3 +73,50 @@ def test_every_function_is_a_marked_kernel():
     assert marked(_plan_kernels, "kernel") == ("final_sums",)
     if _plan_kernels.kernels is not _plan_kernels:        # numba present and on
         assert hasattr(_plan_kernels.kernels.final_sums, "py_func")
+
+
+def _einsum_sensitivity(chain, theta_f, t_half, phi2):
+    """The first Jacobian's final states the einsum way (the planner before the kernel)."""
+    lay = planning._Layout(chain)
+    M0, A, _, _ = planning._clamped_modes(chain, lay, theta_f)
+    iq = lay.i_q
+    nq = len(iq)
+    Bu = np.zeros((2 * nq, lay.n))
+    Bu[nq:] = -np.linalg.solve(M0[np.ix_(iq, iq)], M0[np.ix_(iq, lay.i_theta)])
+    lam, V = np.linalg.eig(A)
+    Vi_B = np.linalg.solve(V, Bu.astype(complex))
+    kern = (np.exp(np.outer(t_half[-1] - t_half, lam))
+            * planning._simpson_weights(t_half)[:, None])
+    return np.real(V @ _einsum(kern, Vi_B, phi2))
+
+
+@pytest.mark.parametrize("chain_name", ["model4", "model3"])
+def test_the_planners_sensitivity_is_the_einsums(chain_name, request, quintic):
+    chain = request.getfixturevalue(chain_name)
+    T, m = quintic.t_d + 0.5, 8
+    t_half = np.linspace(0.0, T, 2 * 2500 + 1)
+    phi2 = planning.path_basis(m, t_half / T)[2] / T**2
+    theta_f = np.asarray(quintic(np.array([T]))[0][0], float)
+    X, _, _ = planning._final_sensitivity(chain, planning._Layout(chain), theta_f, t_half,
+                                          phi2)
+    assert np.array_equal(X, _einsum_sensitivity(chain, theta_f, t_half, phi2))
+
+
+def test_a_planned_composite_builds_no_reference_table(model4, quintic, monkeypatch):
+    """With path = "rest-to-rest" the slow part tracks the plan: the table along the
+    reference (TrackingController's Reference) is not made; with the reference it is."""
+    from flexrun.controllers import reference, tracking
+    from flexrun.controllers.composite import CompositeSP
+
+    made = []
+
+    class Counting(reference.Reference):
+        def __init__(self, *args, **kwargs):
+            made.append(1)
+            super().__init__(*args, **kwargs)
+
+    monkeypatch.setattr(tracking, "Reference", Counting)
+    planned = CompositeSP(model4, quintic, path="rest-to-rest", path_modes=2)
+    assert isinstance(planned.ref, reference.PlannedReference) and made == []
+    tracked = CompositeSP(model4, quintic)
+    assert isinstance(tracked.ref, Counting) and made == [1]
