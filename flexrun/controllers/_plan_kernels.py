@@ -17,7 +17,8 @@ finite ``kern`` and ``VB`` (the caller checks) the result is numpy's, bit for bi
 (``tests/controllers/test_ctrl_plan_kernels.py`` compares them over many shapes).
 
 Marked ``@kernel`` and compiled with :func:`flexrun.models._compile.compile_marked` (with
-``FLEXRUN_JIT=0`` or without numba the Python function runs, slowly but the same). It calls
+``FLEXRUN_JIT=0`` or without numba the planner takes the einsum, whose numbers these are;
+the Python function is the same loops, for the tests). It calls
 no other compiled function, so its on-disk cache cannot go stale when another module
 changes.
 """
@@ -30,7 +31,7 @@ import numpy as np
 
 from flexrun.models._compile import compile_marked, kernel
 
-__all__ = ["kernels", "final_sums"]
+__all__ = ["kernels", "final_sums", "COMPILED"]
 
 
 @kernel
@@ -71,3 +72,6 @@ def final_sums(kern, vb, phi2, out):
 _compiled = compile_marked(sys.modules[__name__])
 #: The functions in use: compiled when numba is available, else the Python ones above.
 kernels = _compiled if _compiled is not None else sys.modules[__name__]
+#: Whether :data:`kernels` is compiled (the Python loops are for tests: the planner takes
+#: numpy's einsum instead, the same numbers).
+COMPILED = _compiled is not None

@@ -50,6 +50,7 @@ import numpy as np
 from numpy.polynomial import Polynomial
 from numpy.polynomial.legendre import Legendre
 
+from flexrun.controllers._plan_kernels import COMPILED as PLAN_KERNELS_COMPILED
 from flexrun.controllers._plan_kernels import kernels as plan_kernels
 from flexrun.models._jit import kernels
 
@@ -300,9 +301,10 @@ def _quadrature(kern: np.ndarray, Vi_B: np.ndarray, phi2: np.ndarray) -> np.ndar
     """``einsum("sm,mn,snk->mk", kern, Vi_B, inputs)`` for the block inputs of
     :func:`_final_sensitivity` (link n's histories on its own m columns), shape
     (2 n_q, n m): compiled without the zero blocks, the same sums in the same order
-    (:mod:`flexrun.controllers._plan_kernels`); through einsum when a term is not finite."""
+    (:mod:`flexrun.controllers._plan_kernels`); through einsum when a term is not finite
+    or nothing is compiled."""
     n, m = Vi_B.shape[1], phi2.shape[1]
-    if np.isfinite(kern).all() and np.isfinite(Vi_B).all():
+    if PLAN_KERNELS_COMPILED and np.isfinite(kern).all() and np.isfinite(Vi_B).all():
         out = np.empty((kern.shape[1], n * m), complex)
         plan_kernels.final_sums(np.ascontiguousarray(kern), np.ascontiguousarray(Vi_B),
                                 np.ascontiguousarray(phi2, dtype=float), out)
