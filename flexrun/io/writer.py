@@ -534,11 +534,15 @@ class _Place:
     order of the chunk grid; every chunk stored whole, its fletcher32 checksum after it)
     or the byte ``offset`` of a contiguous dataset's data."""
 
-    __slots__ = ("dtype", "shape", "chunk", "chunks", "offset")
+    __slots__ = ("dtype", "shape", "chunk", "chunks", "offset", "runs", "nbytes")
 
-    def __init__(self, dtype, shape, chunk=None, chunks=(), offset=None):
+    def __init__(self, dtype, shape, chunk=None, chunks=(), offset=None, runs=()):
         self.dtype, self.shape, self.chunk = dtype, shape, chunk
         self.chunks, self.offset = chunks, offset
+        #: ``(source byte, image byte, length)``: the data's bytes (C order) in the image
+        self.runs = runs
+        #: bytes of one chunk (0 for a contiguous dataset)
+        self.nbytes = 0 if chunk is None else dtype.itemsize * int(np.prod(chunk))
 
 
 def _places(image: bytes, paths: tuple[str, ...]) -> dict[str, _Place]:
@@ -547,8 +551,8 @@ def _places(image: bytes, paths: tuple[str, ...]) -> dict[str, _Place]:
     only filter is fletcher32 and whose stored checksums this module computes the same);
     the others are written through HDF5 (:func:`fill_template`)."""
     out: dict[str, _Place] = {}
-    if not paths or _checksummer() is None:   # pure Python checksums: HDF5 is faster
-        return out
+    if not paths or _checksummer() is None or _checksummer_into() is None:
+        return out   # pure Python checksums: HDF5 is faster
     h5py = _T.setup().h5py
     fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
     fapl.set_fapl_core(backing_store=False)
@@ -562,13 +566,15 @@ def _places(image: bytes, paths: tuple[str, ...]) -> dict[str, _Place]:
             shape = ds.shape
             if dtype.kind not in "fiu" or not shape or 0 in shape:
                 if dtype.kind in "fiu" and shape == () and ds.get_offset() is not None:
-                    out[path] = _Place(dtype, shape, offset=ds.get_offset())
+                    out[path] = _Place(dtype, shape, offset=ds.get_offset(), runs=(
+                        (0, ds.get_offset(), dtype.itemsize),))
                 continue
             dcpl = ds.get_create_plist()
             if dcpl.get_layout() == h5py.h5d.CONTIGUOUS:
-                if ds.get_offset() is not None and ds.get_storage_size() == (
-                        dtype.itemsize * int(np.prod(shape))):
-                    out[path] = _Place(dtype, shape, offset=ds.get_offset())
+                size = dtype.itemsize * int(np.prod(shape))
+                if ds.get_offset() is not None and ds.get_storage_size() == size:
+                    out[path] = _Place(dtype, shape, offset=ds.get_offset(),
+                                       runs=((0, ds.get_offset(), size),))
                 continue
             if dcpl.get_layout() != h5py.h5d.CHUNKED or dcpl.get_nfilters() != 1 or (
                     dcpl.get_filter(0)[0] != h5py.h5z.FILTER_FLETCHER32):
@@ -592,9 +598,12 @@ def _places(image: bytes, paths: tuple[str, ...]) -> dict[str, _Place]:
                 ds.read(h5py.h5s.ALL, h5py.h5s.ALL, data)
                 # the stored checksums are the ones computed here, and the chunks are the
                 # data in chunk order, zero past the edges, as _chunk_rows makes them
+                starts = tuple(a for _, a in chunks)
+                runs = _runs(shape, dtype.itemsize, chunk, starts)
                 if np.array_equal(fletcher32(rows), stored.view("<u4").ravel()) and (
-                        np.array_equal(_chunk_rows(data, chunk), rows)):
-                    out[path] = _Place(dtype, shape, chunk, tuple(a for _, a in chunks))
+                        np.array_equal(_chunk_rows(data, chunk), rows)) and (
+                        _runs_rebuild(mem, runs, data, starts, nbytes)):
+                    out[path] = _Place(dtype, shape, chunk, starts, runs=runs)
     finally:
         fid.close()
     return out
@@ -613,33 +622,111 @@ def _chunk_rows(arr: np.ndarray, chunk: tuple[int, ...]) -> np.ndarray:
         int(np.prod(grid)), -1).view(np.uint8)
 
 
+def _runs(shape: tuple[int, ...], itemsize: int, chunk: tuple[int, ...],
+          starts: tuple[int, ...]) -> tuple[tuple[int, int, int], ...]:
+    """Where the bytes of an array of ``shape`` lie in an image whose chunks (``chunk``
+    shape, in the C order of the chunk grid) start at ``starts``: maximal runs
+    ``(source byte, image byte, length)`` of bytes contiguous in both (a chunk that spans
+    the trailing axes is one run)."""
+    idx = np.indices(shape).reshape(len(shape), -1)         # every element, C order
+    grid = [-(-s // c) for s, c in zip(shape, chunk, strict=True)]
+    which = np.ravel_multi_index(tuple(idx // np.array(chunk)[:, None]), grid)
+    local = np.ravel_multi_index(tuple(idx % np.array(chunk)[:, None]), chunk)
+    dst = np.asarray(starts, np.int64)[which] + local * itemsize
+    cut = np.flatnonzero(np.diff(dst) != itemsize) + 1
+    first = np.concatenate([[0], cut])
+    last = np.concatenate([cut, [dst.size]])
+    return tuple((int(a) * itemsize, int(dst[a]), int(b - a) * itemsize)
+                 for a, b in zip(first, last, strict=True))
+
+
+def _runs_rebuild(mem: np.ndarray, runs, data: np.ndarray, starts, nbytes: int) -> bool:
+    """Whether the chunks of ``mem`` at ``starts`` (``nbytes`` each) are exactly ``data``
+    put at ``runs`` into zeroed chunks (the runs are where the template's data lies)."""
+    copy = mem.copy()
+    for a in starts:
+        copy[a:a + nbytes] = 0
+    raw = np.ascontiguousarray(data).reshape(-1).view(np.uint8)
+    for src, dst, n in runs:
+        copy[dst:dst + n] = raw[src:src + n]
+    return all(np.array_equal(copy[a:a + nbytes], mem[a:a + nbytes]) for a in starts)
+
+
+def _fletcher32_into_loop(mem, starts, nbytes):
+    """Store after each chunk of ``mem`` (uint8; chunk ``r`` is ``nbytes[r]`` bytes from
+    ``starts[r]``) its fletcher32 checksum, little-endian: :func:`_fletcher32_loop` in
+    place (compiled by :func:`_checksummer_into`)."""
+    for r in range(starts.shape[0]):
+        a = starts[r]
+        size = nbytes[r]
+        s1 = 0
+        s2 = 0
+        i = a
+        left = size // 2
+        while left > 0:
+            n = 360 if left > 360 else left
+            left -= n
+            for _ in range(n):
+                s1 = (s1 + ((mem[i] << 8) | mem[i + 1])) & 0xFFFFFFFF
+                s2 = (s2 + s1) & 0xFFFFFFFF
+                i += 2
+            s1 = (s1 & 0xFFFF) + (s1 >> 16)
+            s2 = (s2 & 0xFFFF) + (s2 >> 16)
+        if size % 2:
+            s1 = (s1 + (mem[a + size - 1] << 8)) & 0xFFFFFFFF
+            s2 = (s2 + s1) & 0xFFFFFFFF
+            s1 = (s1 & 0xFFFF) + (s1 >> 16)
+            s2 = (s2 & 0xFFFF) + (s2 >> 16)
+        s1 = (s1 & 0xFFFF) + (s1 >> 16)
+        s2 = (s2 & 0xFFFF) + (s2 >> 16)
+        v = (s2 << 16) | s1
+        e = a + size
+        mem[e] = v & 0xFF
+        mem[e + 1] = (v >> 8) & 0xFF
+        mem[e + 2] = (v >> 16) & 0xFF
+        mem[e + 3] = (v >> 24) & 0xFF
+
+
+_CHECKSUMMER_INTO: list = []
+
+
+def _checksummer_into():
+    """:func:`_fletcher32_into_loop` compiled (as :func:`_checksummer`), or None without
+    numba (templates then have no places: :func:`_places`)."""
+    if not _CHECKSUMMER_INTO:
+        from flexrun.models._compile import numba_or_none
+
+        numba = numba_or_none()
+        _CHECKSUMMER_INTO.append(None if numba is None else
+                                 numba.njit(cache=True, nogil=True)(_fletcher32_into_loop))
+    return _CHECKSUMMER_INTO[0]
+
+
 def _fill_bytes(mem: np.ndarray, places: Mapping[str, _Place], items: Mapping[str, Any]
                 ) -> list[str]:
     """Write the data of ``items`` into ``mem`` (a writable copy of a template's image) at
-    their ``places``, with the chunks' checksums; returns the paths left to write through
-    HDF5 (no place, or data of another shape or type than the template's)."""
+    their ``places`` (each place's byte runs: a copy per chunk), then every written
+    chunk's checksum (one compiled call); returns the paths left to write through HDF5
+    (no place, or data of another shape or type than the template's)."""
     rest = []
-    by_size: dict[int, tuple[list, list]] = {}
+    starts: list[int] = []
+    sizes: list[int] = []
     for path, value in items.items():
         place = places.get(path)
-        arr = _plain_array(value)
+        arr = value if type(value) is np.ndarray else np.asarray(value)
+        if arr.dtype.kind == "b" or not arr.flags.c_contiguous:
+            arr = _plain_array(arr)
         if place is None or arr.shape != place.shape or arr.dtype != place.dtype:
             rest.append(path)
             continue
-        if place.chunk is None:
-            mem[place.offset:place.offset + arr.nbytes] = arr.reshape(-1).view(np.uint8)
-            continue
-        rows = _chunk_rows(arr, place.chunk)
-        nbytes = rows.shape[1]
-        for at, row in zip(place.chunks, rows, strict=True):
-            mem[at:at + nbytes] = row
-        group = by_size.setdefault(nbytes, ([], []))
-        group[0].append(rows)
-        group[1].extend(place.chunks)
-    for nbytes, (rows, starts) in by_size.items():
-        sums = fletcher32(np.concatenate(rows)).astype("<u4").view(np.uint8).reshape(-1, 4)
-        for at, checksum in zip(starts, sums, strict=True):
-            mem[at + nbytes:at + nbytes + 4] = checksum
+        raw = arr.reshape(-1).view(np.uint8)
+        for src, dst, n in place.runs:
+            mem[dst:dst + n] = raw[src:src + n]
+        if place.chunk is not None:
+            starts.extend(place.chunks)
+            sizes.extend([place.nbytes] * len(place.chunks))
+    if starts:
+        _checksummer_into()(mem, np.array(starts, np.int64), np.array(sizes, np.int64))
     return rest
 
 
