@@ -741,16 +741,39 @@ def fill_template(template: tuple[bytes, tuple[str, ...], dict], items: Mapping[
     writes the attributes (and any dataset without a place) into that copy. The bytes of
     every chunk are those HDF5 writes (``tests/io/test_writer_fill.py`` compares them).
 
+    From the third file of one structure whose attributes have the same names, types and
+    sizes (text of the same length in bytes), the attributes' values too are put straight
+    into the image where HDF5 put them (:class:`_AttrPlan`): the file is then the very
+    bytes HDF5 writes, without HDF5.
+
     Returns
     -------
     bytes
         The whole file.
     """
+    image, paths, places = template
+    data = {key: items[key] for key in paths}
+    values = _attr_values(attrs, metric_attrs)
+    plan = None if values is None else _attr_plan(template, values[0])
+    if plan is not None:
+        mem = plan.image.copy()
+        rest = _fill_bytes(mem, places, data)
+        if not any(np.asarray(data[k]).size for k in rest):
+            plan.put(mem, values[1])
+            return mem.tobytes()
+    out = _hdf5_fill(template, data, attrs, metric_attrs)
+    if values is not None and plan is None:
+        _learn_plan(template, values, out, data, attrs, metric_attrs)
+    return out
+
+
+def _hdf5_fill(template, data: Mapping[str, Any], attrs: Mapping[str, Any],
+               metric_attrs: Mapping[str, Any]) -> bytes:
+    """:func:`fill_template` with the attributes written by HDF5."""
     t = _T.setup()
     h5py = t.h5py
     image, paths, places = template
     mem = np.frombuffer(image, np.uint8).copy()
-    data = {key: items[key] for key in paths}
     rest = _fill_bytes(mem, places, data)
     fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
     fapl.set_fapl_core(backing_store=False)
@@ -770,7 +793,156 @@ def fill_template(template: tuple[bytes, tuple[str, ...], dict], items: Mapping[
             g = h5py.h5g.open(fid, b"metrics")
             for k, v in metric_attrs.items():
                 set_attr(g, k, v)
+            del g
         h5py.h5f.flush(fid)
         return fid.get_file_image()
     finally:
         fid.close()
+
+
+# ---------------------------------------------------------------------------- attributes
+# The root and /metrics attributes of a sweep's files differ in their values only: the
+# same names in the same order, the same types and shapes, text of lengths that repeat
+# (the run id, the config's TOML whose numbers have a few lengths). HDF5 lays a file out by
+# sizes, never by values, so two files whose attributes have the same sizes are the same
+# bytes but for the values: a number inline in its attribute message, a text in the
+# global heap. A plan records where each value lies in a file HDF5 made, learnt from two
+# files HDF5 filled with different values of the same sizes, and kept only when putting
+# the second file's values into the first gives the second byte for byte.
+class _AttrPlan:
+    """Where the attribute values of one structure and one attribute key lie in a file
+    image: ``image`` (a file HDF5 filled, as uint8), ``spans`` ``(offset, length)`` in the
+    order of :func:`_attr_values` (empty values have none), ``base`` the template."""
+
+    __slots__ = ("image", "spans", "base")
+
+    def __init__(self, image: np.ndarray, spans: tuple, base: bytes):
+        self.image, self.spans, self.base = image, spans, base
+
+    def put(self, mem: np.ndarray, raw: list[bytes]) -> None:
+        """Write the values ``raw`` (as :func:`_attr_values` encodes them) into ``mem``."""
+        for (at, n), b in zip(self.spans, raw, strict=True):
+            if n:
+                mem[at:at + n] = np.frombuffer(b, np.uint8)
+
+
+#: Attribute plans by (template id, attribute key), oldest first; a plan holds its template
+#: (so the id is not another's while it lives).
+_PLANS: dict[tuple, _AttrPlan | None] = {}
+#: (template id, attribute key) seen once: the second file of that key learns the plan.
+_PLAN_SEEN: dict[tuple, None] = {}
+_PLANS_MAX = 64
+#: At most this many bytes of plan images in a process.
+_PLAN_BYTES = 64 * 2**20
+
+
+def _attr_values(attrs: Mapping[str, Any], metric_attrs: Mapping[str, Any]
+                 ) -> tuple[tuple, list[bytes]] | None:
+    """The attribute key (names, kinds, types, shapes and sizes in bytes, in writing
+    order) and the values' stored bytes, as :func:`set_attr` writes them: text as UTF-8,
+    numbers and arrays of numbers in their numpy type. ``None`` for a value that
+    :func:`set_attr` does not write that way (it goes through h5py)."""
+    key = []
+    raw = []
+    for where, mapping in ((0, attrs), (1, metric_attrs)):
+        for name, value in mapping.items():
+            if isinstance(value, str):
+                try:
+                    b = value.encode("utf-8")
+                except UnicodeEncodeError:
+                    return None
+                key.append((where, name, "s", len(b)))
+            else:
+                arr = np.asarray(value)
+                if arr.dtype.kind not in "fiub":
+                    return None
+                b = arr.tobytes()   # C order (h5py writes a strided array so)
+                key.append((where, name, arr.dtype.str, arr.shape))
+            raw.append(b)
+    return tuple(key), raw
+
+
+def _attr_plan(template, key: tuple) -> _AttrPlan | None:
+    """The plan of ``template`` for attribute key ``key``, if one was learnt."""
+    plan = _PLANS.get((id(template[0]), key))
+    return plan if plan is not None and plan.base is template[0] else None
+
+
+def _other_values(key: tuple, raw: list[bytes], rng) -> list[bytes]:
+    """Values of the sizes of ``raw`` that differ from them in every byte: text as ASCII
+    letters and digits, booleans negated, other numbers as random bytes."""
+    letters = np.frombuffer(b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789",
+                            np.uint8)
+    out = []
+    for (_, _, kind, _), b in zip(key, raw, strict=True):
+        old = np.frombuffer(b, np.uint8)
+        if kind == "s":
+            new = letters[rng.integers(0, len(letters), old.size)]
+            clash = new == old
+            new[clash] = np.where(old[clash] == letters[0], letters[1], letters[0])
+        elif kind == "|b1":
+            new = (old == 0).astype(np.uint8)
+        else:
+            new = (old ^ rng.integers(1, 256, old.size).astype(np.uint8)).astype(np.uint8)
+        out.append(new.tobytes())
+    return out
+
+
+def _decoded_values(key: tuple, raw: list[bytes]) -> tuple[dict, dict]:
+    """Root and ``/metrics`` attributes with the values ``raw`` (the inverse of
+    :func:`_attr_values`)."""
+    out: tuple[dict, dict] = ({}, {})
+    for (where, name, kind, shape), b in zip(key, raw, strict=True):
+        out[where][name] = b.decode("utf-8") if kind == "s" else np.frombuffer(
+            b, np.dtype(kind)).reshape(shape).copy()
+    return out
+
+
+def _learn_plan(template, values: tuple[tuple, list[bytes]], image: bytes,
+                data: Mapping[str, Any], attrs: Mapping[str, Any],
+                metric_attrs: Mapping[str, Any]) -> None:
+    """Learn the plan of ``template`` for the attribute key of ``values``, from the file
+    just filled by HDF5 (``image``) and a second one HDF5 fills with other values of the
+    same sizes: each value is found at the one place where the first file holds it and
+    the second holds its other value; the plan is kept (else ``None``, never tried again)
+    only if the first file with the second's values put in is the second byte for byte.
+    The second time a key is seen (the first is only noted)."""
+    key, raw = values
+    slot = (id(template[0]), key)
+    if slot in _PLANS:
+        return
+    if slot not in _PLAN_SEEN:
+        while len(_PLAN_SEEN) >= 256:
+            _PLAN_SEEN.pop(next(iter(_PLAN_SEEN)))
+        _PLAN_SEEN[slot] = None
+        return
+    _PLAN_SEEN.pop(slot, None)
+    rng = np.random.default_rng(len(image))
+    other = _other_values(key, raw, rng)
+    second = _hdf5_fill(template, data, *_decoded_values(key, other))
+    plan = None
+    if len(second) == len(image):
+        x = np.frombuffer(image, np.uint8)
+        spans = []
+        for b, b2 in zip(raw, other, strict=True):
+            found = []
+            at = second.find(b2) if b2 else -1
+            while at >= 0 and len(found) < 2:
+                if image[at:at + len(b)] == b:
+                    found.append(at)
+                at = second.find(b2, at + 1)
+            if b and len(found) != 1:
+                spans = None
+                break
+            spans.append((found[0], len(b)) if b else (0, 0))
+        if spans is not None:
+            candidate = _AttrPlan(x.copy(), tuple(spans), template[0])
+            check = candidate.image.copy()
+            candidate.put(check, other)
+            if check.tobytes() == second:
+                plan = candidate
+    while len(_PLANS) >= _PLANS_MAX or _PLANS and sum(
+            p.image.nbytes for p in _PLANS.values() if p is not None) + len(
+            image) > _PLAN_BYTES:
+        _PLANS.pop(next(iter(_PLANS)))
+    _PLANS[slot] = plan
