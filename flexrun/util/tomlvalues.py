@@ -7,13 +7,15 @@ taken as a string. Nothing is evaluated as code.
 
 from __future__ import annotations
 
+import math
 import re
 import tomllib
 from typing import Any
 
 from flexrun.errors import ConfigError, StoreError
 
-__all__ = ["parse_literal", "format_literal", "parse_stored_config", "too_deep", "MAX_DEPTH"]
+__all__ = ["parse_literal", "format_literal", "parse_stored_config", "too_deep", "MAX_DEPTH",
+           "dumps_parsed"]
 
 #: A bare word that is taken as a string when it is not a TOML literal.
 BARE_WORD = re.compile(r"[\w.+-]+")
@@ -118,3 +120,143 @@ def parse_stored_config(text: Any, where: str = "result") -> dict:
         raise StoreError(f"{where}: config_toml is nested too deeply (more than {MAX_DEPTH} "
                          "levels)")
     return data
+
+
+# ---------------------------------------------------------------------------- dumps_parsed
+# tomli_w (1.2) as it writes a config, and what tomllib reads back from that text, in one
+# pass: a sweep's worker writes a config's TOML into every result file and its index entry
+# needs the parsed form; parsing the text back cost twice the writing.
+#: Characters tomli_w escapes in a basic string (its ``ILLEGAL_BASIC_STR_CHARS``).
+_ESCAPED = re.compile(r'[\x00-\x08\x0a-\x1f\x7f"\\]')
+_COMPACT = {"\b": "\\b", "\n": "\\n", "\f": "\\f", "\r": "\\r", '"': '\\"',
+            "\\": "\\\\"}
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+_INDENT = "    "
+#: tomli_w's ``MAX_LINE_LENGTH``: an array of tables is written inline when each table fits.
+_LINE = 100
+
+
+class _Unsupported(Exception):
+    """A value :func:`dumps_parsed` leaves to tomli_w and tomllib (dates, other types)."""
+
+
+def _string(s: str) -> str:
+    """tomli_w's ``format_string`` (single line)."""
+    if _ESCAPED.search(s) is None:
+        return f'"{s}"'
+    return '"' + _ESCAPED.sub(lambda m: _COMPACT.get(m.group()) or
+                              "\\u" + hex(ord(m.group()))[2:].rjust(4, "0"), s) + '"'
+
+
+def _key(k: Any) -> str:
+    if type(k) is not str:
+        raise _Unsupported
+    return k if _BARE_KEY.fullmatch(k) else _string(k)
+
+
+def _literal(v: Any, nest: int) -> tuple[str, Any]:
+    """tomli_w's ``format_literal`` of ``v`` and tomllib's value of that text."""
+    t = type(v)
+    if t is str:
+        return _string(v), v
+    if t is bool:
+        return ("true" if v else "false"), v
+    if t is int:
+        return str(v), v
+    if t is float:   # str(): what tomli_w writes; a NaN reads back as tomllib's own NaN
+        return str(v), (v if not math.isnan(v) else math.nan)
+    if t is list or t is tuple:
+        if not v:
+            return "[]", []
+        items = [_literal(x, nest + 1) for x in v]
+        inner = _INDENT * (1 + nest)
+        text = ("[\n" + ",\n".join(inner + x for x, _ in items) + f",\n{_INDENT * nest}]")
+        return text, [y for _, y in items]
+    if t is dict:
+        return _inline_table(v)
+    raise _Unsupported
+
+
+def _inline_table(d: dict) -> tuple[str, dict]:
+    """tomli_w's ``format_inline_table`` (arrays in it at nesting level 0, as tomli_w)."""
+    if not d:
+        return "{}", {}
+    parts = []
+    parsed = {}
+    for k, v in d.items():
+        text, value = _literal(v, 0)
+        parts.append(f"{_key(k)} = {text}")
+        parsed[k] = value
+    return "{ " + ", ".join(parts) + " }", parsed
+
+
+def _table(table: dict, name: str, inside_aot: bool, out: list[str]) -> dict:
+    """tomli_w's ``gen_table_chunks``: the text into ``out``, the parsed table returned."""
+    literals = []
+    tables = []
+    for k, v in table.items():
+        t = type(v)
+        if t is dict:
+            tables.append((k, v, False))
+        elif (t is list or t is tuple) and v and all(type(x) is dict for x in v) and not all(
+                len(text) + len(_INDENT) + 1 <= _LINE and "\n" not in text
+                for text in (_inline_table(x)[0] for x in v)):
+            tables.extend((k, x, True) for x in v)
+        else:
+            literals.append((k, v))
+    parsed: dict = {}
+    yielded = False
+    if inside_aot or name and (literals or not tables):
+        yielded = True
+        out.append(f"[[{name}]]\n" if inside_aot else f"[{name}]\n")
+    if literals:
+        yielded = True
+        for k, v in literals:
+            text, value = _literal(v, 0)
+            out.append(f"{_key(k)} = {text}\n")
+            parsed[k] = value
+    for k, v, in_aot in tables:
+        if yielded:
+            out.append("\n")
+        else:
+            yielded = True
+        part = _key(k)
+        sub = _table(v, f"{name}.{part}" if name else part, in_aot, out)
+        if in_aot:
+            parsed.setdefault(k, []).append(sub)
+        else:
+            parsed[k] = sub
+    return parsed
+
+
+def dumps_parsed(data: dict) -> tuple[str, dict]:
+    """``tomli_w.dumps(data)`` and ``tomllib.loads`` of that text, without parsing it.
+
+    Parameters
+    ----------
+    data : dict
+        Tables of strings, booleans, ints, floats, lists and tuples (a config's resolved
+        form); any other value is written by tomli_w and the text parsed by tomllib.
+
+    Returns
+    -------
+    text : str
+        What ``tomli_w.dumps(data)`` returns (tomli_w 1.2's layout: each table's plain
+        values first, then its tables; an array of tables inline when each fits a line).
+    parsed : dict
+        What ``tomllib.loads(text)`` returns: the same keys in the text's order, tuples as
+        lists, a NaN as tomllib's NaN (``tests/util/test_tomlvalues_dumps.py`` compares
+        both with tomli_w and tomllib, types and order included, on every shipped config).
+    """
+    if type(data) is dict:
+        out: list[str] = []
+        try:
+            parsed = _table(data, "", False, out)
+        except (_Unsupported, RecursionError):
+            pass
+        else:
+            return "".join(out), parsed
+    import tomli_w
+
+    text = tomli_w.dumps(data)
+    return text, tomllib.loads(text)
