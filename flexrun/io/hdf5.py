@@ -63,7 +63,7 @@ from flexrun.io.writer import (
 )
 from flexrun.results.layout import UNITS, is_dimension_path, variable_info
 from flexrun.util.timestamps import utc_timestamp
-from flexrun.util.tomlvalues import parse_stored_config
+from flexrun.util.tomlvalues import dumps_parsed, parse_stored_config
 from flexrun.version import SCHEMA
 
 __all__ = ["write_result", "write_file", "file_image", "result_attrs", "read_result",
@@ -82,11 +82,18 @@ _attr_value = stored_metric  # a metric as stored (arrays as float, ...)
 
 def result_attrs(result) -> dict[str, Any]:
     """The root attributes of the result file of a :class:`flexrun.run.simulate.RunResult`."""
+    return _result_attrs(result)[0]
+
+
+def _result_attrs(result) -> tuple[dict[str, Any], dict]:
+    """:func:`result_attrs`, and the stored config as reading ``config_toml`` gives it
+    (:func:`flexrun.util.tomlvalues.dumps_parsed`: the text is not parsed back)."""
+    toml, parsed = dumps_parsed(result.config.resolved())
     a: dict[str, Any] = {
         "schema": SCHEMA,
         "run_id": result.run_id,
         "config_hash": result.config_hash,
-        "config_toml": to_toml(result.config),
+        "config_toml": toml,
         "model": result.config.preset or result.config.model,
         "label": result.config.label,
         "controller": result.config.controller.name,
@@ -110,7 +117,7 @@ def result_attrs(result) -> dict[str, Any]:
         a["shaper_times"] = np.asarray(shaper.t, float)
         a["shaper_amplitudes"] = np.asarray(shaper.A, float)
     a.update(provenance(result.config.source))
-    return a
+    return a, parsed
 
 
 def write_result(result, path: str | Path, with_entry: bool = False
@@ -134,13 +141,13 @@ def write_result(result, path: str | Path, with_entry: bool = False
     Path or (Path, Entry)
         ``path``, or ``(path, entry)`` with ``with_entry``.
     """
-    attrs, image = _result_image(result)
+    attrs, image, parsed = _result_image(result)
     try:
         write_bytes(path, image, ".h5.tmp")
     except OSError as exc:
         raise StoreError.cannot_write(Path(path).parent, exc) from None
     if with_entry:
-        return Path(path), entry_for_result(path, attrs, result.metrics)
+        return Path(path), entry_for_result(path, attrs, result.metrics, config=parsed)
     return Path(path)
 
 
@@ -155,8 +162,10 @@ class StagedResult:
         Where it goes.
     """
 
-    def __init__(self, staged, attrs: Mapping[str, Any], metrics: Mapping[str, Any]):
+    def __init__(self, staged, attrs: Mapping[str, Any], metrics: Mapping[str, Any],
+                 config: dict | None = None):
         self._staged, self._attrs, self._metrics = staged, attrs, metrics
+        self._config = config
         self.path = staged.path
 
     def commit(self) -> tuple[Path, Entry | None]:
@@ -171,7 +180,8 @@ class StagedResult:
             self._staged.commit()
         except OSError as exc:
             raise StoreError.cannot_write(self.path.parent, exc) from None
-        return self.path, entry_for_result(self.path, self._attrs, self._metrics)
+        return self.path, entry_for_result(self.path, self._attrs, self._metrics,
+                                           config=self._config)
 
     def drop(self) -> None:
         """Remove the temporary: the file is not wanted (another writer's is in place)."""
@@ -188,10 +198,11 @@ def stage_result(result, path: str | Path) -> StagedResult:
     StoreError
         The directory or the temporary cannot be written (nothing is left behind).
     """
-    attrs, image = _result_image(result)
+    attrs, image, parsed = _result_image(result)
     path = Path(path)
     try:
-        return StagedResult(stage_bytes(path, image, ".h5.tmp"), attrs, result.metrics)
+        return StagedResult(stage_bytes(path, image, ".h5.tmp"), attrs, result.metrics,
+                            parsed)
     except OSError as exc:
         raise StoreError.cannot_write(path.parent, exc) from None
 
@@ -225,9 +236,9 @@ def sync_directory(path: str | Path) -> None:
         raise StoreError.cannot_write(Path(path), exc) from None
 
 
-def _result_image(result) -> tuple[dict[str, Any], bytes]:
-    """The root attributes and the file image of a run's result."""
-    attrs = result_attrs(result)
+def _result_image(result) -> tuple[dict[str, Any], bytes, dict]:
+    """The root attributes, the file image of a run's result and its stored config parsed."""
+    attrs, parsed = _result_attrs(result)
     static = {f"modes/{k}": np.asarray(v, float) for k, v in result.modes.items()}
     analysis = dict(getattr(result, "analysis", None) or {})
     units = None
@@ -240,7 +251,7 @@ def _result_image(result) -> tuple[dict[str, Any], bytes]:
         units.update(getattr(result, "analysis_units", {}))
     image = file_image(attrs, result.time, result.data, static, result.metrics, units,
                        sizes=sizes)
-    return attrs, image
+    return attrs, image, parsed
 
 
 #: Dataset options of a compact file (:func:`write_file` with ``compact=True``).

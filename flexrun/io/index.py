@@ -36,7 +36,7 @@ import numpy as np
 
 from flexrun.util.dotted import flatten
 from flexrun.util.jsonsafe import json_safe
-from flexrun.util.tomlvalues import parse_stored_config
+from flexrun.util.tomlvalues import parse_stored_config, too_deep
 
 __all__ = ["Entry", "Index", "INDEX_NAME", "stamp_of", "row_from_attrs", "entry_for_result",
            "entry_from_verdict", "stored_metric", "whole_entries", "keep_configs"]
@@ -223,14 +223,16 @@ def row_from_attrs(attrs: Mapping[str, Any], metrics: Mapping[str, Any], name: s
     return json_safe(row)
 
 
-def entry_for_result(path: str | Path, attrs: Mapping[str, Any], metrics: Mapping[str, Any]
-                     ) -> Entry | None:
+def entry_for_result(path: str | Path, attrs: Mapping[str, Any], metrics: Mapping[str, Any],
+                     config: dict | None = None) -> Entry | None:
     """The entry of a result file just written from ``attrs`` and ``metrics`` (the root
     and ``/metrics`` attributes as given to the writer), without reading it back.
 
     Values are converted as reading them back converts them (numpy scalars to Python,
     metrics as the writer stores them), so the entry equals the one made from the file
     (``tests/io/test_index.py`` compares them). ``None`` when the file is not there.
+    ``config``: what parsing ``attrs["config_toml"]`` gives, when the writer knows it
+    (:func:`flexrun.util.tomlvalues.dumps_parsed`); else the text is parsed.
     """
     path = Path(path)
     stamp = stamp_of(path)
@@ -240,7 +242,10 @@ def entry_for_result(path: str | Path, attrs: Mapping[str, Any], metrics: Mappin
     stored = {k: _decoded(stored_metric(v)) for k, v in metrics.items()}
     status = plain.get("status") or "ok"
     reason = (plain.get("error") or "failed") if status == "failed" else None
-    cfg = _stored_config(plain, path.name)
+    if config is None:
+        cfg = _stored_config(plain, path.name)
+    else:   # as parse_stored_config would give it
+        cfg = None if too_deep(config) else config
     return Entry(path.name, stamp, status, reason, json_safe(stored),
                  row_from_attrs(plain, stored, path.name, cfg), json_safe(plain),
                  _config_of(cfg))

@@ -3,12 +3,16 @@ an entry counts only while its file is unchanged, and a damaged index is rebuilt
 
 from __future__ import annotations
 
+import json
 import os
+import tomllib
+from dataclasses import asdict
 
 import h5py
 
 from flexrun.config import parse_config
-from flexrun.io.index import INDEX_NAME, Index, entry_from_verdict, stamp_of
+from flexrun.io.hdf5 import _result_attrs
+from flexrun.io.index import INDEX_NAME, Index, entry_for_result, entry_from_verdict, stamp_of
 from flexrun.io.store import Store
 from flexrun.io.validity import inspect_result
 from flexrun.run.simulate import simulate
@@ -37,6 +41,22 @@ def test_entry_of_a_written_file_equals_the_one_read_from_it(tmp_path):
         assert read.row["run_id"] == p.stem
     assert read.state == "failed" and read.reason.startswith("it broke")
     assert "peak_torque" in written[1][1].metrics and written[1][1].row["controller.name"] == "pd"
+
+
+def test_entry_with_the_writers_parsed_config_is_the_entry_parsing_it(tmp_path):
+    """The writer's parsed config (``dumps_parsed``) makes the very entry that parsing the
+    stored TOML makes, in the same order too (the run table's columns follow the row)."""
+    ok, pd, _ = _results()
+    shaped = simulate(parse_config({"preset": "I", "input": {"type": "bang-bang"},
+                                    "shaper": {"type": "ZV"}, **SHORT}))
+    for r in (ok, pd, shaped):
+        attrs, parsed = _result_attrs(r)
+        path = tmp_path / f"{r.run_id}.h5"
+        path.write_bytes(b"")
+        given = entry_for_result(path, attrs, r.metrics, config=parsed)
+        made = entry_for_result(path, attrs, r.metrics)
+        assert json.dumps(asdict(given)) == json.dumps(asdict(made))
+        assert given.config == tomllib.loads(attrs["config_toml"])
 
 
 def test_statuses_use_the_index_only_while_the_file_is_unchanged(tmp_path, monkeypatch):
