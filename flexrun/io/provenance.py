@@ -72,7 +72,13 @@ def git_state(directory: str | Path) -> GitState | None:
 
 def flexrun_git() -> GitState | None:
     """The git state of flexrun's own source tree (``None`` for an installed copy)."""
-    return git_state(Path(__file__).resolve().parent)
+    return git_state(_source_dir())
+
+
+@functools.cache
+def _source_dir() -> Path:
+    """This package's directory, resolved once (a result file asks for it every time)."""
+    return Path(__file__).resolve().parent
 
 
 @functools.lru_cache(maxsize=1)
@@ -124,13 +130,14 @@ def provenance(config_source: str | Path | None = None) -> dict[str, Any]:
         path = Path(text if Path(text).is_file() else text.split(" (sweep point", 1)[0])
         if path.is_file():
             out["config_file"] = str(path)
-            repo = git_state(path.resolve().parent)
+            resolved = path.resolve()
+            repo = git_state(resolved.parent)
             if repo is not None:
                 out["config_git_commit"] = repo.commit
                 out["config_git_dirty"] = int(repo.dirty)
-                out["config_git_root"] = _root_text(repo.root, path.resolve().parent)
+                out["config_git_root"] = _root_text(repo.root, resolved.parent)
                 try:
-                    out["config_git_path"] = path.resolve().relative_to(repo.root).as_posix()
+                    out["config_git_path"] = resolved.relative_to(repo.root).as_posix()
                 except ValueError:
                     pass
     out.update(versions())

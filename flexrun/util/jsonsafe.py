@@ -21,6 +21,15 @@ def json_safe(value: Any) -> Any:
     lists, dict keys become strings, bytes are decoded (UTF-8, undecodable bytes replaced)
     and non-finite floats become ``None``.
     """
+    t = type(value)   # the plain types first: an index entry is thousands of them
+    if t is str or t is int or t is bool or value is None:
+        return value
+    if t is float:
+        return value if math.isfinite(value) else None
+    if t is dict:
+        return {k if type(k) is str else str(k): json_safe(v) for k, v in value.items()}
+    if t is list:
+        return [json_safe(v) for v in value]
     if hasattr(value, "tolist"):
         value = value.tolist()
     if isinstance(value, dict):

@@ -198,12 +198,16 @@ def _table(table: dict, name: str, inside_aot: bool, out: list[str]) -> dict:
         t = type(v)
         if t is dict:
             tables.append((k, v, False))
-        elif (t is list or t is tuple) and v and all(type(x) is dict for x in v) and not all(
-                len(text) + len(_INDENT) + 1 <= _LINE and "\n" not in text
-                for text in (_inline_table(x)[0] for x in v)):
-            tables.extend((k, x, True) for x in v)
+        elif (t is list or t is tuple) and v and all(type(x) is dict for x in v):
+            inline = [_inline_table(x) for x in v]   # rendered once: to decide, and to write
+            if all(len(text) + len(_INDENT) + 1 <= _LINE and "\n" not in text
+                   for text, _ in inline):
+                literals.append((k, None, ("[\n" + ",\n".join(_INDENT + x for x, _ in inline)
+                                           + ",\n]", [y for _, y in inline])))
+            else:
+                tables.extend((k, x, True) for x in v)
         else:
-            literals.append((k, v))
+            literals.append((k, v, None))
     parsed: dict = {}
     yielded = False
     if inside_aot or name and (literals or not tables):
@@ -211,8 +215,8 @@ def _table(table: dict, name: str, inside_aot: bool, out: list[str]) -> dict:
         out.append(f"[[{name}]]\n" if inside_aot else f"[{name}]\n")
     if literals:
         yielded = True
-        for k, v in literals:
-            text, value = _literal(v, 0)
+        for k, v, done in literals:
+            text, value = _literal(v, 0) if done is None else done
             out.append(f"{_key(k)} = {text}\n")
             parsed[k] = value
     for k, v, in_aot in tables:
