@@ -463,49 +463,6 @@ def template_for(key: tuple, build) -> tuple[bytes, tuple[str, ...], dict] | Non
     return hit
 
 
-def _fletcher32_loop(chunks, out):
-    """``out[r]`` = HDF5's ``H5_checksum_fletcher32`` of row ``r`` of ``chunks`` (uint8),
-    the C loop as written (compiled by :func:`_checksummer`)."""
-    k, nbytes = chunks.shape
-    for r in range(k):
-        s1 = 0
-        s2 = 0
-        i = 0
-        left = nbytes // 2
-        while left > 0:
-            n = 360 if left > 360 else left
-            left -= n
-            for _ in range(n):
-                s1 = (s1 + ((chunks[r, i] << 8) | chunks[r, i + 1])) & 0xFFFFFFFF
-                s2 = (s2 + s1) & 0xFFFFFFFF
-                i += 2
-            s1 = (s1 & 0xFFFF) + (s1 >> 16)
-            s2 = (s2 & 0xFFFF) + (s2 >> 16)
-        if nbytes % 2:
-            s1 = (s1 + (chunks[r, nbytes - 1] << 8)) & 0xFFFFFFFF
-            s2 = (s2 + s1) & 0xFFFFFFFF
-            s1 = (s1 & 0xFFFF) + (s1 >> 16)
-            s2 = (s2 & 0xFFFF) + (s2 >> 16)
-        s1 = (s1 & 0xFFFF) + (s1 >> 16)
-        s2 = (s2 & 0xFFFF) + (s2 >> 16)
-        out[r] = (s2 << 16) | s1
-
-
-_CHECKSUMMER: list = []
-
-
-def _checksummer():
-    """:func:`_fletcher32_loop` compiled (numba's disk cache, as the model kernels), or
-    None without numba (``FLEXRUN_JIT=0``): files are then filled through HDF5 alone."""
-    if not _CHECKSUMMER:
-        from flexrun.models._compile import numba_or_none
-
-        numba = numba_or_none()
-        _CHECKSUMMER.append(None if numba is None else
-                            numba.njit(cache=True, nogil=True)(_fletcher32_loop))
-    return _CHECKSUMMER[0]
-
-
 def fletcher32(chunks: np.ndarray) -> np.ndarray:
     """HDF5's fletcher32 checksum (``H5_checksum_fletcher32``) of each row of bytes: the
     data as big-endian 16-bit words (an odd last byte as the high byte of one), summed in
@@ -522,10 +479,13 @@ def fletcher32(chunks: np.ndarray) -> np.ndarray:
         The checksums (what the filter stores after a chunk, little-endian 32 bits).
     """
     rows = np.ascontiguousarray(chunks, dtype=np.uint8)
-    out = np.zeros(len(rows), np.int64)
-    (_checksummer() or _fletcher32_loop)(rows.astype(np.int64) if _checksummer() is None
-                                         else rows, out)
-    return out
+    k, n = rows.shape
+    compiled = _checksummer()
+    buf = np.zeros((k, n + 4), np.uint8 if compiled is not None else np.int64)
+    buf[:, :n] = rows     # (in Python the sums need wider integers than uint8)
+    (compiled or _fletcher32_into_loop)(buf.reshape(-1), np.arange(k, dtype=np.int64) * (
+        n + 4), np.full(k, n, np.int64))
+    return buf[:, n:].astype(np.uint8).copy().view("<u4").ravel().astype(np.int64)
 
 
 class _Place:
@@ -551,7 +511,7 @@ def _places(image: bytes, paths: tuple[str, ...]) -> dict[str, _Place]:
     only filter is fletcher32 and whose stored checksums this module computes the same);
     the others are written through HDF5 (:func:`fill_template`)."""
     out: dict[str, _Place] = {}
-    if not paths or _checksummer() is None or _checksummer_into() is None:
+    if not paths or _checksummer() is None:
         return out   # pure Python checksums: HDF5 is faster
     h5py = _T.setup().h5py
     fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
@@ -654,8 +614,8 @@ def _runs_rebuild(mem: np.ndarray, runs, data: np.ndarray, starts, nbytes: int) 
 
 def _fletcher32_into_loop(mem, starts, nbytes):
     """Store after each chunk of ``mem`` (uint8; chunk ``r`` is ``nbytes[r]`` bytes from
-    ``starts[r]``) its fletcher32 checksum, little-endian: :func:`_fletcher32_loop` in
-    place (compiled by :func:`_checksummer_into`)."""
+    ``starts[r]``) its fletcher32 checksum, little-endian: HDF5's
+    ``H5_checksum_fletcher32``, the C loop as written (compiled by :func:`_checksummer`)."""
     for r in range(starts.shape[0]):
         a = starts[r]
         size = nbytes[r]
@@ -687,19 +647,20 @@ def _fletcher32_into_loop(mem, starts, nbytes):
         mem[e + 3] = (v >> 24) & 0xFF
 
 
-_CHECKSUMMER_INTO: list = []
+_CHECKSUMMER: list = []
 
 
-def _checksummer_into():
-    """:func:`_fletcher32_into_loop` compiled (as :func:`_checksummer`), or None without
-    numba (templates then have no places: :func:`_places`)."""
-    if not _CHECKSUMMER_INTO:
+def _checksummer():
+    """:func:`_fletcher32_into_loop` compiled (numba's disk cache, as the model kernels),
+    or None without numba (``FLEXRUN_JIT=0``): templates then have no places
+    (:func:`_places`) and files are filled through HDF5 alone."""
+    if not _CHECKSUMMER:
         from flexrun.models._compile import numba_or_none
 
         numba = numba_or_none()
-        _CHECKSUMMER_INTO.append(None if numba is None else
-                                 numba.njit(cache=True, nogil=True)(_fletcher32_into_loop))
-    return _CHECKSUMMER_INTO[0]
+        _CHECKSUMMER.append(None if numba is None else
+                            numba.njit(cache=True, nogil=True)(_fletcher32_into_loop))
+    return _CHECKSUMMER[0]
 
 
 def _fill_bytes(mem: np.ndarray, places: Mapping[str, _Place], items: Mapping[str, Any]
@@ -726,7 +687,7 @@ def _fill_bytes(mem: np.ndarray, places: Mapping[str, _Place], items: Mapping[st
             starts.extend(place.chunks)
             sizes.extend([place.nbytes] * len(place.chunks))
     if starts:
-        _checksummer_into()(mem, np.array(starts, np.int64), np.array(sizes, np.int64))
+        _checksummer()(mem, np.array(starts, np.int64), np.array(sizes, np.int64))
     return rest
 
 
