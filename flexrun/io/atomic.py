@@ -26,22 +26,12 @@ import ctypes
 import fcntl
 import os
 import stat
-import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
 __all__ = ["atomic_path", "atomic_write_text", "write_bytes", "fsync_path", "claim_temporary",
            "Staged", "stage_bytes", "sync_staged"]
-
-
-def _read_umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
-_UMASK = _read_umask()  # read once at import: os.umask is process-wide and not thread-safe
 
 
 @contextmanager
@@ -63,7 +53,6 @@ def atomic_path(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = _held_temporary(path, suffix)
     try:
-        os.chmod(tmp, 0o666 & ~_UMASK)
         yield Path(tmp)
         fsync_path(tmp)
         os.replace(tmp, path)
@@ -85,7 +74,14 @@ def _held_temporary(path: Path, suffix: str) -> tuple[int, str]:
     locked it) and delete it; the writer then finds its file unlinked and makes another.
     """
     for _ in range(100):
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+        # mkstemp's way (O_EXCL, a random name), with the usual permissions (0666 less the
+        # umask) given at creation: no chmod after it
+        tmp = os.path.join(path.parent, f".{path.name}.{os.urandom(6).hex()}{suffix}")
+        try:
+            fd = os.open(tmp, os.O_RDWR | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC
+                         | getattr(os, "O_NOFOLLOW", 0), 0o666)
+        except FileExistsError:
+            continue
         fcntl.flock(fd, fcntl.LOCK_EX)
         if os.fstat(fd).st_nlink > 0:
             return fd, tmp
@@ -216,7 +212,6 @@ def stage_bytes(path: str | Path, data: bytes | memoryview, suffix: str = ".tmp"
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = _held_temporary(path, suffix)
     try:
-        os.chmod(tmp, 0o666 & ~_UMASK)
         view = memoryview(data)
         while view:
             view = view[os.write(fd, view):]
