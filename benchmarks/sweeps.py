@@ -20,6 +20,11 @@ Each figure is printed with its target and the baseline measured in the same run
   over ``--n`` points of 5 s: building the sweep, the pre-check, ``simulate``, writing the
   file (the first of a structure and the rest), checking it whole, the planner's status
   from the index.
+- ``file``: the result file of a 10,000-point sweep's point (open-loop Model III, 0.05 s,
+  a payload sweep of ``--n`` points, 300 by default), CPU time per file in one process,
+  median, with ``--root``'s checkout in the same run (alternating, each a fresh process):
+  as a sweep's group writes it (``stage_result`` and its commit with the index entry, no
+  disk flush) and as one run writes it (``write_result`` with its entry: two fsyncs).
 
 Every command runs in a fresh process; the CPU time of all its processes is printed
 beside the wall time (on a machine shared with other jobs the wall time moves with the
@@ -34,6 +39,7 @@ tar -x -C DIR``), alternating with this one. Usage::
     python benchmarks/sweeps.py --only large --n 2000 --root /tmp/base --no-report
     python benchmarks/sweeps.py --only large --stores /work/stores --root /tmp/base --repeat 3
     python benchmarks/sweeps.py --only point --n 32
+    python benchmarks/sweeps.py --only file --root /tmp/base --repeat 3
 """
 
 from __future__ import annotations
@@ -361,11 +367,57 @@ def point(n: int) -> None:
     row("write the first file of a structure", f"{1e3 * first_write:.2f}")
 
 
+#: ``file``: run in a fresh process with a checkout's flexrun; prints the two medians [ms].
+_FILE = """
+import statistics, sys, tempfile, time
+from pathlib import Path
+from flexrun.io.hdf5 import stage_result, write_result
+from flexrun.run.simulate import simulate
+from flexrun.sweeps import build_sweep
+n = int(sys.argv[1])
+data = {"name": "point", "preset": "III", "input": {"type": "bang-bang", "amplitude": 0.2},
+        "solver": {"t_end": 0.05},
+        "sweep": {"params": {"payload.mass": f"linspace(0, 0.5, {n})"}}}
+results = [simulate(p.config, allow_large=True) for p in build_sweep(data, "p.toml").points]
+tmp = Path(tempfile.mkdtemp(prefix="flexrun-file-"))
+staged, single = [], []
+for k, r in enumerate(results):
+    c = time.process_time()
+    s = stage_result(r, tmp / f"{r.run_id}.h5")
+    s.commit()
+    staged.append(time.process_time() - c)
+    c = time.process_time()
+    write_result(r, tmp / f"w{k}.h5", with_entry=True)
+    single.append(time.process_time() - c)
+print(1e3 * statistics.median(staged[2:]), 1e3 * statistics.median(single[2:]))
+"""
+
+
+def file_cost(n: int, roots: dict[str, Path], repeat: int) -> None:
+    """CPU time per result file of a short sweep point (see the module docstring)."""
+    print(f"\n## The result file of a 0.05 s Model III point, CPU per file [ms], median of "
+          f"{n - 2} files, {repeat} process(es) per checkout, alternating; {load()}\n")
+    got: dict[str, list] = {name: [] for name in roots}
+    for _ in range(repeat):
+        for name, root in roots.items():
+            out = subprocess.run([sys.executable, "-c", _FILE, str(n)], capture_output=True,
+                                 text=True, check=True, cwd=root,
+                                 env={**os.environ, "PYTHONPATH": str(root)})
+            got[name].append([float(x) for x in out.stdout.split()[-2:]])
+    for name, runs in got.items():
+        staged = statistics.median(r[0] for r in runs)
+        single = statistics.median(r[1] for r in runs)
+        row(f"as a sweep's group writes it (stage, commit, entry) [{name}]", f"{staged:.2f}")
+        row(f"as one run writes it (write_result, two fsyncs, entry) [{name}]",
+            f"{single:.2f}")
+    print(f"\n({load()})")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--only", choices=("small", "large", "point"))
+    ap.add_argument("--only", choices=("small", "large", "point", "file"))
     ap.add_argument("--n", type=int, default=None,
-                    help="points of the large sweep (10,000) or of point (32)")
+                    help="points of the large sweep (10,000), of point (32) or file (300)")
     ap.add_argument("--no-dask", action="store_true")
     ap.add_argument("--no-report", action="store_true", help="large: no flexrun report")
     ap.add_argument("--root", type=Path,
@@ -373,12 +425,14 @@ def main() -> None:
     ap.add_argument("--stores", type=Path,
                     help="large: keep the stores in this directory and reuse them")
     ap.add_argument("--repeat", type=int, default=1,
-                    help="large: runs of each store figure per checkout (median)")
+                    help="large, file: runs of each figure per checkout (median)")
     args = ap.parse_args()
     roots = {"this": ROOT, **({"baseline": args.root.resolve()} if args.root else {})}
     with tempfile.TemporaryDirectory(prefix="flexrun-sweeps-") as tmp:
         if args.only == "point":
             point(args.n or 32)
+        if args.only == "file":
+            file_cost(args.n or 300, roots, args.repeat)
         if args.only in (None, "small"):
             small(Path(tmp), dask=not args.no_dask, roots=roots)
         if args.only in (None, "large"):
