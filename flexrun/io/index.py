@@ -52,6 +52,7 @@ CREATE TABLE IF NOT EXISTS files (
     state TEXT, reason TEXT, metrics TEXT, row TEXT, attrs TEXT, config TEXT);
 CREATE TABLE IF NOT EXISTS sweeps (
     sweep_id TEXT PRIMARY KEY, size INTEGER, mtime_ns INTEGER, inode INTEGER, points TEXT);
+CREATE TABLE IF NOT EXISTS tables (sweep_id TEXT PRIMARY KEY, key TEXT, data TEXT);
 """
 
 
@@ -446,6 +447,33 @@ class Index:
         except (sqlite3.Error, ValueError, RecursionError):
             return None
         return points if isinstance(points, dict) else None
+
+    def put_table(self, sweep_id: str, key: str, data: Mapping[str, Any]) -> None:
+        """Keep a sweep's whole run table (``data``: JSON, see
+        :meth:`flexrun.io.store.Store.runs`) for the store state ``key`` (a digest of every
+        result file's identity, the manifest's and the store's place): the next listing
+        of an unchanged store decodes one text instead of a row per run."""
+        db = self._connect(create=True)
+        if db is None:
+            return
+        with contextlib.suppress(sqlite3.Error, ValueError, TypeError):
+            db.execute("INSERT OR REPLACE INTO tables VALUES (?,?,?)",
+                       (sweep_id, key, json.dumps(data, allow_nan=True)))
+
+    def table(self, sweep_id: str, key: str) -> dict[str, Any] | None:
+        """What :meth:`put_table` kept for ``sweep_id`` if it was kept for state ``key``."""
+        db = self._connect(create=False)
+        if db is None:
+            return None
+        try:
+            got = db.execute("SELECT key, data FROM tables WHERE sweep_id = ?",
+                             (sweep_id,)).fetchone()
+            if got is None or got[0] != key:
+                return None
+            data = json.loads(got[1])
+        except (sqlite3.Error, ValueError, RecursionError):
+            return None
+        return data if isinstance(data, dict) else None
 
     def forget(self, names: Iterable[str]) -> None:
         """Drop the entries of these file names (removed files)."""

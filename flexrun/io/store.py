@@ -45,7 +45,7 @@ from typing import TYPE_CHECKING, Any
 
 from flexrun.errors import ConfigError, StoreError
 from flexrun.io.atomic import atomic_write_text, claim_temporary, fsync_path
-from flexrun.io.index import Index, entry_from_verdict, stamp_of
+from flexrun.io.index import INDEX_VERSION, Index, entry_from_verdict, stamp_of
 from flexrun.io.locks import LOCK_DIR, StoreLock, Timeout, is_held, lock_dir, read_only, real_dir
 from flexrun.io.manifest import Manifest
 
@@ -485,12 +485,28 @@ class Store:
         Rows come from the index for files it knows unchanged (:mod:`flexrun.io.index`);
         the others are read and added to it (not in a read-only store).
         """
+        return self._records(*self._stamped())
+
+    def _stamped(self) -> tuple[list[str], list[str], dict[str, tuple]]:
+        """:meth:`_scan` and the identity of each regular file (name -> stamp)."""
         names, odd = self._scan()
-        self.problems = [Problem(self.root / n, f"not a regular file (a {_kind(self.root / n)})")
-                         for n in odd if _kind(self.root / n) is not None]
         root = os.fspath(self.root)
-        held, stamps = self.index.fresh([os.path.join(root, n) for n in names],
-                                        metrics=False)   # the rows hold the metrics
+        stamps = {}
+        for n in names:
+            st = stamp_of(os.path.join(root, n))
+            if st is not None:
+                stamps[n] = st
+        return names, odd, stamps
+
+    def _odd_problems(self, odd: list[str]) -> list[Problem]:
+        return [Problem(self.root / n, f"not a regular file (a {_kind(self.root / n)})")
+                for n in odd if _kind(self.root / n) is not None]
+
+    def _records(self, names: list[str], odd: list[str], stamps: dict[str, tuple]
+                 ) -> list[dict[str, Any]]:
+        """:meth:`records` of the files :meth:`_stamped` found."""
+        self.problems = self._odd_problems(odd)
+        held = self.index.get(stamps, metrics=False, stamps=stamps)   # rows hold metrics
         real_root = os.fspath(self.root.resolve())
         rows, new = [], []
         for name in names:
@@ -821,19 +837,57 @@ class Store:
         """
         import pandas as pd
 
-        records = self.records()
         if sweep is None:
-            df = _frame(records)
+            df = _frame(self.records())
             if df.empty:
                 df = pd.DataFrame(columns=list(_META))
             df = df.sort_values("created_utc", kind="stable").reset_index(drop=True)
         else:
-            df = self._sweep_frame(sweep, {r["run_id"]: r for r in records})
+            df = self._sweep_table(sweep)
         if where:
             # deferred: the query parser loads only when runs are filtered (cold start)
             from flexrun.io.query import where as _where
 
             df = df[_where(df, where).to_numpy()].reset_index(drop=True)
+        return df
+
+    def _sweep_table(self, sweep_id: str):
+        """The run table of a sweep: kept whole in the index for the store's state (every
+        result file's identity, the manifest's, the store's place and the index version);
+        made from the rows and the manifest when that state changed, and kept again."""
+        import pandas as pd
+
+        names, odd, stamps = self._stamped()
+        path = self.manifest_path(sweep_id)
+        mstamp = stamp_of(path) if _kind(path) == "file" else None
+        key = None
+        if mstamp is not None:
+            import hashlib
+
+            h = hashlib.sha256(repr((INDEX_VERSION, os.fspath(self.root.resolve()), mstamp,
+                                     odd)).encode())
+            h.update(repr(sorted(stamps.items())).encode())
+            key = h.hexdigest()
+            kept = self.index.table(sweep_id, key)
+            if kept is not None:
+                with contextlib.suppress(KeyError, TypeError, ValueError):
+                    n = kept["rows"]
+                    df = pd.DataFrame({c: v if isinstance(v, list) else [v["value"]] * n
+                                       for c, v in kept["columns"].items()},
+                                      columns=list(kept["columns"]))
+                    df.attrs["sweep_keys"] = list(kept["keys"])
+                    self.problems = self._odd_problems(odd) + [
+                        Problem(self.root / name, reason) for name, reason in kept["problems"]]
+                    return df
+        records = self._records(names, odd, stamps)
+        df = self._sweep_frame(sweep_id, {r["run_id"]: r for r in records})
+        if key is not None and not read_only(self.root) and not self.sweep_running(sweep_id):
+            odd_paths = {p.path for p in self._odd_problems(odd)}
+            self.index.put_table(sweep_id, key, {
+                "rows": len(df), "keys": list(df.attrs.get("sweep_keys", [])),
+                "columns": {c: _column_json(df[c].tolist()) for c in df.columns},
+                "problems": [(p.path.name, p.reason) for p in self.problems
+                             if p.path not in odd_paths]})
         return df
 
     def _sweep_frame(self, sweep_id: str, by_id: dict[str, dict]):
@@ -869,6 +923,20 @@ class Store:
         df = _frame(rows, ["point", *keys])
         df.attrs["sweep_keys"] = keys   # the swept keys, for who lists the sweep
         return df
+
+
+def _column_json(values: list) -> list | dict:
+    """A column of a kept run table: ``{"value": v}`` when every value is the same (same
+    type, same text: 0.0 is not -0.0, NaN is NaN), else the list."""
+    if values:
+        first = values[0]
+        kind = type(first)
+        text = repr(first)
+        if kind in (str, int, bool, float, type(None)) and all(
+                type(v) is kind and (v == first if kind is not float else repr(v) == text)
+                for v in values):
+            return {"value": first}
+    return values
 
 
 def _sweep_columns(m: Manifest) -> dict[str, Any]:

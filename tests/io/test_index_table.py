@@ -36,6 +36,7 @@ def test_a_column_is_decoded_in_one_call_and_a_damaged_text_only_loses_its_entry
 def _without_kept_columns(root) -> None:
     with sqlite3.connect(root / INDEX_NAME) as db:
         db.execute("DELETE FROM sweeps")
+        db.execute("DELETE FROM tables")     # the whole table kept (test_store_sweep_table)
 
 
 def test_the_sweep_table_is_the_same_from_the_kept_columns_and_from_the_manifest(store):
@@ -56,6 +57,7 @@ def _stamp(path):
 
 
 def test_kept_columns_count_only_for_the_manifest_file_they_were_made_for(store):
+    _without_kept_columns(store)
     st = Store(store)
     path = store / "sweeps/tab.json"
     stamp = _stamp(path)
@@ -81,6 +83,7 @@ def test_a_damaged_index_row_is_read_from_its_file_again(store):
     victim = before["run_id"][2]
     with sqlite3.connect(store / INDEX_NAME) as db:
         db.execute("UPDATE files SET row = ? WHERE name = ?", ('{"run_id": ', f"{victim}.h5"))
+        db.execute("DELETE FROM tables")   # else the table kept whole answers unchanged
     after = Store(store).runs(sweep="tab")
     pd.testing.assert_frame_equal(before, after)
     with sqlite3.connect(store / INDEX_NAME) as db:     # and its entry was made anew
