@@ -69,12 +69,16 @@ def _varies(column) -> bool:
         return False
     first = values[0]
     kind = type(first)
-    if kind is float:   # 0.0 and -0.0 are equal but not the same text
-        text = repr(first)
-        if all(type(v) is float and repr(v) == text for v in values):
-            return False
-    elif kind in (str, int, bool) and all(type(v) is kind and v == first for v in values):
-        return False
+    n = len(values)
+    if kind in (float, str, int, bool) and set(map(type, values)) == {kind}:
+        if kind is not float:
+            if values.count(first) == n:
+                return False
+        elif first != first:   # NaN: the same text whatever its bits
+            if sum(map(math.isnan, values)) == n:
+                return False
+        elif values.count(first) == n and (first != 0.0 or len(set(map(repr, values))) == 1):
+            return False     # (0.0 and -0.0 are equal but not the same text)
     return column.astype(str).nunique() > 1
 
 
@@ -186,6 +190,13 @@ def _cell(v, n: int | None = _CELL) -> str:
     return printable(v) if n is None else _shorten(printable(v), n)
 
 
+def _cells(values: list, n: int | None = _CELL) -> list[str]:
+    """:func:`_cell` of each value (a column of floats in one pass)."""
+    if set(map(type, values)) <= {float}:
+        return ["" if v != v else f"{v:.4g}" for v in values]
+    return [_cell(v, n) for v in values]
+
+
 #: The warning metrics a run may carry, by the word the ``warn`` column shows.
 _WARNINGS = {"energy": "energy_warning", "validity": "validity_warning"}
 
@@ -214,8 +225,7 @@ def _table(df, cols: list[str], width: int | None = None, fit: bool = True) -> s
         at = cols.index("status") + 1 if "status" in cols else len(cols)
         cols = [*cols[:at], "warn", *cols[at:]]
     values = _columns(df, cols)
-    cells = {c: warned if c == "warn"
-             else [_cell(v, None if c == "label" else _CELL) for v in values[c]]
+    cells = {c: warned if c == "warn" else _cells(values[c], None if c == "label" else _CELL)
              for c in cols}
     heads = {c: _header(c) for c in cols}
     widths = {c: max([len(heads[c]), *map(len, cells[c])]) for c in cols}
