@@ -7,6 +7,7 @@ h5py's low-level API (h5d, h5a, h5ds), in the layout of :mod:`flexrun.results.la
 from __future__ import annotations
 
 import hashlib
+import struct
 from collections.abc import Mapping
 from typing import Any
 
@@ -797,6 +798,10 @@ _PLANS_MAX = 64
 _PLAN_BYTES = 64 * 2**20
 
 
+_F8 = struct.Struct("<d")
+_I8 = struct.Struct("<q")
+
+
 def _attr_values(attrs: Mapping[str, Any], metric_attrs: Mapping[str, Any]
                  ) -> tuple[tuple, list[bytes]] | None:
     """The attribute key (names, kinds, types, shapes and sizes in bytes, in writing
@@ -807,6 +812,15 @@ def _attr_values(attrs: Mapping[str, Any], metric_attrs: Mapping[str, Any]
     raw = []
     for where, mapping in ((0, attrs), (1, metric_attrs)):
         for name, value in mapping.items():
+            t = type(value)
+            if t is float:    # as np.asarray(value) stores it, without the array
+                raw.append(_F8.pack(value))
+                key.append((where, name, "<f8", ()))
+                continue
+            if t is int and -2**63 <= value < 2**63:
+                raw.append(_I8.pack(value))
+                key.append((where, name, "<i8", ()))
+                continue
             if isinstance(value, str):
                 try:
                     b = value.encode("utf-8")

@@ -29,15 +29,20 @@ def flatten(data: Any, prefix: str = "", stop_at_lists: bool = False) -> dict[st
         Dotted path to leaf. An empty array is a leaf (``[]``); an empty table has none.
     """
     out: dict[str, Any] = {}
+    _flatten_into(out, data, prefix, stop_at_lists)
+    return out
+
+
+def _flatten_into(out: dict[str, Any], data: Any, prefix: str, stop_at_lists: bool) -> None:
+    """:func:`flatten` into ``out`` (one dict for the whole walk, not one per level)."""
     if isinstance(data, dict):
         for k, v in data.items():
-            out.update(flatten(v, f"{prefix}{k}.", stop_at_lists))
+            _flatten_into(out, v, f"{prefix}{k}.", stop_at_lists)
     elif isinstance(data, list) and not stop_at_lists and data:
         for i, v in enumerate(data):
-            out.update(flatten(v, f"{prefix}{i}.", stop_at_lists))
+            _flatten_into(out, v, f"{prefix}{i}.", stop_at_lists)
     else:
         out[prefix[:-1]] = data
-    return out
 
 
 def diff_flat(old: dict[str, Any], new: dict[str, Any]) -> dict[str, tuple[Any, Any]]:
