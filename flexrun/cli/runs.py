@@ -13,7 +13,7 @@ from flexrun.cli.common import echo, handle_errors, main, printable
 from flexrun.cli.common import store_option as _store_option
 from flexrun.errors import ConfigError, StoreError
 from flexrun.io.atomic import write_bytes
-from flexrun.io.store import Store
+from flexrun.io.store import Store, constant_column
 from flexrun.results.catalogue import METRICS
 from flexrun.util.text import shorten
 
@@ -67,18 +67,8 @@ def _varies(column) -> bool:
     values = column.tolist()
     if not values:
         return False
-    first = values[0]
-    kind = type(first)
-    n = len(values)
-    if kind in (float, str, int, bool) and set(map(type, values)) == {kind}:
-        if kind is not float:
-            if values.count(first) == n:
-                return False
-        elif first != first:   # NaN: the same text whatever its bits
-            if sum(map(math.isnan, values)) == n:
-                return False
-        elif values.count(first) == n and (first != 0.0 or len(set(map(repr, values))) == 1):
-            return False     # (0.0 and -0.0 are equal but not the same text)
+    if constant_column(values):
+        return False
     return column.astype(str).nunique() > 1
 
 

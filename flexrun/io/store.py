@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import math
 import os
 import re
 import stat
@@ -53,6 +54,7 @@ if TYPE_CHECKING:
     from flexrun.io.hdf5 import StagedResult
 
 __all__ = ["Store", "RunState", "Problem", "Removal", "load_runs", "open_result",
+           "constant_column",
            "result_files", "RUN_LOCK_PREFIX", "check_sweep_id"]
 
 _RUN_FILE = re.compile(r"[0-9a-f]{16}\.h5")
@@ -925,18 +927,38 @@ class Store:
         return df
 
 
+def constant_column(values: list) -> bool:
+    """Whether every value of a column is one plain value of one type with one text.
+
+    Parameters
+    ----------
+    values : list
+        A column (``str``, ``int``, ``bool``, ``float`` or ``None`` values count).
+
+    Returns
+    -------
+    bool
+        True when all are equal with one text (0.0 is not -0.0, every NaN is ``nan``),
+        tested in C-speed passes; False for an empty column or other values.
+    """
+    if not values:
+        return False
+    first = values[0]
+    kind = type(first)
+    n = len(values)
+    if kind not in (float, str, int, bool, type(None)) or set(map(type, values)) != {kind}:
+        return False
+    if kind is not float:
+        return values.count(first) == n
+    if first != first:
+        return sum(map(math.isnan, values)) == n
+    return values.count(first) == n and (first != 0.0 or len(set(map(repr, values))) == 1)
+
+
 def _column_json(values: list) -> list | dict:
-    """A column of a kept run table: ``{"value": v}`` when every value is the same (same
-    type, same text: 0.0 is not -0.0, NaN is NaN), else the list."""
-    if values:
-        first = values[0]
-        kind = type(first)
-        text = repr(first)
-        if kind in (str, int, bool, float, type(None)) and all(
-                type(v) is kind and (v == first if kind is not float else repr(v) == text)
-                for v in values):
-            return {"value": first}
-    return values
+    """A column of a kept run table: ``{"value": v}`` when every value is the same
+    (:func:`constant_column`), else the list."""
+    return {"value": values[0]} if constant_column(values) else values
 
 
 def _sweep_columns(m: Manifest) -> dict[str, Any]:

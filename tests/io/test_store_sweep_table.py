@@ -102,3 +102,15 @@ def test_a_table_is_not_kept_while_its_sweep_runs(store, monkeypatch):
     calls = _counting(monkeypatch)
     Store(store).runs(sweep="kt")
     assert calls                              # nothing was kept while it ran
+
+
+def test_a_constant_column_has_one_type_and_one_text():
+    from flexrun.io.store import constant_column
+
+    nan = float("nan")
+    assert constant_column([0.5, 0.5, 0.5]) and constant_column(["a"] * 3)
+    assert constant_column([nan, float("nan")]) and constant_column([None, None])
+    assert constant_column([0.0, 0.0]) and not constant_column([0.0, -0.0])
+    assert not constant_column([1, 1.0]) and not constant_column([True, 1])
+    assert not constant_column([0.5, nan]) and not constant_column([])
+    assert not constant_column([[1], [1]]) and not constant_column([1, 2])
