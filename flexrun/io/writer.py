@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import struct
+import threading
 from collections.abc import Mapping
 from typing import Any
 
@@ -881,7 +882,16 @@ def _learn_plan(template, values: tuple[tuple, list[bytes]], image: bytes,
     same sizes: each value is found at the one place where the first file holds it and
     the second holds its other value; the plan is kept (else ``None``, never tried again)
     only if the first file with the second's values put in is the second byte for byte.
-    The second time a key is seen (the first is only noted)."""
+    The second time a key is seen (the first is only noted). One thread at a time (a Dask
+    worker may write from several)."""
+    with _PLAN_LOCK:
+        _learn_plan_locked(template, values, image, data, attrs, metric_attrs)
+
+
+_PLAN_LOCK = threading.Lock()
+
+
+def _learn_plan_locked(template, values, image, data, attrs, metric_attrs) -> None:
     key, raw = values
     slot = (id(template[0]), key)
     if slot in _PLANS:
