@@ -501,7 +501,8 @@ class _Place:
     def __init__(self, dtype, shape, chunk=None, chunks=(), offset=None, runs=()):
         self.dtype, self.shape, self.chunk = dtype, shape, chunk
         self.chunks, self.offset = chunks, offset
-        #: ``(source byte, image byte, length)``: the data's bytes (C order) in the image
+        #: ``(source byte, image byte, length)``: the data's bytes (C order) in the image;
+        #: None: put chunk by chunk (:func:`_chunk_rows`)
         self.runs = runs
         #: bytes of one chunk (0 for a contiguous dataset)
         self.nbytes = 0 if chunk is None else dtype.itemsize * int(np.prod(chunk))
@@ -564,7 +565,7 @@ def _places(image: bytes, paths: tuple[str, ...]) -> dict[str, _Place]:
                 runs = _runs(shape, dtype.itemsize, chunk, starts)
                 if np.array_equal(fletcher32(rows), stored.view("<u4").ravel()) and (
                         np.array_equal(_chunk_rows(data, chunk), rows)) and (
-                        _runs_rebuild(mem, runs, data, starts, nbytes)):
+                        runs is None or _runs_rebuild(mem, runs, data, starts, nbytes)):
                     out[path] = _Place(dtype, shape, chunk, starts, runs=runs)
     finally:
         fid.close()
@@ -585,17 +586,21 @@ def _chunk_rows(arr: np.ndarray, chunk: tuple[int, ...]) -> np.ndarray:
 
 
 def _runs(shape: tuple[int, ...], itemsize: int, chunk: tuple[int, ...],
-          starts: tuple[int, ...]) -> tuple[tuple[int, int, int], ...]:
+          starts: tuple[int, ...]) -> tuple[tuple[int, int, int], ...] | None:
     """Where the bytes of an array of ``shape`` lie in an image whose chunks (``chunk``
     shape, in the C order of the chunk grid) start at ``starts``: maximal runs
     ``(source byte, image byte, length)`` of bytes contiguous in both (a chunk that spans
-    the trailing axes is one run)."""
+    the trailing axes is one run); None when there are more runs than twice the chunks
+    (a chunk that cuts the trailing axes: the data is put chunk by chunk then,
+    :func:`_chunk_rows`)."""
     idx = np.indices(shape).reshape(len(shape), -1)         # every element, C order
     grid = [-(-s // c) for s, c in zip(shape, chunk, strict=True)]
     which = np.ravel_multi_index(tuple(idx // np.array(chunk)[:, None]), grid)
     local = np.ravel_multi_index(tuple(idx % np.array(chunk)[:, None]), chunk)
     dst = np.asarray(starts, np.int64)[which] + local * itemsize
     cut = np.flatnonzero(np.diff(dst) != itemsize) + 1
+    if len(cut) + 1 > 2 * max(len(starts), 1):
+        return None
     first = np.concatenate([[0], cut])
     last = np.concatenate([cut, [dst.size]])
     return tuple((int(a) * itemsize, int(dst[a]), int(b - a) * itemsize)
@@ -682,9 +687,14 @@ def _fill_bytes(mem: np.ndarray, places: Mapping[str, _Place], items: Mapping[st
         if place is None or arr.shape != place.shape or arr.dtype != place.dtype:
             rest.append(path)
             continue
-        raw = arr.reshape(-1).view(np.uint8)
-        for src, dst, n in place.runs:
-            mem[dst:dst + n] = raw[src:src + n]
+        if place.runs is not None:
+            raw = arr.reshape(-1).view(np.uint8)
+            for src, dst, n in place.runs:
+                mem[dst:dst + n] = raw[src:src + n]
+        else:
+            rows = _chunk_rows(arr, place.chunk)
+            for at, row in zip(place.chunks, rows, strict=True):
+                mem[at:at + place.nbytes] = row
         if place.chunk is not None:
             starts.extend(place.chunks)
             sizes.extend([place.nbytes] * len(place.chunks))
@@ -874,6 +884,35 @@ def _decoded_values(key: tuple, raw: list[bytes]) -> tuple[dict, dict]:
     return out
 
 
+def _locate(first: bytes, second: bytes, raw: list[bytes], other: list[bytes]
+            ) -> list[tuple[int, int]] | None:
+    """Where each value lies: the bytes in which ``first`` and ``second`` differ form runs,
+    each made of whole values next to each other (``raw`` in ``first``, ``other`` in
+    ``second``: they differ in every byte); a run's values are matched from its start. None
+    when a run or a value is not accounted for. Empty values have the span ``(0, 0)``."""
+    diff = np.flatnonzero(np.frombuffer(first, np.uint8) != np.frombuffer(second, np.uint8))
+    if not diff.size:
+        return None
+    cut = np.flatnonzero(np.diff(diff) != 1) + 1
+    starts = diff[np.concatenate([[0], cut])].tolist()
+    ends = (diff[np.concatenate([cut - 1, [diff.size - 1]])] + 1).tolist()
+    left = {i for i, b in enumerate(raw) if b}
+    spans: list[tuple[int, int]] = [(0, 0)] * len(raw)
+    for at, end in zip(starts, ends, strict=True):
+        while at < end:
+            for i in left:
+                n = len(raw[i])
+                if at + n <= end and second[at:at + n] == other[i] and (
+                        first[at:at + n] == raw[i]):
+                    spans[i] = (at, n)
+                    left.discard(i)
+                    at += n
+                    break
+            else:
+                return None
+    return None if left else spans
+
+
 def _learn_plan(template, values: tuple[tuple, list[bytes]], image: bytes,
                 data: Mapping[str, Any], attrs: Mapping[str, Any],
                 metric_attrs: Mapping[str, Any]) -> None:
@@ -908,18 +947,7 @@ def _learn_plan_locked(template, values, image, data, attrs, metric_attrs) -> No
     plan = None
     if len(second) == len(image):
         x = np.frombuffer(image, np.uint8)
-        spans = []
-        for b, b2 in zip(raw, other, strict=True):
-            found = []
-            at = second.find(b2) if b2 else -1
-            while at >= 0 and len(found) < 2:
-                if image[at:at + len(b)] == b:
-                    found.append(at)
-                at = second.find(b2, at + 1)
-            if b and len(found) != 1:
-                spans = None
-                break
-            spans.append((found[0], len(b)) if b else (0, 0))
+        spans = _locate(image, second, raw, other)
         if spans is not None:
             candidate = _AttrPlan(x.copy(), tuple(spans), template[0])
             check = candidate.image.copy()

@@ -50,14 +50,17 @@ def _results(masses=(0.0, 0.1, 0.2, 0.3), t_end=0.4):
         "payload": {"mass": m}, "solver": {"t_end": t_end}})) for m in masses]
 
 
-def test_filled_chunks_are_the_chunks_hdf5_writes(tmp_path):
-    results = _results()
+@pytest.mark.parametrize("t_end", [0.4, 5.0])   # 5 s: chunks that cut the trailing axes
+def test_filled_chunks_are_the_chunks_hdf5_writes(tmp_path, t_end):
+    results = _results(t_end=t_end)
     writer._SEEN.clear()
     writer._TEMPLATES.clear()
     for i, r in enumerate(results):
         write_result(r, tmp_path / f"t{i}.h5")
     (_, paths, places), = writer._TEMPLATES.values()
     assert set(places) == {p for p in paths if np.asarray(r.data.get(p, 1)).size}
+    if t_end == 5.0:   # both ways of putting the data are used
+        assert {p.runs is None for p in places.values()} == {True, False}
     for i, r in enumerate(results[2:], start=2):   # filled from the template
         writer._SEEN.clear()
         writer._TEMPLATES.clear()
