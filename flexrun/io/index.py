@@ -460,20 +460,39 @@ class Index:
             db.execute("INSERT OR REPLACE INTO tables VALUES (?,?,?)",
                        (sweep_id, key, json.dumps(data, allow_nan=True)))
 
-    def table(self, sweep_id: str, key: str) -> dict[str, Any] | None:
-        """What :meth:`put_table` kept for ``sweep_id`` if it was kept for state ``key``."""
+    def table(self, sweep_id: str, keys: Iterable[str | None]) -> dict[str, Any] | None:
+        """What :meth:`put_table` kept for ``sweep_id`` if it was kept for one of the
+        states ``keys``."""
         db = self._connect(create=False)
         if db is None:
             return None
         try:
             got = db.execute("SELECT key, data FROM tables WHERE sweep_id = ?",
                              (sweep_id,)).fetchone()
-            if got is None or got[0] != key:
+            if got is None or got[0] not in {k for k in keys if k}:
                 return None
             data = json.loads(got[1])
         except (sqlite3.Error, ValueError, RecursionError):
             return None
         return data if isinstance(data, dict) else None
+
+    def sweep_points_digest(self, sweep_id: str, stamp: tuple[int, int, int] | None
+                            ) -> str | None:
+        """A digest of what :meth:`put_sweep` kept for the manifest of identity ``stamp``
+        (None when nothing is kept for that manifest file)."""
+        db = self._connect(create=False)
+        if db is None or stamp is None:
+            return None
+        try:
+            got = db.execute("SELECT size, mtime_ns, inode, points FROM sweeps WHERE "
+                             "sweep_id = ?", (sweep_id,)).fetchone()
+        except sqlite3.Error:
+            return None
+        if got is None or tuple(got[:3]) != tuple(stamp) or not isinstance(got[3], str):
+            return None
+        import hashlib
+
+        return hashlib.sha256(got[3].encode()).hexdigest()
 
     def forget(self, names: Iterable[str]) -> None:
         """Drop the entries of these file names (removed files)."""

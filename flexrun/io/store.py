@@ -855,42 +855,66 @@ class Store:
 
     def _sweep_table(self, sweep_id: str):
         """The run table of a sweep: kept whole in the index for the store's state (every
-        result file's identity, the manifest's, the store's place and the index version);
-        made from the rows and the manifest when that state changed, and kept again."""
+        result file's identity, the store's place, the index version, and the manifest's
+        identity, or for a sweep whose every point has its file the manifest's columns kept
+        in the index, which a re-run writes again the same); made from the rows and the
+        manifest when that state changed, and kept again."""
         import pandas as pd
 
         names, odd, stamps = self._stamped()
         path = self.manifest_path(sweep_id)
         mstamp = stamp_of(path) if _kind(path) == "file" else None
-        key = None
-        if mstamp is not None:
-            import hashlib
+        if mstamp is None:
+            return self._sweep_frame(sweep_id, {
+                r["run_id"]: r for r in self._records(names, odd, stamps)})
+        import hashlib
 
-            h = hashlib.sha256(repr((INDEX_VERSION, os.fspath(self.root.resolve()), mstamp,
+        state = hashlib.sha256(repr((INDEX_VERSION, os.fspath(self.root.resolve()),
                                      odd)).encode())
-            h.update(repr(sorted(stamps.items())).encode())
-            key = h.hexdigest()
-            kept = self.index.table(sweep_id, key)
-            if kept is not None:
-                with contextlib.suppress(KeyError, TypeError, ValueError):
-                    n = kept["rows"]
-                    df = pd.DataFrame({c: v if isinstance(v, list) else [v["value"]] * n
-                                       for c, v in kept["columns"].items()},
-                                      columns=list(kept["columns"]))
-                    df.attrs["sweep_keys"] = list(kept["keys"])
-                    self.problems = self._odd_problems(odd) + [
-                        Problem(self.root / name, reason) for name, reason in kept["problems"]]
-                    return df
+        state.update(repr(sorted(stamps.items())).encode())
+
+        def key(*part):
+            h = state.copy()
+            h.update(repr(part).encode())
+            return h.hexdigest()
+
+        by_manifest = key("manifest", mstamp)
+        digest = self.index.sweep_points_digest(sweep_id, mstamp)
+        kept = self.index.table(sweep_id, (by_manifest, digest and key("points", digest)))
+        if kept is not None:
+            with contextlib.suppress(KeyError, TypeError, ValueError):
+                n = kept["rows"]
+                df = pd.DataFrame({c: v if isinstance(v, list) else [v["value"]] * n
+                                   for c, v in kept["columns"].items()},
+                                  columns=list(kept["columns"]))
+                df.attrs["sweep_keys"] = list(kept["keys"])
+                self.problems = self._odd_problems(odd) + [
+                    Problem(self.root / name, reason) for name, reason in kept["problems"]]
+                return df
         records = self._records(names, odd, stamps)
         df = self._sweep_frame(sweep_id, {r["run_id"]: r for r in records})
-        if key is not None and not read_only(self.root) and not self.sweep_running(sweep_id):
+        if not read_only(self.root) and not self.sweep_running(sweep_id):
+            # every point with its file: the table is the kept columns' and the rows'
+            complete = not df.empty and not df["status"].isin(["pending", "missing"]).any()
+            digest = self.index.sweep_points_digest(sweep_id, mstamp) if complete else None
             odd_paths = {p.path for p in self._odd_problems(odd)}
-            self.index.put_table(sweep_id, key, {
+            self.index.put_table(sweep_id, key("points", digest) if digest else by_manifest, {
                 "rows": len(df), "keys": list(df.attrs.get("sweep_keys", [])),
                 "columns": {c: _column_json(df[c].tolist()) for c in df.columns},
                 "problems": [(p.path.name, p.reason) for p in self.problems
                              if p.path not in odd_paths]})
         return df
+
+    def keep_sweep_table(self, sweep_id: str, computed: int) -> None:
+        """At the end of a sweep that computed ``computed`` points: make and keep its run
+        table (:meth:`runs`) when that is at least :data:`KEEP_TABLE_POINTS` points, so the
+        first ``runs ls --sweep`` after it costs what the later ones cost (about a second
+        of CPU for 10,000 runs, here instead of there); smaller ones are quick to list
+        either way. Nothing fails: a table that cannot be made is made by the listing."""
+        if computed < KEEP_TABLE_POINTS or read_only(self.root):
+            return
+        with contextlib.suppress(StoreError, ConfigError, OSError, ImportError):
+            self._sweep_table(sweep_id)
 
     def _sweep_frame(self, sweep_id: str, by_id: dict[str, dict]):
         path = self.manifest_path(sweep_id)
@@ -925,6 +949,11 @@ class Store:
         df = _frame(rows, ["point", *keys])
         df.attrs["sweep_keys"] = keys   # the swept keys, for who lists the sweep
         return df
+
+
+#: A sweep that computed this many points keeps its run table at its end
+#: (:meth:`Store.keep_sweep_table`).
+KEEP_TABLE_POINTS = 1000
 
 
 def constant_column(values: list) -> bool:

@@ -223,6 +223,7 @@ def run_sweep(sweep: Sweep, store: str | Path | Store = "results",
         _execute(report, store, backend, to_run, emit, force=force, fail_fast=fail_fast,
                  timeout=timeout, analyze=analyze, batch=batch, on_workers=on_workers,
                  save_interval=save_interval)
+    store.keep_sweep_table(sweep.id, len(to_run))   # runs ls after a large sweep: quick
     return report
 
 

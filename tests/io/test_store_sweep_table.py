@@ -114,3 +114,32 @@ def test_a_constant_column_has_one_type_and_one_text():
     assert not constant_column([1, 1.0]) and not constant_column([True, 1])
     assert not constant_column([0.5, nan]) and not constant_column([])
     assert not constant_column([[1], [1]]) and not constant_column([1, 2])
+
+
+def test_a_rewritten_manifest_of_the_same_points_keeps_the_table(store, monkeypatch):
+    """A re-run writes the manifest again with the same points (and their kept columns):
+    the table of a sweep whose every point has its file still counts."""
+    st = Store(store)
+    first = st.runs(sweep="kt")
+    m = st.load_manifest("kt")
+    st.save_manifest(m)                       # a new manifest file, the same points
+    calls = _counting(monkeypatch)
+    _same(first, Store(store).runs(sweep="kt"))
+    assert calls == []
+
+
+def test_a_large_sweep_keeps_its_table_at_its_end(store, monkeypatch):
+    from flexrun.io import store as store_module
+
+    manifest = store / "sweeps" / "kt.json"
+    manifest.write_text(manifest.read_text())     # the kept table no longer counts
+    Store(store).keep_sweep_table("kt", 3)        # a small sweep: nothing made
+    calls = _counting(monkeypatch)
+    Store(store).runs(sweep="kt")
+    assert calls
+    manifest.write_text(manifest.read_text())
+    monkeypatch.setattr(store_module, "KEEP_TABLE_POINTS", 3)
+    Store(store).keep_sweep_table("kt", 3)
+    calls.clear()
+    Store(store).runs(sweep="kt")
+    assert calls == []
