@@ -36,7 +36,7 @@ import numpy as np
 
 from flexrun.util.dotted import flatten
 from flexrun.util.jsonsafe import json_safe
-from flexrun.util.tomlvalues import parse_stored_config
+from flexrun.util.tomlvalues import parse_stored_config, too_deep
 
 __all__ = ["Entry", "Index", "INDEX_NAME", "stamp_of", "row_from_attrs", "entry_for_result",
            "entry_from_verdict", "stored_metric", "whole_entries", "keep_configs"]
@@ -52,6 +52,7 @@ CREATE TABLE IF NOT EXISTS files (
     state TEXT, reason TEXT, metrics TEXT, row TEXT, attrs TEXT, config TEXT);
 CREATE TABLE IF NOT EXISTS sweeps (
     sweep_id TEXT PRIMARY KEY, size INTEGER, mtime_ns INTEGER, inode INTEGER, points TEXT);
+CREATE TABLE IF NOT EXISTS tables (sweep_id TEXT PRIMARY KEY, key TEXT, data TEXT);
 """
 
 
@@ -223,14 +224,16 @@ def row_from_attrs(attrs: Mapping[str, Any], metrics: Mapping[str, Any], name: s
     return json_safe(row)
 
 
-def entry_for_result(path: str | Path, attrs: Mapping[str, Any], metrics: Mapping[str, Any]
-                     ) -> Entry | None:
+def entry_for_result(path: str | Path, attrs: Mapping[str, Any], metrics: Mapping[str, Any],
+                     config: dict | None = None) -> Entry | None:
     """The entry of a result file just written from ``attrs`` and ``metrics`` (the root
     and ``/metrics`` attributes as given to the writer), without reading it back.
 
     Values are converted as reading them back converts them (numpy scalars to Python,
     metrics as the writer stores them), so the entry equals the one made from the file
     (``tests/io/test_index.py`` compares them). ``None`` when the file is not there.
+    ``config``: what parsing ``attrs["config_toml"]`` gives, when the writer knows it
+    (:func:`flexrun.util.tomlvalues.dumps_parsed`); else the text is parsed.
     """
     path = Path(path)
     stamp = stamp_of(path)
@@ -240,7 +243,10 @@ def entry_for_result(path: str | Path, attrs: Mapping[str, Any], metrics: Mappin
     stored = {k: _decoded(stored_metric(v)) for k, v in metrics.items()}
     status = plain.get("status") or "ok"
     reason = (plain.get("error") or "failed") if status == "failed" else None
-    cfg = _stored_config(plain, path.name)
+    if config is None:
+        cfg = _stored_config(plain, path.name)
+    else:   # as parse_stored_config would give it
+        cfg = None if too_deep(config) else config
     return Entry(path.name, stamp, status, reason, json_safe(stored),
                  row_from_attrs(plain, stored, path.name, cfg), json_safe(plain),
                  _config_of(cfg))
@@ -441,6 +447,52 @@ class Index:
         except (sqlite3.Error, ValueError, RecursionError):
             return None
         return points if isinstance(points, dict) else None
+
+    def put_table(self, sweep_id: str, key: str, data: Mapping[str, Any]) -> None:
+        """Keep a sweep's whole run table (``data``: JSON, see
+        :meth:`flexrun.io.store.Store.runs`) for the store state ``key`` (a digest of every
+        result file's identity, the manifest's and the store's place): the next listing
+        of an unchanged store decodes one text instead of a row per run."""
+        db = self._connect(create=True)
+        if db is None:
+            return
+        with contextlib.suppress(sqlite3.Error, ValueError, TypeError):
+            db.execute("INSERT OR REPLACE INTO tables VALUES (?,?,?)",
+                       (sweep_id, key, json.dumps(data, allow_nan=True)))
+
+    def table(self, sweep_id: str, keys: Iterable[str | None]) -> dict[str, Any] | None:
+        """What :meth:`put_table` kept for ``sweep_id`` if it was kept for one of the
+        states ``keys``."""
+        db = self._connect(create=False)
+        if db is None:
+            return None
+        try:
+            got = db.execute("SELECT key, data FROM tables WHERE sweep_id = ?",
+                             (sweep_id,)).fetchone()
+            if got is None or got[0] not in {k for k in keys if k}:
+                return None
+            data = json.loads(got[1])
+        except (sqlite3.Error, ValueError, RecursionError):
+            return None
+        return data if isinstance(data, dict) else None
+
+    def sweep_points_digest(self, sweep_id: str, stamp: tuple[int, int, int] | None
+                            ) -> str | None:
+        """A digest of what :meth:`put_sweep` kept for the manifest of identity ``stamp``
+        (None when nothing is kept for that manifest file)."""
+        db = self._connect(create=False)
+        if db is None or stamp is None:
+            return None
+        try:
+            got = db.execute("SELECT size, mtime_ns, inode, points FROM sweeps WHERE "
+                             "sweep_id = ?", (sweep_id,)).fetchone()
+        except sqlite3.Error:
+            return None
+        if got is None or tuple(got[:3]) != tuple(stamp) or not isinstance(got[3], str):
+            return None
+        import hashlib
+
+        return hashlib.sha256(got[3].encode()).hexdigest()
 
     def forget(self, names: Iterable[str]) -> None:
         """Drop the entries of these file names (removed files)."""

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import math
 import os
 import re
 import stat
@@ -45,7 +46,7 @@ from typing import TYPE_CHECKING, Any
 
 from flexrun.errors import ConfigError, StoreError
 from flexrun.io.atomic import atomic_write_text, claim_temporary, fsync_path
-from flexrun.io.index import Index, entry_from_verdict, stamp_of
+from flexrun.io.index import INDEX_VERSION, Index, entry_from_verdict, stamp_of
 from flexrun.io.locks import LOCK_DIR, StoreLock, Timeout, is_held, lock_dir, read_only, real_dir
 from flexrun.io.manifest import Manifest
 
@@ -53,6 +54,7 @@ if TYPE_CHECKING:
     from flexrun.io.hdf5 import StagedResult
 
 __all__ = ["Store", "RunState", "Problem", "Removal", "load_runs", "open_result",
+           "constant_column",
            "result_files", "RUN_LOCK_PREFIX", "check_sweep_id"]
 
 _RUN_FILE = re.compile(r"[0-9a-f]{16}\.h5")
@@ -485,12 +487,28 @@ class Store:
         Rows come from the index for files it knows unchanged (:mod:`flexrun.io.index`);
         the others are read and added to it (not in a read-only store).
         """
+        return self._records(*self._stamped())
+
+    def _stamped(self) -> tuple[list[str], list[str], dict[str, tuple]]:
+        """:meth:`_scan` and the identity of each regular file (name -> stamp)."""
         names, odd = self._scan()
-        self.problems = [Problem(self.root / n, f"not a regular file (a {_kind(self.root / n)})")
-                         for n in odd if _kind(self.root / n) is not None]
         root = os.fspath(self.root)
-        held, stamps = self.index.fresh([os.path.join(root, n) for n in names],
-                                        metrics=False)   # the rows hold the metrics
+        stamps = {}
+        for n in names:
+            st = stamp_of(os.path.join(root, n))
+            if st is not None:
+                stamps[n] = st
+        return names, odd, stamps
+
+    def _odd_problems(self, odd: list[str]) -> list[Problem]:
+        return [Problem(self.root / n, f"not a regular file (a {_kind(self.root / n)})")
+                for n in odd if _kind(self.root / n) is not None]
+
+    def _records(self, names: list[str], odd: list[str], stamps: dict[str, tuple]
+                 ) -> list[dict[str, Any]]:
+        """:meth:`records` of the files :meth:`_stamped` found."""
+        self.problems = self._odd_problems(odd)
+        held = self.index.get(stamps, metrics=False, stamps=stamps)   # rows hold metrics
         real_root = os.fspath(self.root.resolve())
         rows, new = [], []
         for name in names:
@@ -821,20 +839,82 @@ class Store:
         """
         import pandas as pd
 
-        records = self.records()
         if sweep is None:
-            df = _frame(records)
+            df = _frame(self.records())
             if df.empty:
                 df = pd.DataFrame(columns=list(_META))
             df = df.sort_values("created_utc", kind="stable").reset_index(drop=True)
         else:
-            df = self._sweep_frame(sweep, {r["run_id"]: r for r in records})
+            df = self._sweep_table(sweep)
         if where:
             # deferred: the query parser loads only when runs are filtered (cold start)
             from flexrun.io.query import where as _where
 
             df = df[_where(df, where).to_numpy()].reset_index(drop=True)
         return df
+
+    def _sweep_table(self, sweep_id: str):
+        """The run table of a sweep: kept whole in the index for the store's state (every
+        result file's identity, the store's place, the index version, and the manifest's
+        identity, or for a sweep whose every point has its file the manifest's columns kept
+        in the index, which a re-run writes again the same); made from the rows and the
+        manifest when that state changed, and kept again."""
+        import pandas as pd
+
+        names, odd, stamps = self._stamped()
+        path = self.manifest_path(sweep_id)
+        mstamp = stamp_of(path) if _kind(path) == "file" else None
+        if mstamp is None:
+            return self._sweep_frame(sweep_id, {
+                r["run_id"]: r for r in self._records(names, odd, stamps)})
+        import hashlib
+
+        state = hashlib.sha256(repr((INDEX_VERSION, os.fspath(self.root.resolve()),
+                                     odd)).encode())
+        state.update(repr(sorted(stamps.items())).encode())
+
+        def key(*part):
+            h = state.copy()
+            h.update(repr(part).encode())
+            return h.hexdigest()
+
+        by_manifest = key("manifest", mstamp)
+        digest = self.index.sweep_points_digest(sweep_id, mstamp)
+        kept = self.index.table(sweep_id, (by_manifest, digest and key("points", digest)))
+        if kept is not None:
+            with contextlib.suppress(KeyError, TypeError, ValueError):
+                n = kept["rows"]
+                df = pd.DataFrame({c: v if isinstance(v, list) else [v["value"]] * n
+                                   for c, v in kept["columns"].items()},
+                                  columns=list(kept["columns"]))
+                df.attrs["sweep_keys"] = list(kept["keys"])
+                self.problems = self._odd_problems(odd) + [
+                    Problem(self.root / name, reason) for name, reason in kept["problems"]]
+                return df
+        records = self._records(names, odd, stamps)
+        df = self._sweep_frame(sweep_id, {r["run_id"]: r for r in records})
+        if not read_only(self.root) and not self.sweep_running(sweep_id):
+            # every point with its file: the table is the kept columns' and the rows'
+            complete = not df.empty and not df["status"].isin(["pending", "missing"]).any()
+            digest = self.index.sweep_points_digest(sweep_id, mstamp) if complete else None
+            odd_paths = {p.path for p in self._odd_problems(odd)}
+            self.index.put_table(sweep_id, key("points", digest) if digest else by_manifest, {
+                "rows": len(df), "keys": list(df.attrs.get("sweep_keys", [])),
+                "columns": {c: _column_json(df[c].tolist()) for c in df.columns},
+                "problems": [(p.path.name, p.reason) for p in self.problems
+                             if p.path not in odd_paths]})
+        return df
+
+    def keep_sweep_table(self, sweep_id: str, computed: int) -> None:
+        """At the end of a sweep that computed ``computed`` points: make and keep its run
+        table (:meth:`runs`) when that is at least :data:`KEEP_TABLE_POINTS` points, so the
+        first ``runs ls --sweep`` after it costs what the later ones cost (about a second
+        of CPU for 10,000 runs, here instead of there); smaller ones are quick to list
+        either way. Nothing fails: a table that cannot be made is made by the listing."""
+        if computed < KEEP_TABLE_POINTS or read_only(self.root):
+            return
+        with contextlib.suppress(StoreError, ConfigError, OSError, ImportError):
+            self._sweep_table(sweep_id)
 
     def _sweep_frame(self, sweep_id: str, by_id: dict[str, dict]):
         path = self.manifest_path(sweep_id)
@@ -869,6 +949,45 @@ class Store:
         df = _frame(rows, ["point", *keys])
         df.attrs["sweep_keys"] = keys   # the swept keys, for who lists the sweep
         return df
+
+
+#: A sweep that computed this many points keeps its run table at its end
+#: (:meth:`Store.keep_sweep_table`).
+KEEP_TABLE_POINTS = 1000
+
+
+def constant_column(values: list) -> bool:
+    """Whether every value of a column is one plain value of one type with one text.
+
+    Parameters
+    ----------
+    values : list
+        A column (``str``, ``int``, ``bool``, ``float`` or ``None`` values count).
+
+    Returns
+    -------
+    bool
+        True when all are equal with one text (0.0 is not -0.0, every NaN is ``nan``),
+        tested in C-speed passes; False for an empty column or other values.
+    """
+    if not values:
+        return False
+    first = values[0]
+    kind = type(first)
+    n = len(values)
+    if kind not in (float, str, int, bool, type(None)) or set(map(type, values)) != {kind}:
+        return False
+    if kind is not float:
+        return values.count(first) == n
+    if first != first:
+        return sum(map(math.isnan, values)) == n
+    return values.count(first) == n and (first != 0.0 or len(set(map(repr, values))) == 1)
+
+
+def _column_json(values: list) -> list | dict:
+    """A column of a kept run table: ``{"value": v}`` when every value is the same
+    (:func:`constant_column`), else the list."""
+    return {"value": values[0]} if constant_column(values) else values
 
 
 def _sweep_columns(m: Manifest) -> dict[str, Any]:
