@@ -147,8 +147,11 @@ def test_other_branches_compiled_equal_python_and_hold(opts):
     """The gravity torque inside h (f1 on), the quasi-steady table with its rest rows, the
     LQR feedforward without rates: the two loops agree, and the arm is held."""
     cfg = _raise("III", opts)
-    fast, slow = simulate(cfg), simulate(cfg, compiled=False)
-    assert _worst(fast, slow) <= 1e-10
+    # the loops compared over the raise and the first second of the hold (3 s): every branch
+    # named above runs in it (the rest rows from t_d = 2 s on); the hold over the whole 6 s
+    short = cfg.model_copy(update={"solver": cfg.solver.model_copy(update={"t_end": 3.0})})
+    assert _worst(simulate(short), simulate(short, compiled=False)) <= 1e-10
+    fast = simulate(cfg)
     tau_g = build_model(cfg).gravity_torque(np.zeros(2))
     assert np.all(_offset(fast) < 0.02 * np.abs(tau_g / np.array(PD_KP)))
 

@@ -9,6 +9,8 @@ the sweeps are synthetic results written through flexrun.io.hdf5.write_result
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 import pytest
 from synthetic import base_run, grid, samples, write_sweep
@@ -64,6 +66,32 @@ def _renderer(fig):
     return renderer
 
 
+@contextlib.contextmanager
+def _ticks_as_drawn():
+    """Each axis's ticks placed once, as the draw placed them, while a page is checked.
+
+    After the draw nothing on the page changes, but matplotlib places an axis's ticks again
+    (locator, formatter, every tick moved and relabelled: the same ticks, the same labels)
+    for each extent that involves them: about 12 times per axis on these pages. Here the
+    first placement after the draw is kept for the rest of the check of that page."""
+    from matplotlib.axis import Axis
+
+    place = Axis._update_ticks
+    placed: dict[int, tuple] = {}
+
+    def once(axis):
+        key = id(axis)
+        if key not in placed:
+            placed[key] = (axis, place(axis))  # the axis held: its id stays its own
+        return placed[key][1]
+
+    Axis._update_ticks = once
+    try:
+        yield
+    finally:
+        Axis._update_ticks = place
+
+
 def _tick_labels(fig) -> list[str]:
     return [t.get_text() for ax in fig.axes for axis in (ax.xaxis, ax.yaxis)
             for t in axis.get_ticklabels(which="both") + [axis.get_offset_text()]
@@ -116,6 +144,11 @@ def _figure_tightbbox(fig, renderer, panels):
 def check_page(page) -> None:
     fig = page.figure
     r = _renderer(fig)
+    with _ticks_as_drawn():
+        _check_drawn_page(page, fig, r)
+
+
+def _check_drawn_page(page, fig, r) -> None:
     frame = fig.bbox
     # tick labels are plain text: mathtext ("$\\mathdefault{10^{3}}$") would be drawn as
     # written, since the report does not parse its texts as math
