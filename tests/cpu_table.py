@@ -25,6 +25,7 @@ import resource
 import sys
 import time
 from collections import defaultdict
+from pathlib import Path
 
 import psutil
 import pytest
@@ -35,9 +36,21 @@ def _cpu(who: int) -> float:
     return usage.ru_utime + usage.ru_stime
 
 
+def _has_children() -> bool:
+    """Whether this process has a live child (Linux's per-thread lists; true if unknown)."""
+    try:
+        return any(Path(task, "children").read_text().strip()
+                   for task in Path("/proc/self/task").iterdir())
+    except OSError:
+        return True
+
+
 def _tree() -> float:
-    """CPU of the live descendants of this process, with what each has reaped."""
+    """CPU of the live descendants of this process, with what each has reaped (a walk of
+    the process table, 2.5 ms here: only when there is a child)."""
     total = 0.0
+    if not _has_children():
+        return total
     for child in psutil.Process().children(recursive=True):
         try:
             t = child.cpu_times()
