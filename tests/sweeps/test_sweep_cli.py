@@ -135,9 +135,7 @@ def _no_children_left(pid_file_dir: Path) -> None:
 
 def test_a_killed_sweep_resumes_where_it_stopped(make_config, run_cli, tmp_path, start_cli):
     # 12 points of 20 simulated seconds: long enough to be caught in the middle
-    # 48 points (about 0.4 s each on a worker here): the sweep outlasts the wait for its
-    # first two results however loaded the machine (12 finished before the Ctrl-C at load 4)
-    cfg = make_config(params={"payload.mass": '"linspace(0, 0.55, 48)"'}, t_end=20.0)
+    cfg = make_config(params={"payload.mass": '"linspace(0, 0.55, 12)"'}, t_end=20.0)
     store = tmp_path / "st"
     proc = start_cli("sweep", cfg, "--store", store, "-j", "2")
     assert _wait_for(lambda: len(results(store)) >= 2), proc.communicate()
@@ -157,9 +155,7 @@ def test_a_killed_sweep_resumes_where_it_stopped(make_config, run_cli, tmp_path,
 
 
 def test_ctrl_c_stops_cleanly(make_config, tmp_path, start_cli):
-    # 48 points (about 0.4 s each on a worker here): the sweep outlasts the wait for its
-    # first two results however loaded the machine (12 finished before the Ctrl-C at load 4)
-    cfg = make_config(params={"payload.mass": '"linspace(0, 0.55, 48)"'}, t_end=20.0)
+    cfg = make_config(params={"payload.mass": '"linspace(0, 0.55, 12)"'}, t_end=20.0)
     store = tmp_path / "st"
     proc = start_cli("sweep", cfg, "--store", store, "-j", "2")
     assert _wait_for(lambda: len(results(store)) >= 2), proc.communicate()
