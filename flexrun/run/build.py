@@ -17,9 +17,9 @@ from flexrun.registry import UnknownPlugin, controller_registry, input_registry,
 from flexrun.simulation import inputs as _inputs
 from flexrun.simulation import prescribed as _prescribed
 
-__all__ = ["MODEL_KEYS", "model_key", "build_model", "model_memo", "build_signal",
-           "build_reference", "check_controller_options", "build_design",
-           "build_controller", "build_motion"]
+__all__ = ["MODEL_KEYS", "model_key", "build_model", "model_memo", "hold_model",
+           "release_model", "build_signal", "build_reference", "check_controller_options",
+           "build_design", "build_controller", "build_motion"]
 
 
 #: The config entries a model is built from (the Model contract: ``from_data`` depends on
@@ -30,8 +30,19 @@ MODEL_KEYS = ("links", "joints", "payload", "n_modes", "basis", "gravity", "kine
 #: pre-check fills it before the local workers fork, so they do not build again.
 _MODELS: dict[str, tuple[Any, dict]] = {}
 _MODELS_MAX = 1024
-#: How many built models a process keeps (:data:`_MODELS`).
+#: How many built models a process keeps (:data:`_MODELS`), besides the held ones.
 MODELS_MAX = _MODELS_MAX
+#: Models held for runs still to come in this process (:func:`hold_model`), out of
+#: :data:`_MODELS` (never evicted) until their last run releases them: ``key: [model,
+#: memo, holds, estimated bytes]``.
+_HELD: dict[str, list] = {}
+#: What the held models may take at most [bytes, estimated] (:func:`hold_model`).
+HELD_BYTES = 256 * 2**20
+_held = {"holder": None, "bytes": 0}
+#: The memo of every model in either cache, by the model's identity.
+_MEMOS: dict[int, tuple[Any, dict]] = {}
+#: Estimated bytes of a model and of a controller, by type and size (:func:`_footprint`).
+_FOOTPRINTS: dict[tuple, int] = {}
 
 
 def model_key(config: Config) -> str:
@@ -47,7 +58,7 @@ def build_model(config: Config):
     changed after it is built (the Model contract), so runs share it.
     """
     key = model_key(config)
-    hit = _MODELS.get(key)
+    hit = _MODELS.get(key) or _HELD.get(key)
     if hit is not None:
         return hit[0]
     try:
@@ -59,10 +70,107 @@ def build_model(config: Config):
     except FlexrunError as exc:
         raise ConfigError(str(exc), source=config.source, field="model") from None
     _check_physics(config, model)
-    while len(_MODELS) >= _MODELS_MAX:
-        _MODELS.pop(next(iter(_MODELS)))
-    _MODELS[key] = (model, {})
+    _cache(key, model, {})
     return model
+
+
+def _cache(key: str, model, memo: dict) -> None:
+    """Put a model and its memo in :data:`_MODELS` (the newest), the oldest out."""
+    while len(_MODELS) >= _MODELS_MAX:
+        old = _MODELS.pop(next(iter(_MODELS)))
+        _MEMOS.pop(id(old[0]), None)
+    _MODELS[key] = (model, memo)
+    _MEMOS[id(model)] = (model, memo)
+
+
+def hold_model(config: Config, holder: Any) -> bool:
+    """Keep the model of ``config`` built in this process (by :func:`build_model`, with
+    its memo: RK4 sub-steps, a spare controller) until :func:`release_model`.
+
+    A sweep's pre-check on a worker holds the model of every point it checked, so the
+    point's run there builds nothing again however many points the worker checked
+    (:data:`MODELS_MAX` bounds the other models). A point held twice (two points of one
+    model) is released twice. Held models take at most :data:`HELD_BYTES` (estimated);
+    a hold for another ``holder`` (a new sweep run) first releases every hold of the
+    previous one, so a long-lived worker keeps nothing a finished run held.
+
+    Parameters
+    ----------
+    config : Config
+    holder : hashable
+        Who holds (one sweep run's token).
+
+    Returns
+    -------
+    bool
+        Held; False when the model is not in the cache or the budget is spent (its run
+        then builds it again if it was evicted meanwhile).
+    """
+    if holder != _held["holder"]:
+        for key in list(_HELD):
+            _unhold(key)
+        _held["holder"] = holder
+    key = model_key(config)
+    entry = _HELD.get(key)
+    if entry is not None:
+        entry[2] += 1
+        return True
+    hit = _MODELS.get(key)
+    if hit is None:
+        return False
+    size = _footprint(hit[0]) + sum(_footprint(c) for c in hit[1].get("controllers", {}).values())
+    if _held["bytes"] + size > HELD_BYTES:
+        return False
+    del _MODELS[key]
+    _HELD[key] = [hit[0], hit[1], 1, size]
+    _held["bytes"] += size
+    return True
+
+
+def release_model(config: Config) -> None:
+    """One hold of the model of ``config`` released (:func:`hold_model`); the last puts it
+    back among the cached models (the newest). Nothing when it is not held here."""
+    if not _HELD:
+        return
+    key = model_key(config)
+    entry = _HELD.get(key)
+    if entry is not None:
+        entry[2] -= 1
+        if entry[2] <= 0:
+            _unhold(key)
+
+
+def _unhold(key: str) -> None:
+    model, memo, _, size = _HELD.pop(key)
+    _held["bytes"] -= size
+    if key not in _MODELS:
+        _cache(key, model, memo)
+
+
+def _footprint(obj) -> int:
+    """The estimated bytes of a model or controller: its numpy arrays (found through its
+    attributes, lists, tuples and dicts, four levels deep) and 8 kB for its Python objects;
+    measured once per type and size (``n_dof``), equal for the points of one structure."""
+    key = (type(obj), getattr(obj, "n_dof", None))
+    size = _FOOTPRINTS.get(key)
+    if size is None:
+        size = _FOOTPRINTS[key] = 8192 + _array_bytes(obj, 4, set())
+    return size
+
+
+def _array_bytes(obj, depth: int, seen: set) -> int:
+    if id(obj) in seen or depth < 0:
+        return 0
+    seen.add(id(obj))
+    if isinstance(obj, np.ndarray):
+        return obj.nbytes
+    if isinstance(obj, dict):
+        items = obj.values()
+    elif isinstance(obj, list | tuple):
+        items = obj
+    else:
+        items = getattr(obj, "__dict__", {}).values()
+    return sum(_array_bytes(v, depth - 1, seen) for v in items)
 
 
 def _check_physics(config: Config, model) -> None:
@@ -90,11 +198,9 @@ def _check_physics(config: Config, model) -> None:
 
 
 def model_memo(model) -> dict | None:
-    """The memo of a model in the cache (``None`` for a model built elsewhere)."""
-    for m, memo in reversed(_MODELS.values()):   # the model just built is last
-        if m is model:
-            return memo
-    return None
+    """The memo of a model in the cache or held (``None`` for a model built elsewhere)."""
+    hit = _MEMOS.get(id(model))
+    return hit[1] if hit is not None and hit[0] is model else None
 
 
 def build_signal(config: Config, n: int) -> _inputs.InputSignal:

@@ -11,10 +11,7 @@ import flexrun.run.build as build
 import flexrun.run.simulate as runner
 from flexrun.config import parse_config
 
-
-@pytest.fixture(autouse=True)
-def empty_cache(monkeypatch):
-    monkeypatch.setattr(build, "_MODELS", {})
+pytestmark = pytest.mark.usefixtures("empty_models")
 
 
 def iii(**extra):

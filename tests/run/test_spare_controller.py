@@ -14,9 +14,7 @@ from flexrun.config import load_config, parse_config
 CASE = "experiments/paper/model4_pd.toml"
 
 
-@pytest.fixture(autouse=True)
-def empty_cache(monkeypatch):
-    monkeypatch.setattr(build, "_MODELS", {})
+pytestmark = pytest.mark.usefixtures("empty_models")
 
 
 def pd(**extra):

@@ -69,6 +69,10 @@ class Backend(Protocol):
        which the driver removes.
     9. :attr:`warm_config` is the config the workers warm up with (loading the compiled
        kernels before the first job); ``None`` lets the caller set it before :meth:`start`.
+    10. A backend that places jobs on workers (the local pool) may have a method
+        ``next_worker() -> str | None``: the worker (as :attr:`~.jobs.Job.worker` names
+        it) that should take the next job. The driver then submits that worker's own
+        next job (the pre-check held its model there), else another.
     """
 
     start_time_s: float

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import os
 import signal
 import threading
 import time
@@ -130,7 +131,7 @@ def execute(jobs: list[Job | JobGroup], backend: Backend, *, timeout: float | No
         if on_event is not None:
             on_event(kind, job, payload)
 
-    pending = deque(jobs)
+    pending = _Pending(jobs)
     running: dict[Any, tuple[Job, float]] = {}
     outcomes: list[Outcome] = []
     interrupted = stopped = False
@@ -152,12 +153,13 @@ def execute(jobs: list[Job | JobGroup], backend: Backend, *, timeout: float | No
             on_checked()
         if on_stage is not None and pending:
             on_stage("running")
+        next_worker = getattr(backend, "next_worker", None)
         while (pending and not stopped) or running:
             if ctrl_c.hit:
                 interrupted = True
                 break
             while pending and not stopped and len(running) < backend.slots:
-                job = pending.popleft()
+                job = pending.pop(next_worker() if next_worker is not None else None)
                 handle = backend.submit(job)
                 if handle is None:  # no worker can take it until wait() has seen a death
                     pending.appendleft(job)
@@ -220,7 +222,7 @@ def _outcomes(job: Job | JobGroup, kind: BackendEvent, payload) -> list[Outcome]
     return [record_failure(j, f"job raised on the worker: {payload}") for j in members(job)]
 
 
-def _stop_timed_out(running: dict, pending: deque, backend: Backend, timeout: float
+def _stop_timed_out(running: dict, pending: _Pending, backend: Backend, timeout: float
                     ) -> list[tuple[Job, Outcome]]:
     """Kill the jobs running longer than ``timeout`` (their waiting neighbours go back to
     ``pending``) and record them as failed: ``(member, outcome)`` of each."""
@@ -237,11 +239,12 @@ def _stop_timed_out(running: dict, pending: deque, backend: Backend, timeout: fl
     return out
 
 
-def _precheck(pending: deque, backend: Backend, poll: float, ctrl_c, on_stage
-              ) -> tuple[list, deque, float]:
+def _precheck(pending: _Pending, backend: Backend, poll: float, ctrl_c, on_stage
+              ) -> tuple[list, _Pending, float]:
     """The pre-check of every pending job on the workers (:func:`_run_checks`): what it
-    refused, the jobs to run (each placed on the worker that checked it; none when a
-    point was refused or Ctrl-C came) and its wall time [s]."""
+    refused, the jobs to run (each in the queue of the worker that checked it, which
+    holds its model; none when a point was refused or Ctrl-C came) and its wall time
+    [s]."""
     if on_stage is not None:
         n = sum(len(members(j)) for j in pending)
         on_stage(f"pre-check of {n} points on the workers (each model built, its "
@@ -250,13 +253,8 @@ def _precheck(pending: deque, backend: Backend, poll: float, ctrl_c, on_stage
     refused, where = _run_checks(list(pending), backend, poll, ctrl_c)
     check_time = time.perf_counter() - t0
     if refused or ctrl_c.hit:
-        return refused, deque(), check_time
-    from flexrun.run.build import MODELS_MAX  # deferred: a sweep's first line first
-
-    placed = [_placed(j, where) for j in pending]
-    if sum(len(members(j)) for j in placed) > MODELS_MAX:
-        placed.reverse()   # the workers' model caches hold the points checked last
-    return refused, deque(placed), check_time
+        return refused, _Pending(), check_time
+    return refused, _Pending([_placed(j, where) for j in pending]), check_time
 
 
 def _run_checks(work: list[Job | JobGroup], backend: Backend, poll: float, ctrl_c
@@ -265,7 +263,8 @@ def _run_checks(work: list[Job | JobGroup], backend: Backend, poll: float, ctrl_
     index) and the worker that checked each job or group (by its first point index).
 
     A check whose worker died or raised is run here instead (the same check)."""
-    todo = deque(CheckJob(jobs=members(j)) for j in work)
+    holder = f"{os.getpid()}-{time.time_ns()}"   # this run's holds on the workers
+    todo = deque(CheckJob(jobs=members(j), holder=holder) for j in work)
     running: dict[Any, CheckJob] = {}
     refused: list = []
     where: dict[int, str] = {}
@@ -293,6 +292,47 @@ def _placed(job: Job | JobGroup, where: dict[int, str]) -> Job | JobGroup:
     """``job`` with the worker that checked it as the one it should run on."""
     worker = where.get(job.index)
     return dataclasses.replace(job, worker=worker) if worker else job
+
+
+class _Pending:
+    """The jobs not yet submitted, in order: each in the queue of the worker it should run
+    on (:attr:`Job.worker`: the one that pre-checked it and holds its model), the rest
+    (and the jobs handed back) in a common queue.
+
+    :meth:`pop` for a worker gives its own next job, else a common one, else the last job
+    of the longest other queue (the one that worker would run last: the load is balanced
+    at the end, and only the points taken build their model again)."""
+
+    def __init__(self, jobs=()):
+        self.common: deque = deque()
+        self.queues: dict[str, deque] = {}
+        for job in jobs:
+            worker = getattr(job, "worker", "")
+            (self.queues.setdefault(worker, deque()) if worker else self.common).append(job)
+
+    def __len__(self) -> int:
+        return len(self.common) + sum(len(q) for q in self.queues.values())
+
+    def __iter__(self):
+        yield from self.common
+        for q in self.queues.values():
+            yield from q
+
+    def appendleft(self, job) -> None:
+        """Hand a job back (not submitted, or its worker lost): it goes first, anywhere."""
+        self.common.appendleft(job)
+
+    def pop(self, worker: str | None = None):
+        """The next job for ``worker`` (any worker: ``None``)."""
+        own = self.queues.get(worker) if worker else None
+        if own:
+            return own.popleft()
+        if self.common:
+            return self.common.popleft()
+        longest = max(self.queues.values(), key=len, default=None)
+        if not longest:
+            raise IndexError("no job pending")
+        return longest.pop() if worker else longest.popleft()
 
 
 class _InterruptFlag:

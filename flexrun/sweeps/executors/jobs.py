@@ -10,6 +10,7 @@ on the driver's side when the worker could not (it died, or the job timed out).
 from __future__ import annotations
 
 import os
+import sys
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -232,16 +233,20 @@ class _Jobs:
 class CheckJob(_Jobs):
     """The pre-check of some points, run on a worker before any job of the sweep runs:
     :func:`flexrun.run.simulate.preflight` for each (the model built, the controller
-    options checked, the RK4 step checked). The worker keeps what it built (its model
-    cache), so the jobs it then runs build nothing again.
+    options checked, the RK4 step checked). The worker holds what it built
+    (:func:`flexrun.run.build.hold_model`) until the point's run there releases it, so
+    the jobs it then runs build nothing again.
 
     Attributes
     ----------
     jobs : tuple of Job
+    holder : str
+        The sweep run that holds the models (a new one releases the holds of the last).
     """
 
     jobs: tuple[Job, ...]
     attempt: int = 0
+    holder: str = ""
 
 
 @dataclass(kw_only=True)
@@ -265,6 +270,7 @@ class CheckOutcome:
 def check_job(job: CheckJob) -> CheckOutcome:
     """Run the pre-check of ``job`` (:class:`CheckJob`) here."""
     from flexrun.errors import ConfigError
+    from flexrun.run.build import hold_model
     from flexrun.run.simulate import preflight
 
     t0 = time.perf_counter()
@@ -274,6 +280,8 @@ def check_job(job: CheckJob) -> CheckOutcome:
             preflight(j.config, allow_large=True)
         except ConfigError as exc:
             errors.append((j.index, exc.message, exc.source, exc.field))
+        else:   # for its run here (released there)
+            hold_model(j.config, job.holder)
     return CheckOutcome(errors=errors, worker=_worker_name(),
                         wall_time_s=time.perf_counter() - t0)
 
@@ -294,6 +302,18 @@ def run_job(job: Job | JobGroup | CheckJob) -> Outcome | list[Outcome] | CheckOu
     except StoreError as exc:  # full disk, read-only store: nothing of the job was kept
         lost = [Outcome.not_stored(j, exc, time.perf_counter() - t0) for j in members(job)]
         return lost if isinstance(job, JobGroup) else lost[0]
+    finally:   # the models its pre-check held here
+        _release(job)
+
+
+def _release(job: Job | JobGroup) -> None:
+    """Release the models a pre-check held here for the points of ``job``
+    (:func:`flexrun.run.build.release_model`)."""
+    if "flexrun.run.build" in sys.modules:   # else nothing was built, nor held
+        from flexrun.run.build import release_model
+
+        for j in members(job):
+            release_model(j.config)
 
 
 def _run_job(job: Job) -> Outcome:

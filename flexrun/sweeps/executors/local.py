@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
+import socket
 import sys
 import threading
 import time
@@ -195,6 +196,7 @@ class LocalPool:
         self.start_method = start_method
         self.warm, self.warm_config = warm, warm_config
         self.workers: list[_Worker] = []
+        self._host = socket.gethostname()
         self._next_ticket = 0
         self._where: dict[int, _Worker] = {}
         #: Seconds spent starting the workers (and warming up in the driver for fork).
@@ -213,6 +215,15 @@ class LocalPool:
     def _new(self) -> _Worker:
         warm_here = self.warm and self.start_method != "fork"
         return _Worker(self.ctx, self.fn, warm_here, self.warm_config)
+
+    def next_worker(self) -> str | None:
+        """The worker that should take the next job (the least loaded with room), as jobs
+        name it (:attr:`Job.worker`, ``host:pid``), or None when none has room."""
+        free = [w for w in self.workers if len(w.tickets) < self.prefetch and not w.broken]
+        if not free:
+            return None
+        w = min(free, key=lambda w: len(w.tickets))
+        return f"{self._host}:{w.process.pid}"
 
     def submit(self, job: Job) -> int | None:
         """Send ``job`` to the least loaded worker; returns its ticket, or ``None`` when no
