@@ -184,7 +184,7 @@ def build_sweep(data: dict, source: str = "config", params: list[str] = (),
     base_data = base.resolved()
     base_data.pop("sweep", None)
     label = base.label
-    base_flat = flatten({k: v for k, v in base_data.items() if k != "name"})
+    base_top = {k: v for k, v in base_data.items() if k != "name"}
     sid = check_sweep_id(sweep_id) if sweep_id is not None else sweep_id_for(source, spec)
 
     def make(i: int, combo: dict) -> Config:
@@ -201,7 +201,7 @@ def build_sweep(data: dict, source: str = "config", params: list[str] = (),
         resolved = cfg.resolved()
         resolved.pop("sweep", None)
         resolved.pop("name", None)
-        delta = {k: b for k, (_, b) in diff_flat(base_flat, flatten(resolved)).items()}
+        delta = _delta(base_top, resolved)
         return Point(index=i, params=dict(combo), config=cfg, run_id=run_id(cfg), delta=delta)
 
     sweep = Sweep(id=sid, source=source, spec=spec, base=base, overrides=list(overrides),
@@ -229,6 +229,23 @@ def build_sweep(data: dict, source: str = "config", params: list[str] = (),
     sweep.points = [built(i, combo) for i, combo in enumerate(combos)]
     _check_plugins(sweep.points, source)
     return sweep
+
+
+def _delta(base: dict, data: dict) -> dict[str, Any]:
+    """The entries of ``data`` that differ from ``base`` (both resolved configs), flattened
+    and sorted, ``None`` for one ``data`` lacks: ``diff_flat(flatten(base),
+    flatten(data))``'s new values, the tables equal at the top left out unflattened."""
+    old: dict[str, Any] = {}
+    new: dict[str, Any] = {}
+    for k in base.keys() | data.keys():
+        a, b = base.get(k, _ABSENT), data.get(k, _ABSENT)
+        if a != b:
+            old.update(flatten({k: a}) if a is not _ABSENT else {})
+            new.update(flatten({k: b}) if b is not _ABSENT else {})
+    return {k: b for k, (_, b) in diff_flat(old, new).items()}
+
+
+_ABSENT = object()
 
 
 def _recorded_points(known, sweep: Sweep, combos: list[dict]) -> list | None:

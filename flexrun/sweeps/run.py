@@ -101,6 +101,12 @@ class SweepEvent(StrEnum):
 PRECHECK_ON_WORKERS = 16
 
 
+#: A running sweep's manifest is saved at most once in this many times its last save's
+#: cost (about 3 % of the driver's time; the results are in the store meanwhile: a sweep
+#: stopped between two saves finds them when it runs again).
+SAVE_SPACING = 30
+
+
 def _new_manifest(sweep: Sweep, plan: list[PlanEntry], command: str) -> Manifest:
     points = []
     for e in plan:
@@ -245,10 +251,12 @@ class _Recorder:
 
     def save(self, final: bool = False) -> None:
         """Add the pending index entries and write the manifest, at most every
-        ``save_interval`` seconds (or 10 times as long as the last save took: a manifest of
-        10,000 points takes a while to write) unless ``final``."""
+        ``save_interval`` seconds, or :data:`SAVE_SPACING` times as long as the last save
+        took (a manifest of 10,000 points takes a while to write, and the driver shares
+        the cores with the workers), unless ``final``."""
         now = time.monotonic()
-        if final or now - self.last_save >= max(self.save_interval, 10 * self.save_cost):
+        spacing = max(self.save_interval, SAVE_SPACING * self.save_cost)
+        if final or now - self.last_save >= spacing:
             self.store.index.put(self.entries)
             self.entries.clear()
             try:
@@ -274,8 +282,10 @@ class _Recorder:
         if outcome.entry is not None:
             self.entries.append(outcome.entry)
         for dup in self.by_run.get(job.run_id, []):
+            # the metrics are JSON-safe as the worker sent them (Outcome.computed_now);
+            # the manifest's encoder makes them so if not
             dup.update(status=outcome.status, error=first_line(outcome.error) or None,
-                       metrics=json_safe(outcome.metrics), wall_time_s=outcome.sim_time_s,
+                       metrics=outcome.metrics, wall_time_s=outcome.sim_time_s,
                        computed=outcome.computed)
             report.outcomes[dup["index"]] = outcome
         self.emit(SweepEvent.DONE, (point, outcome))
