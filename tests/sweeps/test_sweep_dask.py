@@ -67,3 +67,26 @@ def test_a_job_over_the_timeout_is_stopped_on_the_cluster(client, tmp_path):
     assert not slow.ok and "timed out after 1 s" in slow.error
     assert Store(tmp_path).status(slow.run_id).state == "failed"
     client.wait_for_workers(2, timeout=60)  # the restarted worker is back
+
+
+def test_points_checked_on_a_dask_worker_are_submitted_there(client, tmp_path):
+    data = {**DATA, "solver": {"t_end": 0.05, "output_dt": 0.01},
+            "sweep": {"params": {"payload.mass": "linspace(0, 0.4, 20)"}}}
+    pool = DaskPool(client=client)
+    asked = []
+    submit = client.submit
+
+    def recording(fn, job, **kw):
+        asked.append((type(job).__name__, kw.get("workers"), kw.get("allow_other_workers")))
+        return submit(fn, job, **kw)
+
+    client.submit = recording
+    try:   # more than 16 points: the pre-check runs on the workers
+        report = run_sweep(build_sweep(data, "placed.toml"), tmp_path, pool, batch=False)
+    finally:
+        del client.submit
+    assert len(report.outcomes) == 20 and all(o.ok for o in report.outcomes.values())
+    runs = [(w, loose) for kind, w, loose in asked if kind == "Job"]
+    addresses = set(client.scheduler_info()["workers"])
+    assert len(runs) == 20 and all(loose and w[0] in addresses for w, loose in runs)
+    assert any(kind == "CheckJob" and w is None for kind, w, _ in asked)

@@ -86,6 +86,9 @@ class DaskPool:
     scheduler can run code on the driver and the workers. Use TLS (``tls://`` with
     ``security``) on a network that others share.
 
+    A job pre-checked on a worker is submitted to that worker (loosely: the scheduler may
+    move it), which holds its built model.
+
     Workers write result files straight into the store, so the store must be on a file
     system every worker sees (the usual shared home or scratch directory of a Slurm/PBS
     cluster). A job's timeout counts from when the scheduler is first seen running it
@@ -160,8 +163,11 @@ class DaskPool:
     def submit(self, job: Job):
         import uuid
 
+        where = getattr(job, "worker", "")   # the Dask worker that pre-checked it, if any
+        placed = {"workers": [where], "allow_other_workers": True} if "://" in where else {}
         fut = self.client.submit(self.fn, job, pure=False, retries=0,
-                                 key=f"flexrun-{job.run_id}-{job.attempt}-{uuid.uuid4().hex[:8]}")
+                                 key=f"flexrun-{job.run_id}-{job.attempt}-{uuid.uuid4().hex[:8]}",
+                                 **placed)
         self._futures.add(fut)
         return fut
 

@@ -258,7 +258,8 @@ class CheckOutcome:
     errors : list of (int, str, str or None, str or None)
         ``(point index, message, source, field)`` of each point refused.
     worker : str
-        Host and process id of the worker that checked (and holds the built models).
+        The worker that checked (and holds the built models): host and process id, or a
+        Dask worker's address.
     wall_time_s : float
     """
 
@@ -282,8 +283,20 @@ def check_job(job: CheckJob) -> CheckOutcome:
             errors.append((j.index, exc.message, exc.source, exc.field))
         else:   # for its run here (released there)
             hold_model(j.config, job.holder)
-    return CheckOutcome(errors=errors, worker=_worker_name(),
+    return CheckOutcome(errors=errors, worker=_checker_name(),
                         wall_time_s=time.perf_counter() - t0)
+
+
+def _checker_name() -> str:
+    """Where the checked points should run: inside a Dask worker its address (the Dask
+    backend submits them there), else host and process id (:func:`_worker_name`)."""
+    dist = sys.modules.get("distributed")   # loaded in a Dask worker only
+    if dist is not None:
+        try:
+            return dist.get_worker().address
+        except ValueError:   # not inside a Dask worker
+            pass
+    return _worker_name()
 
 
 def run_job(job: Job | JobGroup | CheckJob) -> Outcome | list[Outcome] | CheckOutcome:
