@@ -5,15 +5,15 @@ own next job, and a worker whose queue is empty takes the last job of another's)
 from __future__ import annotations
 
 import os
-from collections import Counter
 
 import pytest
 from test_sweep_executors import make_jobs
 
 import flexrun.run.build as build
+import flexrun.run.simulate as runner
 from flexrun.sweeps.executors import LocalPool, execute
 from flexrun.sweeps.executors.driver import _Pending
-from flexrun.sweeps.executors.jobs import Job
+from flexrun.sweeps.executors.jobs import CheckJob, Job, check_job, run_job
 
 
 def _job(index: int, worker: str = "") -> Job:
@@ -42,22 +42,49 @@ def test_a_sweep_point_builds_its_model_once_however_many_a_worker_checked(tmp_p
     built.mkdir()
     jobs = make_jobs(tmp_path, [0.01 * k for k in range(24)])
     cls = type(build.build_model(jobs[0].config))
-    real = cls.from_data.__func__
+    real_build, real_check = cls.from_data.__func__, runner.preflight
+    checking = []
 
-    def counting(c, data):
+    def counting(c, data):    # what each worker built, in its check or in a run
         with open(built / str(os.getpid()), "a") as f:
-            f.write(f"{data['payload']['mass']!r}\n")
-        return real(c, data)
+            f.write(f"{'check' if checking else 'run'} {data['payload']['mass']!r}\n")
+        return real_build(c, data)
+
+    def check(*a, **kw):
+        checking.append(1)
+        try:
+            return real_check(*a, **kw)
+        finally:
+            checking.pop()
 
     monkeypatch.setattr(cls, "from_data", classmethod(counting))
+    monkeypatch.setattr(runner, "preflight", check)
     monkeypatch.setattr(build, "_MODELS", {})       # nothing built before the fork
     monkeypatch.setattr(build, "_MEMOS", {})
     ex = execute(jobs, LocalPool(2, warm=False, start_method="fork"), precheck=True)
     assert len(ex.outcomes) == 24 and all(o.ok for o in ex.outcomes) and not ex.refused
-    per_worker = {p.name: p.read_text().split() for p in built.iterdir()}
-    masses = Counter(m for ms in per_worker.values() for m in ms)
-    assert len(per_worker) == 2 and len(masses) == 24
-    # a point built twice was taken by the other worker at the end (at most a few)
-    assert sum(masses.values()) <= 24 + 4, masses
-    ran_on = {o.index: o.worker.rsplit(":", 1)[1] for o in ex.outcomes}
-    assert len(set(ran_on.values())) == 2
+    lines = {p.name: [ln.split() for ln in p.read_text().splitlines()] for p in built.iterdir()}
+    assert len(lines) == 2
+    checked = {w: {float(m) for kind, m in ls if kind == "check"} for w, ls in lines.items()}
+    rebuilt = {w: [float(m) for kind, m in ls if kind == "run"] for w, ls in lines.items()}
+    ran = {w: {o.index * 0.01 for o in ex.outcomes if o.worker.endswith(f":{w}")}
+           for w in lines}
+    a, b = checked.values()
+    assert not a & b and len(a | b) == 24            # each point checked once
+    for w in lines:
+        # a worker builds again only the points it did not check (taken at the end), once
+        assert sorted(rebuilt[w]) == sorted(ran[w] - checked[w]), w
+        assert len(ran[w] & checked[w]) > 0
+
+
+def test_a_check_holds_its_models_for_its_worker_only_when_it_runs_there(tmp_path,
+                                                                          monkeypatch):
+    monkeypatch.setattr(build, "_HELD", {})
+    monkeypatch.setattr(build, "_held", {"holder": None, "bytes": 0})
+    jobs = tuple(make_jobs(tmp_path, [0.11, 0.12]))
+    check_job(CheckJob(jobs=jobs, holder=""))      # the driver's own check: holds nothing
+    assert not build._HELD
+    out = check_job(CheckJob(jobs=jobs, holder="sweep-1"))
+    assert not out.errors and len(build._HELD) == 2
+    run_job(jobs[0])                                # its run releases it
+    assert len(build._HELD) == 1

@@ -281,7 +281,9 @@ def _run_checks(work: list[Job | JobGroup], backend: Backend, poll: float, ctrl_
             if kind == BackendEvent.REQUEUE:
                 todo.appendleft(check)
                 continue
-            result = payload if kind == BackendEvent.DONE else check_job(check)
+            # a check whose worker died or raised: here, holding nothing (nothing runs here)
+            result = (payload if kind == BackendEvent.DONE else
+                      check_job(dataclasses.replace(check, holder="")))
             refused += result.errors
             if kind == BackendEvent.DONE:
                 where[check.index] = result.worker

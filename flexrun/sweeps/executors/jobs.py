@@ -241,7 +241,8 @@ class CheckJob(_Jobs):
     ----------
     jobs : tuple of Job
     holder : str
-        The sweep run that holds the models (a new one releases the holds of the last).
+        The sweep run that holds the models (a new one releases the holds of the last);
+        ``""``: nothing is held (a check run in the driver).
     """
 
     jobs: tuple[Job, ...]
@@ -281,8 +282,9 @@ def check_job(job: CheckJob) -> CheckOutcome:
             preflight(j.config, allow_large=True)
         except ConfigError as exc:
             errors.append((j.index, exc.message, exc.source, exc.field))
-        else:   # for its run here (released there)
-            hold_model(j.config, job.holder)
+        else:
+            if job.holder:   # for its run here (released there)
+                hold_model(j.config, job.holder)
     return CheckOutcome(errors=errors, worker=_checker_name(),
                         wall_time_s=time.perf_counter() - t0)
 
