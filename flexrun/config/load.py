@@ -23,7 +23,8 @@ from flexrun.util.suggest import did_you_mean
 from flexrun.util.text import CONTROL
 from flexrun.util.tomlvalues import MAX_DEPTH, parse_literal, too_deep
 
-__all__ = ["load_config", "read_config_data", "parse_config", "apply_overrides", "parse_override"]
+__all__ = ["load_config", "read_config_data", "parse_config", "apply_overrides", "parse_override",
+           "expand_preset"]
 
 # ---------------------------------------------------------------------------- loading
 def _deep_merge(base: Any, over: Any) -> Any:
@@ -120,6 +121,20 @@ def _expand_preset(data: dict, source: str) -> dict:
     out = _deep_merge(base, data)
     out["preset"] = ALIASES.get(str(preset).lower(), str(preset).upper())
     return out
+
+
+def expand_preset(data: dict, source: str = "config") -> dict:
+    """Config data with its ``preset`` expanded underneath, as :func:`parse_config` does
+    first (a copy; ``data`` itself without a preset). Parsing the result gives the same
+    config as parsing ``data`` (the expansion of expanded data changes nothing): a sweep
+    expands its base once for all its points.
+
+    Raises
+    ------
+    ConfigError
+        An unknown preset, naming ``source``.
+    """
+    return _expand_preset(data, source)
 
 
 _UNION_TAG = re.compile(r"(float|int|str|bool|none|list\[.*\]|dict\[.*\]|literal\[.*\]|"

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from flexrun.config import Config, parse_config, read_config_data, run_id
+from flexrun.config.load import apply_overrides, expand_preset
 from flexrun.errors import ConfigError, StoreError, UnknownPlugin
 from flexrun.io.store import check_sweep_id
 from flexrun.registry import controller_registry, model_registry
@@ -187,10 +188,15 @@ def build_sweep(data: dict, source: str = "config", params: list[str] = (),
     base_top = {k: v for k, v in base_data.items() if k != "name"}
     sid = check_sweep_id(sweep_id) if sweep_id is not None else sweep_id_for(source, spec)
 
+    # the preset expanded and the base's overrides applied once: parsing this with a
+    # point's own overrides gives the config of the data with all of them (the same bits)
+    expanded = apply_overrides(expand_preset(data, source), list(overrides))
+
     def make(i: int, combo: dict) -> Config:
         text = params_text(combo)
-        ov = list(overrides) + [f"{k}={format_literal(v)}" for k, v in combo.items()]
-        cfg = parse_config(data, source=f"{source} (sweep point {i}: {text})", overrides=ov)
+        ov = [f"{k}={format_literal(v)}" for k, v in combo.items()]
+        cfg = parse_config(expanded, source=f"{source} (sweep point {i}: {text})",
+                           overrides=ov)
         cfg.name = f"{label} [{text}]"
         cfg.sweep = None  # each point is a single run
         check_run(cfg, allow_large)
