@@ -7,6 +7,8 @@ h5py's low-level API (h5d, h5a, h5ds), in the layout of :mod:`flexrun.results.la
 from __future__ import annotations
 
 import hashlib
+import struct
+import threading
 from collections.abc import Mapping
 from typing import Any
 
@@ -463,49 +465,6 @@ def template_for(key: tuple, build) -> tuple[bytes, tuple[str, ...], dict] | Non
     return hit
 
 
-def _fletcher32_loop(chunks, out):
-    """``out[r]`` = HDF5's ``H5_checksum_fletcher32`` of row ``r`` of ``chunks`` (uint8),
-    the C loop as written (compiled by :func:`_checksummer`)."""
-    k, nbytes = chunks.shape
-    for r in range(k):
-        s1 = 0
-        s2 = 0
-        i = 0
-        left = nbytes // 2
-        while left > 0:
-            n = 360 if left > 360 else left
-            left -= n
-            for _ in range(n):
-                s1 = (s1 + ((chunks[r, i] << 8) | chunks[r, i + 1])) & 0xFFFFFFFF
-                s2 = (s2 + s1) & 0xFFFFFFFF
-                i += 2
-            s1 = (s1 & 0xFFFF) + (s1 >> 16)
-            s2 = (s2 & 0xFFFF) + (s2 >> 16)
-        if nbytes % 2:
-            s1 = (s1 + (chunks[r, nbytes - 1] << 8)) & 0xFFFFFFFF
-            s2 = (s2 + s1) & 0xFFFFFFFF
-            s1 = (s1 & 0xFFFF) + (s1 >> 16)
-            s2 = (s2 & 0xFFFF) + (s2 >> 16)
-        s1 = (s1 & 0xFFFF) + (s1 >> 16)
-        s2 = (s2 & 0xFFFF) + (s2 >> 16)
-        out[r] = (s2 << 16) | s1
-
-
-_CHECKSUMMER: list = []
-
-
-def _checksummer():
-    """:func:`_fletcher32_loop` compiled (numba's disk cache, as the model kernels), or
-    None without numba (``FLEXRUN_JIT=0``): files are then filled through HDF5 alone."""
-    if not _CHECKSUMMER:
-        from flexrun.models._compile import numba_or_none
-
-        numba = numba_or_none()
-        _CHECKSUMMER.append(None if numba is None else
-                            numba.njit(cache=True, nogil=True)(_fletcher32_loop))
-    return _CHECKSUMMER[0]
-
-
 def fletcher32(chunks: np.ndarray) -> np.ndarray:
     """HDF5's fletcher32 checksum (``H5_checksum_fletcher32``) of each row of bytes: the
     data as big-endian 16-bit words (an odd last byte as the high byte of one), summed in
@@ -522,10 +481,13 @@ def fletcher32(chunks: np.ndarray) -> np.ndarray:
         The checksums (what the filter stores after a chunk, little-endian 32 bits).
     """
     rows = np.ascontiguousarray(chunks, dtype=np.uint8)
-    out = np.zeros(len(rows), np.int64)
-    (_checksummer() or _fletcher32_loop)(rows.astype(np.int64) if _checksummer() is None
-                                         else rows, out)
-    return out
+    k, n = rows.shape
+    compiled = _checksummer()
+    buf = np.zeros((k, n + 4), np.uint8 if compiled is not None else np.int64)
+    buf[:, :n] = rows     # (in Python the sums need wider integers than uint8)
+    (compiled or _fletcher32_into_loop)(buf.reshape(-1), np.arange(k, dtype=np.int64) * (
+        n + 4), np.full(k, n, np.int64))
+    return buf[:, n:].astype(np.uint8).copy().view("<u4").ravel().astype(np.int64)
 
 
 class _Place:
@@ -534,11 +496,16 @@ class _Place:
     order of the chunk grid; every chunk stored whole, its fletcher32 checksum after it)
     or the byte ``offset`` of a contiguous dataset's data."""
 
-    __slots__ = ("dtype", "shape", "chunk", "chunks", "offset")
+    __slots__ = ("dtype", "shape", "chunk", "chunks", "offset", "runs", "nbytes")
 
-    def __init__(self, dtype, shape, chunk=None, chunks=(), offset=None):
+    def __init__(self, dtype, shape, chunk=None, chunks=(), offset=None, runs=()):
         self.dtype, self.shape, self.chunk = dtype, shape, chunk
         self.chunks, self.offset = chunks, offset
+        #: ``(source byte, image byte, length)``: the data's bytes (C order) in the image;
+        #: None: put chunk by chunk (:func:`_chunk_rows`)
+        self.runs = runs
+        #: bytes of one chunk (0 for a contiguous dataset)
+        self.nbytes = 0 if chunk is None else dtype.itemsize * int(np.prod(chunk))
 
 
 def _places(image: bytes, paths: tuple[str, ...]) -> dict[str, _Place]:
@@ -547,8 +514,8 @@ def _places(image: bytes, paths: tuple[str, ...]) -> dict[str, _Place]:
     only filter is fletcher32 and whose stored checksums this module computes the same);
     the others are written through HDF5 (:func:`fill_template`)."""
     out: dict[str, _Place] = {}
-    if not paths or _checksummer() is None:   # pure Python checksums: HDF5 is faster
-        return out
+    if not paths or _checksummer() is None:
+        return out   # pure Python checksums: HDF5 is faster
     h5py = _T.setup().h5py
     fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
     fapl.set_fapl_core(backing_store=False)
@@ -562,13 +529,15 @@ def _places(image: bytes, paths: tuple[str, ...]) -> dict[str, _Place]:
             shape = ds.shape
             if dtype.kind not in "fiu" or not shape or 0 in shape:
                 if dtype.kind in "fiu" and shape == () and ds.get_offset() is not None:
-                    out[path] = _Place(dtype, shape, offset=ds.get_offset())
+                    out[path] = _Place(dtype, shape, offset=ds.get_offset(), runs=(
+                        (0, ds.get_offset(), dtype.itemsize),))
                 continue
             dcpl = ds.get_create_plist()
             if dcpl.get_layout() == h5py.h5d.CONTIGUOUS:
-                if ds.get_offset() is not None and ds.get_storage_size() == (
-                        dtype.itemsize * int(np.prod(shape))):
-                    out[path] = _Place(dtype, shape, offset=ds.get_offset())
+                size = dtype.itemsize * int(np.prod(shape))
+                if ds.get_offset() is not None and ds.get_storage_size() == size:
+                    out[path] = _Place(dtype, shape, offset=ds.get_offset(),
+                                       runs=((0, ds.get_offset(), size),))
                 continue
             if dcpl.get_layout() != h5py.h5d.CHUNKED or dcpl.get_nfilters() != 1 or (
                     dcpl.get_filter(0)[0] != h5py.h5z.FILTER_FLETCHER32):
@@ -592,9 +561,12 @@ def _places(image: bytes, paths: tuple[str, ...]) -> dict[str, _Place]:
                 ds.read(h5py.h5s.ALL, h5py.h5s.ALL, data)
                 # the stored checksums are the ones computed here, and the chunks are the
                 # data in chunk order, zero past the edges, as _chunk_rows makes them
+                starts = tuple(a for _, a in chunks)
+                runs = _runs(shape, dtype.itemsize, chunk, starts)
                 if np.array_equal(fletcher32(rows), stored.view("<u4").ravel()) and (
-                        np.array_equal(_chunk_rows(data, chunk), rows)):
-                    out[path] = _Place(dtype, shape, chunk, tuple(a for _, a in chunks))
+                        np.array_equal(_chunk_rows(data, chunk), rows)) and (
+                        runs is None or _runs_rebuild(mem, runs, data, starts, nbytes)):
+                    out[path] = _Place(dtype, shape, chunk, starts, runs=runs)
     finally:
         fid.close()
     return out
@@ -613,33 +585,121 @@ def _chunk_rows(arr: np.ndarray, chunk: tuple[int, ...]) -> np.ndarray:
         int(np.prod(grid)), -1).view(np.uint8)
 
 
+def _runs(shape: tuple[int, ...], itemsize: int, chunk: tuple[int, ...],
+          starts: tuple[int, ...]) -> tuple[tuple[int, int, int], ...] | None:
+    """Where the bytes of an array of ``shape`` lie in an image whose chunks (``chunk``
+    shape, in the C order of the chunk grid) start at ``starts``: maximal runs
+    ``(source byte, image byte, length)`` of bytes contiguous in both (a chunk that spans
+    the trailing axes is one run); None when there are more runs than twice the chunks
+    (a chunk that cuts the trailing axes: the data is put chunk by chunk then,
+    :func:`_chunk_rows`)."""
+    idx = np.indices(shape).reshape(len(shape), -1)         # every element, C order
+    grid = [-(-s // c) for s, c in zip(shape, chunk, strict=True)]
+    which = np.ravel_multi_index(tuple(idx // np.array(chunk)[:, None]), grid)
+    local = np.ravel_multi_index(tuple(idx % np.array(chunk)[:, None]), chunk)
+    dst = np.asarray(starts, np.int64)[which] + local * itemsize
+    cut = np.flatnonzero(np.diff(dst) != itemsize) + 1
+    if len(cut) + 1 > 2 * max(len(starts), 1):
+        return None
+    first = np.concatenate([[0], cut])
+    last = np.concatenate([cut, [dst.size]])
+    return tuple((int(a) * itemsize, int(dst[a]), int(b - a) * itemsize)
+                 for a, b in zip(first, last, strict=True))
+
+
+def _runs_rebuild(mem: np.ndarray, runs, data: np.ndarray, starts, nbytes: int) -> bool:
+    """Whether the chunks of ``mem`` at ``starts`` (``nbytes`` each) are exactly ``data``
+    put at ``runs`` into zeroed chunks (the runs are where the template's data lies)."""
+    copy = mem.copy()
+    for a in starts:
+        copy[a:a + nbytes] = 0
+    raw = np.ascontiguousarray(data).reshape(-1).view(np.uint8)
+    for src, dst, n in runs:
+        copy[dst:dst + n] = raw[src:src + n]
+    return all(np.array_equal(copy[a:a + nbytes], mem[a:a + nbytes]) for a in starts)
+
+
+def _fletcher32_into_loop(mem, starts, nbytes):
+    """Store after each chunk of ``mem`` (uint8; chunk ``r`` is ``nbytes[r]`` bytes from
+    ``starts[r]``) its fletcher32 checksum, little-endian: HDF5's
+    ``H5_checksum_fletcher32``, the C loop as written (compiled by :func:`_checksummer`)."""
+    for r in range(starts.shape[0]):
+        a = starts[r]
+        size = nbytes[r]
+        s1 = 0
+        s2 = 0
+        i = a
+        left = size // 2
+        while left > 0:
+            n = 360 if left > 360 else left
+            left -= n
+            for _ in range(n):
+                s1 = (s1 + ((mem[i] << 8) | mem[i + 1])) & 0xFFFFFFFF
+                s2 = (s2 + s1) & 0xFFFFFFFF
+                i += 2
+            s1 = (s1 & 0xFFFF) + (s1 >> 16)
+            s2 = (s2 & 0xFFFF) + (s2 >> 16)
+        if size % 2:
+            s1 = (s1 + (mem[a + size - 1] << 8)) & 0xFFFFFFFF
+            s2 = (s2 + s1) & 0xFFFFFFFF
+            s1 = (s1 & 0xFFFF) + (s1 >> 16)
+            s2 = (s2 & 0xFFFF) + (s2 >> 16)
+        s1 = (s1 & 0xFFFF) + (s1 >> 16)
+        s2 = (s2 & 0xFFFF) + (s2 >> 16)
+        v = (s2 << 16) | s1
+        e = a + size
+        mem[e] = v & 0xFF
+        mem[e + 1] = (v >> 8) & 0xFF
+        mem[e + 2] = (v >> 16) & 0xFF
+        mem[e + 3] = (v >> 24) & 0xFF
+
+
+_CHECKSUMMER: list = []
+
+
+def _checksummer():
+    """:func:`_fletcher32_into_loop` compiled (numba's disk cache, as the model kernels),
+    or None without numba (``FLEXRUN_JIT=0``): templates then have no places
+    (:func:`_places`) and files are filled through HDF5 alone."""
+    if not _CHECKSUMMER:
+        from flexrun.models._compile import numba_or_none
+
+        numba = numba_or_none()
+        _CHECKSUMMER.append(None if numba is None else
+                            numba.njit(cache=True, nogil=True)(_fletcher32_into_loop))
+    return _CHECKSUMMER[0]
+
+
 def _fill_bytes(mem: np.ndarray, places: Mapping[str, _Place], items: Mapping[str, Any]
                 ) -> list[str]:
     """Write the data of ``items`` into ``mem`` (a writable copy of a template's image) at
-    their ``places``, with the chunks' checksums; returns the paths left to write through
-    HDF5 (no place, or data of another shape or type than the template's)."""
+    their ``places`` (each place's byte runs: a copy per chunk), then every written
+    chunk's checksum (one compiled call); returns the paths left to write through HDF5
+    (no place, or data of another shape or type than the template's)."""
     rest = []
-    by_size: dict[int, tuple[list, list]] = {}
+    starts: list[int] = []
+    sizes: list[int] = []
     for path, value in items.items():
         place = places.get(path)
-        arr = _plain_array(value)
+        arr = value if type(value) is np.ndarray else np.asarray(value)
+        if arr.dtype.kind == "b" or not arr.flags.c_contiguous:
+            arr = _plain_array(arr)
         if place is None or arr.shape != place.shape or arr.dtype != place.dtype:
             rest.append(path)
             continue
-        if place.chunk is None:
-            mem[place.offset:place.offset + arr.nbytes] = arr.reshape(-1).view(np.uint8)
-            continue
-        rows = _chunk_rows(arr, place.chunk)
-        nbytes = rows.shape[1]
-        for at, row in zip(place.chunks, rows, strict=True):
-            mem[at:at + nbytes] = row
-        group = by_size.setdefault(nbytes, ([], []))
-        group[0].append(rows)
-        group[1].extend(place.chunks)
-    for nbytes, (rows, starts) in by_size.items():
-        sums = fletcher32(np.concatenate(rows)).astype("<u4").view(np.uint8).reshape(-1, 4)
-        for at, checksum in zip(starts, sums, strict=True):
-            mem[at + nbytes:at + nbytes + 4] = checksum
+        if place.runs is not None:
+            raw = arr.reshape(-1).view(np.uint8)
+            for src, dst, n in place.runs:
+                mem[dst:dst + n] = raw[src:src + n]
+        else:
+            rows = _chunk_rows(arr, place.chunk)
+            for at, row in zip(place.chunks, rows, strict=True):
+                mem[at:at + place.nbytes] = row
+        if place.chunk is not None:
+            starts.extend(place.chunks)
+            sizes.extend([place.nbytes] * len(place.chunks))
+    if starts:
+        _checksummer()(mem, np.array(starts, np.int64), np.array(sizes, np.int64))
     return rest
 
 
@@ -654,16 +714,39 @@ def fill_template(template: tuple[bytes, tuple[str, ...], dict], items: Mapping[
     writes the attributes (and any dataset without a place) into that copy. The bytes of
     every chunk are those HDF5 writes (``tests/io/test_writer_fill.py`` compares them).
 
+    From the third file of one structure whose attributes have the same names, types and
+    sizes (text of the same length in bytes), the attributes' values too are put straight
+    into the image where HDF5 put them (:class:`_AttrPlan`): the file is then the very
+    bytes HDF5 writes, without HDF5.
+
     Returns
     -------
     bytes
         The whole file.
     """
+    image, paths, places = template
+    data = {key: items[key] for key in paths}
+    values = _attr_values(attrs, metric_attrs)
+    plan = None if values is None else _attr_plan(template, values[0])
+    if plan is not None:
+        mem = plan.image.copy()
+        rest = _fill_bytes(mem, places, data)
+        if not any(np.asarray(data[k]).size for k in rest):
+            plan.put(mem, values[1])
+            return mem.tobytes()
+    out = _hdf5_fill(template, data, attrs, metric_attrs)
+    if values is not None and plan is None:
+        _learn_plan(template, values, out, data, attrs, metric_attrs)
+    return out
+
+
+def _hdf5_fill(template, data: Mapping[str, Any], attrs: Mapping[str, Any],
+               metric_attrs: Mapping[str, Any]) -> bytes:
+    """:func:`fill_template` with the attributes written by HDF5."""
     t = _T.setup()
     h5py = t.h5py
     image, paths, places = template
     mem = np.frombuffer(image, np.uint8).copy()
-    data = {key: items[key] for key in paths}
     rest = _fill_bytes(mem, places, data)
     fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
     fapl.set_fapl_core(backing_store=False)
@@ -683,7 +766,196 @@ def fill_template(template: tuple[bytes, tuple[str, ...], dict], items: Mapping[
             g = h5py.h5g.open(fid, b"metrics")
             for k, v in metric_attrs.items():
                 set_attr(g, k, v)
+            del g
         h5py.h5f.flush(fid)
         return fid.get_file_image()
     finally:
         fid.close()
+
+
+# ---------------------------------------------------------------------------- attributes
+# The root and /metrics attributes of a sweep's files differ in their values only: the
+# same names in the same order, the same types and shapes, text of lengths that repeat
+# (the run id, the config's TOML whose numbers have a few lengths). HDF5 lays a file out by
+# sizes, never by values, so two files whose attributes have the same sizes are the same
+# bytes but for the values: a number inline in its attribute message, a text in the
+# global heap. A plan records where each value lies in a file HDF5 made, learnt from two
+# files HDF5 filled with different values of the same sizes, and kept only when putting
+# the second file's values into the first gives the second byte for byte.
+class _AttrPlan:
+    """Where the attribute values of one structure and one attribute key lie in a file
+    image: ``image`` (a file HDF5 filled, as uint8), ``spans`` ``(offset, length)`` in the
+    order of :func:`_attr_values` (empty values have none), ``base`` the template."""
+
+    __slots__ = ("image", "spans", "base")
+
+    def __init__(self, image: np.ndarray, spans: tuple, base: bytes):
+        self.image, self.spans, self.base = image, spans, base
+
+    def put(self, mem: np.ndarray, raw: list[bytes]) -> None:
+        """Write the values ``raw`` (as :func:`_attr_values` encodes them) into ``mem``."""
+        for (at, n), b in zip(self.spans, raw, strict=True):
+            if n:
+                mem[at:at + n] = np.frombuffer(b, np.uint8)
+
+
+#: Attribute plans by (template id, attribute key), oldest first; a plan holds its template
+#: (so the id is not another's while it lives).
+_PLANS: dict[tuple, _AttrPlan | None] = {}
+#: (template id, attribute key) seen once: the second file of that key learns the plan.
+_PLAN_SEEN: dict[tuple, None] = {}
+_PLANS_MAX = 64
+#: At most this many bytes of plan images in a process.
+_PLAN_BYTES = 64 * 2**20
+
+
+_F8 = struct.Struct("<d")
+_I8 = struct.Struct("<q")
+
+
+def _attr_values(attrs: Mapping[str, Any], metric_attrs: Mapping[str, Any]
+                 ) -> tuple[tuple, list[bytes]] | None:
+    """The attribute key (names, kinds, types, shapes and sizes in bytes, in writing
+    order) and the values' stored bytes, as :func:`set_attr` writes them: text as UTF-8,
+    numbers and arrays of numbers in their numpy type. ``None`` for a value that
+    :func:`set_attr` does not write that way (it goes through h5py)."""
+    key = []
+    raw = []
+    for where, mapping in ((0, attrs), (1, metric_attrs)):
+        for name, value in mapping.items():
+            t = type(value)
+            if t is float:    # as np.asarray(value) stores it, without the array
+                raw.append(_F8.pack(value))
+                key.append((where, name, "<f8", ()))
+                continue
+            if t is int and -2**63 <= value < 2**63:
+                raw.append(_I8.pack(value))
+                key.append((where, name, "<i8", ()))
+                continue
+            if isinstance(value, str):
+                try:
+                    b = value.encode("utf-8")
+                except UnicodeEncodeError:
+                    return None
+                key.append((where, name, "s", len(b)))
+            else:
+                arr = np.asarray(value)
+                if arr.dtype.kind not in "fiub":
+                    return None
+                b = arr.tobytes()   # C order (h5py writes a strided array so)
+                key.append((where, name, arr.dtype.str, arr.shape))
+            raw.append(b)
+    return tuple(key), raw
+
+
+def _attr_plan(template, key: tuple) -> _AttrPlan | None:
+    """The plan of ``template`` for attribute key ``key``, if one was learnt."""
+    plan = _PLANS.get((id(template[0]), key))
+    return plan if plan is not None and plan.base is template[0] else None
+
+
+def _other_values(key: tuple, raw: list[bytes], rng) -> list[bytes]:
+    """Values of the sizes of ``raw`` that differ from them in every byte: text as ASCII
+    letters and digits, booleans negated, other numbers as random bytes."""
+    letters = np.frombuffer(b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789",
+                            np.uint8)
+    out = []
+    for (_, _, kind, _), b in zip(key, raw, strict=True):
+        old = np.frombuffer(b, np.uint8)
+        if kind == "s":
+            new = letters[rng.integers(0, len(letters), old.size)]
+            clash = new == old
+            new[clash] = np.where(old[clash] == letters[0], letters[1], letters[0])
+        elif kind == "|b1":
+            new = (old == 0).astype(np.uint8)
+        else:
+            new = (old ^ rng.integers(1, 256, old.size).astype(np.uint8)).astype(np.uint8)
+        out.append(new.tobytes())
+    return out
+
+
+def _decoded_values(key: tuple, raw: list[bytes]) -> tuple[dict, dict]:
+    """Root and ``/metrics`` attributes with the values ``raw`` (the inverse of
+    :func:`_attr_values`)."""
+    out: tuple[dict, dict] = ({}, {})
+    for (where, name, kind, shape), b in zip(key, raw, strict=True):
+        out[where][name] = b.decode("utf-8") if kind == "s" else np.frombuffer(
+            b, np.dtype(kind)).reshape(shape).copy()
+    return out
+
+
+def _locate(first: bytes, second: bytes, raw: list[bytes], other: list[bytes]
+            ) -> list[tuple[int, int]] | None:
+    """Where each value lies: the bytes in which ``first`` and ``second`` differ form runs,
+    each made of whole values next to each other (``raw`` in ``first``, ``other`` in
+    ``second``: they differ in every byte); a run's values are matched from its start. None
+    when a run or a value is not accounted for. Empty values have the span ``(0, 0)``."""
+    diff = np.flatnonzero(np.frombuffer(first, np.uint8) != np.frombuffer(second, np.uint8))
+    if not diff.size:
+        return None
+    cut = np.flatnonzero(np.diff(diff) != 1) + 1
+    starts = diff[np.concatenate([[0], cut])].tolist()
+    ends = (diff[np.concatenate([cut - 1, [diff.size - 1]])] + 1).tolist()
+    left = {i for i, b in enumerate(raw) if b}
+    spans: list[tuple[int, int]] = [(0, 0)] * len(raw)
+    for at, end in zip(starts, ends, strict=True):
+        while at < end:
+            for i in left:
+                n = len(raw[i])
+                if at + n <= end and second[at:at + n] == other[i] and (
+                        first[at:at + n] == raw[i]):
+                    spans[i] = (at, n)
+                    left.discard(i)
+                    at += n
+                    break
+            else:
+                return None
+    return None if left else spans
+
+
+def _learn_plan(template, values: tuple[tuple, list[bytes]], image: bytes,
+                data: Mapping[str, Any], attrs: Mapping[str, Any],
+                metric_attrs: Mapping[str, Any]) -> None:
+    """Learn the plan of ``template`` for the attribute key of ``values``, from the file
+    just filled by HDF5 (``image``) and a second one HDF5 fills with other values of the
+    same sizes: each value is found at the one place where the first file holds it and
+    the second holds its other value; the plan is kept (else ``None``, never tried again)
+    only if the first file with the second's values put in is the second byte for byte.
+    The second time a key is seen (the first is only noted). One thread at a time (a Dask
+    worker may write from several)."""
+    with _PLAN_LOCK:
+        _learn_plan_locked(template, values, image, data, attrs, metric_attrs)
+
+
+_PLAN_LOCK = threading.Lock()
+
+
+def _learn_plan_locked(template, values, image, data, attrs, metric_attrs) -> None:
+    key, raw = values
+    slot = (id(template[0]), key)
+    if slot in _PLANS:
+        return
+    if slot not in _PLAN_SEEN:
+        while len(_PLAN_SEEN) >= 256:
+            _PLAN_SEEN.pop(next(iter(_PLAN_SEEN)))
+        _PLAN_SEEN[slot] = None
+        return
+    _PLAN_SEEN.pop(slot, None)
+    rng = np.random.default_rng(len(image))
+    other = _other_values(key, raw, rng)
+    second = _hdf5_fill(template, data, *_decoded_values(key, other))
+    plan = None
+    if len(second) == len(image):
+        x = np.frombuffer(image, np.uint8)
+        spans = _locate(image, second, raw, other)
+        if spans is not None:
+            candidate = _AttrPlan(x.copy(), tuple(spans), template[0])
+            check = candidate.image.copy()
+            candidate.put(check, other)
+            if check.tobytes() == second:
+                plan = candidate
+    while len(_PLANS) >= _PLANS_MAX or _PLANS and sum(
+            p.image.nbytes for p in _PLANS.values() if p is not None) + len(
+            image) > _PLAN_BYTES:
+        _PLANS.pop(next(iter(_PLANS)))
+    _PLANS[slot] = plan
