@@ -4,7 +4,8 @@ Each figure is printed with its target and the baseline measured in the same run
 
 - ``small``: 256 open-loop Model III points (5 s each) and 32 composite-sp Model IV points
   (the plan, payload 0.05-0.2 kg), ``flexrun sweep -j 2`` into a fresh store, against the
-  ideal n x the warm single run (``simulate`` in one process, median of 5) / 2 cores;
+  ideal n x the warm single run (``simulate`` in one process with one BLAS thread, as the
+  workers run, median of 5) / 2 cores;
   targets 1.3 x ideal + 1 s and 1.3 x ideal + 2 s. The warm single run repeats one point,
   whose model and controller design come from the caches; each point of a sweep builds its
   own, so the ratio against n x a warm run of a point never run before is printed too. The
@@ -117,34 +118,43 @@ def run(args: list[str], first_line: bool = False, timeout: float | None = None,
 
 def single_run(config: Path, override: str, repeats: int = 5) -> float:
     """Median wall time of ``simulate`` of one point, warm, in this process [s] (the same
-    point again: its model and controller design come from the caches)."""
+    point again: its model and controller design come from the caches), with one BLAS
+    thread as a sweep's workers run (:func:`flexrun.util.blas.single_threaded_blas`)."""
+    from threadpoolctl import threadpool_limits
+
     from flexrun.config import load_config
     from flexrun.run.simulate import simulate
 
     cfg = load_config(config, [override])
-    simulate(cfg)
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
+    with threadpool_limits(1):
         simulate(cfg)
-        times.append(time.perf_counter() - t0)
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            simulate(cfg)
+            times.append(time.perf_counter() - t0)
     return statistics.median(times)
 
 
 def distinct_run(config: Path, key: str, lo: float, hi: float, repeats: int = 5) -> float:
     """Median wall time of ``simulate`` of points never run before in this (warm) process
     [s]: each builds its own model and controller design (a rest-to-rest plan for the
-    composite case), as every point of a sweep over ``key`` must."""
+    composite case), as every point of a sweep over ``key`` must; one BLAS thread, as in
+    :func:`single_run`."""
+    from threadpoolctl import threadpool_limits
+
     from flexrun.config import load_config
     from flexrun.run.simulate import simulate
 
-    simulate(load_config(config, [f"{key}={lo + 0.123 * (hi - lo)!r}"]))
-    times = []
-    for k in range(repeats):
-        cfg = load_config(config, [f"{key}={lo + (k + 0.37) / (repeats + 1) * (hi - lo)!r}"])
-        t0 = time.perf_counter()
-        simulate(cfg)
-        times.append(time.perf_counter() - t0)
+    with threadpool_limits(1):
+        simulate(load_config(config, [f"{key}={lo + 0.123 * (hi - lo)!r}"]))
+        times = []
+        for k in range(repeats):
+            cfg = load_config(config,
+                              [f"{key}={lo + (k + 0.37) / (repeats + 1) * (hi - lo)!r}"])
+            t0 = time.perf_counter()
+            simulate(cfg)
+            times.append(time.perf_counter() - t0)
     return statistics.median(times)
 
 
