@@ -10,6 +10,7 @@ on the driver's side when the worker could not (it died, or the job timed out).
 from __future__ import annotations
 
 import os
+import sys
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -232,16 +233,21 @@ class _Jobs:
 class CheckJob(_Jobs):
     """The pre-check of some points, run on a worker before any job of the sweep runs:
     :func:`flexrun.run.simulate.preflight` for each (the model built, the controller
-    options checked, the RK4 step checked). The worker keeps what it built (its model
-    cache), so the jobs it then runs build nothing again.
+    options checked, the RK4 step checked). The worker holds what it built
+    (:func:`flexrun.run.build.hold_model`) until the point's run there releases it, so
+    the jobs it then runs build nothing again.
 
     Attributes
     ----------
     jobs : tuple of Job
+    holder : str
+        The sweep run that holds the models (a new one releases the holds of the last);
+        ``""``: nothing is held (a check run in the driver).
     """
 
     jobs: tuple[Job, ...]
     attempt: int = 0
+    holder: str = ""
 
 
 @dataclass(kw_only=True)
@@ -253,7 +259,8 @@ class CheckOutcome:
     errors : list of (int, str, str or None, str or None)
         ``(point index, message, source, field)`` of each point refused.
     worker : str
-        Host and process id of the worker that checked (and holds the built models).
+        The worker that checked (and holds the built models): host and process id, or a
+        Dask worker's address.
     wall_time_s : float
     """
 
@@ -265,6 +272,7 @@ class CheckOutcome:
 def check_job(job: CheckJob) -> CheckOutcome:
     """Run the pre-check of ``job`` (:class:`CheckJob`) here."""
     from flexrun.errors import ConfigError
+    from flexrun.run.build import hold_model
     from flexrun.run.simulate import preflight
 
     t0 = time.perf_counter()
@@ -274,8 +282,23 @@ def check_job(job: CheckJob) -> CheckOutcome:
             preflight(j.config, allow_large=True)
         except ConfigError as exc:
             errors.append((j.index, exc.message, exc.source, exc.field))
-    return CheckOutcome(errors=errors, worker=_worker_name(),
+        else:
+            if job.holder:   # for its run here (released there)
+                hold_model(j.config, job.holder)
+    return CheckOutcome(errors=errors, worker=_checker_name(),
                         wall_time_s=time.perf_counter() - t0)
+
+
+def _checker_name() -> str:
+    """Where the checked points should run: inside a Dask worker its address (the Dask
+    backend submits them there), else host and process id (:func:`_worker_name`)."""
+    dist = sys.modules.get("distributed")   # loaded in a Dask worker only
+    if dist is not None:
+        try:
+            return dist.get_worker().address
+        except ValueError:   # not inside a Dask worker
+            pass
+    return _worker_name()
 
 
 def run_job(job: Job | JobGroup | CheckJob) -> Outcome | list[Outcome] | CheckOutcome:
@@ -294,6 +317,18 @@ def run_job(job: Job | JobGroup | CheckJob) -> Outcome | list[Outcome] | CheckOu
     except StoreError as exc:  # full disk, read-only store: nothing of the job was kept
         lost = [Outcome.not_stored(j, exc, time.perf_counter() - t0) for j in members(job)]
         return lost if isinstance(job, JobGroup) else lost[0]
+    finally:   # the models its pre-check held here
+        _release(job)
+
+
+def _release(job: Job | JobGroup) -> None:
+    """Release the models a pre-check held here for the points of ``job``
+    (:func:`flexrun.run.build.release_model`)."""
+    if "flexrun.run.build" in sys.modules:   # else nothing was built, nor held
+        from flexrun.run.build import release_model
+
+        for j in members(job):
+            release_model(j.config)
 
 
 def _run_job(job: Job) -> Outcome:
