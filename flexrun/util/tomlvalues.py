@@ -132,12 +132,12 @@ _COMPACT = {"\b": "\\b", "\n": "\\n", "\f": "\\f", "\r": "\\r", '"': '\\"',
             "\\": "\\\\"}
 _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
 _INDENT = "    "
+#: Why :func:`dumps_parsed` leaves a value to tomli_w and tomllib (dates, other types):
+#: raised as a ``TypeError`` (whose fallback gives the same text, so nothing is lost).
+_UNSUPPORTED = "a value dumps_parsed leaves to tomli_w"
+
 #: tomli_w's ``MAX_LINE_LENGTH``: an array of tables is written inline when each table fits.
 _LINE = 100
-
-
-class _Unsupported(Exception):
-    """A value :func:`dumps_parsed` leaves to tomli_w and tomllib (dates, other types)."""
 
 
 def _string(s: str) -> str:
@@ -150,7 +150,7 @@ def _string(s: str) -> str:
 
 def _key(k: Any) -> str:
     if type(k) is not str:
-        raise _Unsupported
+        raise TypeError(_UNSUPPORTED)
     return k if _BARE_KEY.fullmatch(k) else _string(k)
 
 
@@ -174,7 +174,7 @@ def _literal(v: Any, nest: int) -> tuple[str, Any]:
         return text, [y for _, y in items]
     if t is dict:
         return _inline_table(v)
-    raise _Unsupported
+    raise TypeError(_UNSUPPORTED)
 
 
 def _inline_table(d: dict) -> tuple[str, dict]:
@@ -256,7 +256,7 @@ def dumps_parsed(data: dict) -> tuple[str, dict]:
         out: list[str] = []
         try:
             parsed = _table(data, "", False, out)
-        except (_Unsupported, RecursionError):
+        except (TypeError, RecursionError):  # left to tomli_w and tomllib
             pass
         else:
             return "".join(out), parsed

@@ -99,16 +99,23 @@ def run_cli(tmp_path, monkeypatch):
     return run
 
 
+def _sigint_default() -> None:
+    """In the child before exec: SIGINT as a terminal's program has it."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.fixture
 def start_cli(tmp_path):
     """``start_cli(ARGS...)`` -> Popen of ``flexrun ARGS`` in its own session (so a test can
-    signal its process group, as a terminal does on Ctrl-C)."""
+    signal its process group, as a terminal does on Ctrl-C), with SIGINT's default
+    disposition as a terminal gives it (an ignored SIGINT is inherited: a test runner's
+    worker that ignores it would leave the sweep deaf to the test's Ctrl-C)."""
     procs = []
 
     def start(*args) -> subprocess.Popen:
         p = subprocess.Popen([sys.executable, "-m", "flexrun", *map(str, args)], cwd=tmp_path,
                              env=cli_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                             text=True, start_new_session=True)
+                             text=True, start_new_session=True, preexec_fn=_sigint_default)
         procs.append(p)
         return p
 

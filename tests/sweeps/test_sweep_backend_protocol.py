@@ -108,9 +108,16 @@ def test_a_job_function_that_raised_is_recorded_as_failed(tmp_path):
     assert Store(tmp_path).status(job.run_id).state == "failed"
 
 
-@pytest.mark.skipif(signal.getsignal(signal.SIGINT) is not signal.default_int_handler,
-                    reason="the test runner replaced the SIGINT handler")
-def test_ctrl_c_is_a_request_not_an_exception_raised_anywhere(tmp_path):
+@pytest.fixture
+def python_sigint():
+    """Python's own SIGINT handler for the test (as in a program started from a terminal),
+    whatever the test runner's worker set; restored after."""
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)
+
+
+def test_ctrl_c_is_a_request_not_an_exception_raised_anywhere(tmp_path, python_sigint):
     reached = []
 
     def ctrl_c_once(backend):
