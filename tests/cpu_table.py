@@ -87,27 +87,22 @@ def pytest_runtest_setup(item):
         _write("\t".join(("<collection>", "all", "0",
                           f"{_cpu(resource.RUSAGE_SELF):.3f}",
                           f"{_cpu(resource.RUSAGE_CHILDREN):.3f}", _WORKER)))
-    gen = _phase(item, "setup")
-    next(gen)
-    try:
-        return (yield)
-    finally:
-        next(gen, None)
+    return (yield from _timed(item, "setup"))
 
 
 @pytest.hookimpl(wrapper=True)
 def pytest_runtest_call(item):
-    gen = _phase(item, "call")
-    next(gen)
-    try:
-        return (yield)
-    finally:
-        next(gen, None)
+    return (yield from _timed(item, "call"))
 
 
 @pytest.hookimpl(wrapper=True)
 def pytest_runtest_teardown(item, nextitem):
-    gen = _phase(item, "teardown")
+    return (yield from _timed(item, "teardown"))
+
+
+def _timed(item, phase: str):
+    """The body of a phase's hook wrapper: :func:`_phase` around pytest's own hook."""
+    gen = _phase(item, phase)
     next(gen)
     try:
         return (yield)

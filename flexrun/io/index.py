@@ -435,18 +435,29 @@ class Index:
         """What :meth:`put_sweep` kept for the manifest of ``sweep_id``, if it was kept for
         the manifest file of identity ``stamp`` (the file now); else None (the manifest
         must be read)."""
+        text = self._sweep_text(sweep_id, stamp)
+        if text is None:
+            return None
+        try:
+            points = json.loads(text)
+        except (ValueError, RecursionError):
+            return None
+        return points if isinstance(points, dict) else None
+
+    def _sweep_text(self, sweep_id: str, stamp: tuple[int, int, int] | None) -> str | None:
+        """The JSON text :meth:`put_sweep` kept for the manifest of ``sweep_id`` if it was
+        kept for the manifest file of identity ``stamp``; else None."""
         db = self._connect(create=False)
         if db is None or stamp is None:
             return None
         try:
             got = db.execute("SELECT size, mtime_ns, inode, points FROM sweeps WHERE "
                              "sweep_id = ?", (sweep_id,)).fetchone()
-            if got is None or tuple(got[:3]) != tuple(stamp):
-                return None
-            points = json.loads(got[3])
-        except (sqlite3.Error, ValueError, RecursionError):
+        except sqlite3.Error:
             return None
-        return points if isinstance(points, dict) else None
+        if got is None or tuple(got[:3]) != tuple(stamp) or not isinstance(got[3], str):
+            return None
+        return got[3]
 
     def put_table(self, sweep_id: str, key: str, data: Mapping[str, Any]) -> None:
         """Keep a sweep's whole run table (``data``: JSON, see
@@ -480,19 +491,12 @@ class Index:
                             ) -> str | None:
         """A digest of what :meth:`put_sweep` kept for the manifest of identity ``stamp``
         (None when nothing is kept for that manifest file)."""
-        db = self._connect(create=False)
-        if db is None or stamp is None:
-            return None
-        try:
-            got = db.execute("SELECT size, mtime_ns, inode, points FROM sweeps WHERE "
-                             "sweep_id = ?", (sweep_id,)).fetchone()
-        except sqlite3.Error:
-            return None
-        if got is None or tuple(got[:3]) != tuple(stamp) or not isinstance(got[3], str):
+        text = self._sweep_text(sweep_id, stamp)
+        if text is None:
             return None
         import hashlib
 
-        return hashlib.sha256(got[3].encode()).hexdigest()
+        return hashlib.sha256(text.encode()).hexdigest()
 
     def forget(self, names: Iterable[str]) -> None:
         """Drop the entries of these file names (removed files)."""
